@@ -1,0 +1,39 @@
+# bipedsim: two commands on a fresh machine, `make run` and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: setup codegen build run test test-all bench clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	touch $(STAMP)
+
+# Regenerate generated/ from the model specs (byte-identical for unchanged specs).
+codegen: $(STAMP)
+	PYTHONHASHSEED=0 $(PY) -m codegen
+
+# Compile the generated C into shared libraries, cached under build/.
+build: $(STAMP)
+	$(PY) -m bipedsim build
+
+# Until case3 walks (the olensek8 walking issue), `run` prints the model summaries.
+run: build
+	$(PY) -m bipedsim summary
+
+test: build
+	$(PY) -m pytest -q
+
+# The long runs too (marked slow).
+test-all: build
+	$(PY) -m pytest -q -m ''
+
+bench: build
+	$(PY) -m bipedsim bench --json build/bench.json
+
+clean:
+	rm -rf build

@@ -1,0 +1,153 @@
+"""Calling the generated functions: a compiled shared library, or serialized CasADi.
+
+The fast path compiles generated/<model>.c once into a shared library (cached under
+build/, keyed by the source, compiler and flags) and calls each function through
+ctypes with preallocated argument, result and work buffers: about a microsecond of
+Python overhead per call.  Without a C compiler the same functions are evaluated by
+CasADi's virtual machine from generated/<model>.casadi, which gives the same numbers
+and says so once.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .generated import ROOT, generated_dir, model_entry
+
+CFLAGS = ("-O3", "-fPIC", "-shared")
+_c_double_p = ctypes.POINTER(ctypes.c_double)
+_warned_fallback = False
+
+
+class BuildError(RuntimeError):
+    """The C compiler failed; carries its own message."""
+
+
+def build_dir() -> Path:
+    return Path(os.environ.get("BIPEDSIM_BUILD_DIR", ROOT / "build"))
+
+
+def compiler() -> str | None:
+    cc = os.environ.get("CC", "cc")
+    return shutil.which(cc) or shutil.which("gcc")
+
+
+def _compiler_id(cc: str) -> str:
+    out = subprocess.run([cc, "--version"], capture_output=True, text=True)
+    return out.stdout.splitlines()[0] if out.stdout else cc
+
+
+def shared_library(name: str, cc: str | None = None) -> Path:
+    """Compile generated/<name>.c (once) and return the shared library's path."""
+    cc = cc or compiler()
+    if cc is None:
+        raise BuildError("no C compiler found (set CC)")
+    src = generated_dir() / model_entry(name)["files"]["c_source"]["path"]
+    key = hashlib.sha256(src.read_bytes() + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()
+    lib = build_dir() / "lib" / f"{name}-{key[:16]}.so"
+    if lib.exists():
+        return lib
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=lib.parent, suffix=".so", delete=False) as tmp:
+        pass
+    cmd = [cc, *CFLAGS, "-o", tmp.name, str(src), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        os.unlink(tmp.name)
+        raise BuildError(f"compiling {src} failed ({' '.join(cmd)}):\n{proc.stderr}")
+    os.replace(tmp.name, lib)  # atomic: a concurrent build never sees half a library
+    return lib
+
+
+class CompiledFunction:
+    """One generated function called through ctypes with preallocated buffers.
+
+    `inputs` are dense float64 vectors the caller may fill in place, `outputs` dense
+    column-major arrays reused by every call: `call()` evaluates from `inputs` with no
+    Python-side copies, `__call__(*args)` copies the arguments in first.
+    """
+
+    def __init__(self, lib: ctypes.CDLL, symbol: str, spec: dict):
+        self.name = symbol
+        self._f = getattr(lib, symbol)
+        self._f.restype = ctypes.c_int
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        work = getattr(lib, f"{symbol}_work")
+        work.restype = ctypes.c_int
+        if work(*[ctypes.byref(s) for s in sizes]):
+            raise RuntimeError(f"{symbol}_work failed")
+        n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
+        self.inputs = [np.zeros(n) for _, n in spec["inputs"]]
+        self.outputs = [np.zeros((r, c), order="F") for _, r, c in spec["outputs"]]
+        self._arg = (_c_double_p * max(n_arg, 1))(*[a.ctypes.data_as(_c_double_p) for a in self.inputs])
+        self._res = (_c_double_p * max(n_res, 1))(*[a.ctypes.data_as(_c_double_p) for a in self.outputs])
+        self._iw = (ctypes.c_longlong * max(n_iw, 1))()
+        self._w = (ctypes.c_double * max(n_w, 1))()
+        self._args = (self._arg, self._res, self._iw, self._w, ctypes.c_int(0))
+
+    def call(self) -> list[np.ndarray]:
+        if self._f(*self._args):
+            raise RuntimeError(f"{self.name} returned an error")
+        return self.outputs
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for buf, a in zip(self.inputs, args, strict=True):
+            buf[:] = a
+        return self.call()
+
+
+class CasadiFunction:
+    """The same interface on a deserialized CasADi Function (no compiler needed)."""
+
+    def __init__(self, function, spec: dict):
+        self.name = function.name()
+        self._f = function
+        self.inputs = [np.zeros(n) for _, n in spec["inputs"]]
+        self.outputs = [np.zeros((r, c), order="F") for _, r, c in spec["outputs"]]
+
+    def call(self) -> list[np.ndarray]:
+        res = self._f.call(self.inputs)
+        for buf, r in zip(self.outputs, res):
+            buf[...] = np.asarray(r.full()).reshape(buf.shape)
+        return self.outputs
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for buf, a in zip(self.inputs, args, strict=True):
+            buf[:] = a
+        return self.call()
+
+
+def load_functions(name: str, backend: str | None = None) -> tuple[str, dict]:
+    """All generated functions of a model, by short name, and the backend used.
+
+    backend: "compiled", "casadi", or None to choose (BIPEDSIM_BACKEND, else compiled
+    when a C compiler exists).
+    """
+    global _warned_fallback
+    entry = model_entry(name)
+    backend = backend or os.environ.get("BIPEDSIM_BACKEND") or ("compiled" if compiler() else None)
+    if backend is None:
+        if not _warned_fallback:
+            print("bipedsim: no C compiler found; using CasADi's serialized functions (slower, same numbers)",
+                  file=sys.stderr)
+            _warned_fallback = True
+        backend = "casadi"
+    if backend == "compiled":
+        lib = ctypes.CDLL(str(shared_library(name)))
+        return backend, {k: CompiledFunction(lib, f["symbol"], f) for k, f in entry["functions"].items()}
+    if backend == "casadi":
+        import casadi
+
+        text = (generated_dir() / entry["files"]["serialized"]["path"]).read_text()
+        loaded = {f.name(): f for f in casadi.StringDeserializer(text).unpack()}
+        return backend, {k: CasadiFunction(loaded[f["symbol"]], f) for k, f in entry["functions"].items()}
+    raise ValueError(f"unknown backend {backend!r}; use 'compiled' or 'casadi'")

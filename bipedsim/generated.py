@@ -1,0 +1,89 @@
+"""The generated models: where they live, their manifest, and whether they are current.
+
+The manifest (generated/manifest.json, written by `make codegen`) lists the sha256 of
+every codegen source and model spec the C was generated from, and of the generated
+files themselves.  Here they are hashed again as plain files; the runtime never
+imports the symbolic side.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from functools import cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+MANIFEST_FORMAT = 1
+
+
+class StaleModelError(RuntimeError):
+    """The generated code does not match the sources it claims to come from."""
+
+
+def generated_dir() -> Path:
+    return Path(os.environ.get("BIPEDSIM_GENERATED", ROOT / "generated"))
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@cache
+def manifest() -> dict:
+    path = generated_dir() / "manifest.json"
+    if not path.exists():
+        raise StaleModelError(f"no generated models at {path.parent}: run `make codegen`")
+    data = json.loads(path.read_text())
+    if data.get("format") != MANIFEST_FORMAT:
+        raise StaleModelError(
+            f"{path} has format {data.get('format')!r}, this runtime reads {MANIFEST_FORMAT}: run `make codegen`")
+    return data
+
+
+def model_names() -> list[str]:
+    return sorted(manifest()["models"])
+
+
+def model_entry(name: str) -> dict:
+    models = manifest()["models"]
+    if name not in models:
+        raise ValueError(f"unknown model {name!r}; the generated models are {sorted(models)}")
+    return models[name]
+
+
+def staleness(name: str) -> list[str]:
+    """Why the generated model `name` is out of date ([] when it is current).
+
+    Checks the generated files against their recorded hashes, and, where the codegen
+    sources are present (a source checkout), each source and the model's spec.
+    """
+    entry, data, gen = model_entry(name), manifest(), generated_dir()
+    problems = []
+    for kind, f in entry["files"].items():
+        path = gen / f["path"]
+        if not path.exists():
+            problems.append(f"{path} is missing")
+        elif _sha256(path) != f["sha256"]:
+            problems.append(f"{path} was changed after generation")
+    if (ROOT / "codegen").is_dir():
+        recorded = dict(data["codegen_sources"]) | {entry["spec"]["path"]: entry["spec"]["sha256"]}
+        for rel, digest in recorded.items():
+            path = ROOT / rel
+            if not path.exists():
+                problems.append(f"{rel} is gone")
+            elif _sha256(path) != digest:
+                problems.append(f"{rel} changed since generation")
+        current = {str(p.relative_to(ROOT)) for p in (ROOT / "codegen").rglob("*.py")}
+        specs = {e["spec"]["path"] for e in data["models"].values()}
+        for rel in sorted(current - set(recorded) - specs):
+            problems.append(f"{rel} is new since generation")
+    return problems
+
+
+def check_current(name: str) -> None:
+    problems = staleness(name)
+    if problems:
+        raise StaleModelError(
+            f"the generated model {name!r} is stale ({'; '.join(problems)}): run `make codegen`")

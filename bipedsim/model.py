@@ -1,0 +1,211 @@
+"""The runtime model: constants (coordinates, parameters, compiled functions) only.
+
+`load_model("olensek8", torso_mass=40.0)` returns a `Model`: the generated functions
+of that biped with its physical parameter vector fixed.  A Model holds no simulation
+state (that belongs to the integrator and controllers), so one Model can serve many
+runs.  Arrays in and out are numpy float64; bad input raises ValueError naming the
+offending value and what is allowed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from .backend import load_functions
+from .generated import check_current, model_entry, model_names
+
+_DOMAIN_TEXT = {"positive": "> 0", "nonnegative": ">= 0", "real": "finite"}
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    name: str
+    default: float
+    unit: str
+    description: str
+    domain: str
+    group: tuple[str, int] | None = None
+
+    def check(self, value) -> float:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"parameter {self.name} must be a number ({self.unit}), got {value!r}") from None
+        ok = np.isfinite(v) and {"positive": v > 0, "nonnegative": v >= 0, "real": True}[self.domain]
+        if not ok:
+            raise ValueError(f"parameter {self.name} = {value!r} is not physical: it must be "
+                             f"{_DOMAIN_TEXT[self.domain]} ({self.unit}, {self.description})")
+        return v
+
+
+class Model:
+    """A generated biped model with fixed physical parameters."""
+
+    def __init__(self, name: str, params: dict | None = None, backend: str | None = None):
+        check_current(name)
+        entry = model_entry(name)
+        self.name = name
+        self.title = entry["title"]
+        self.coordinates: tuple[str, ...] = tuple(entry["coordinates"])
+        self.inputs: tuple[str, ...] = tuple(entry["inputs"])
+        self.points: tuple[str, ...] = tuple(entry["points"])
+        self.constraint_sets = MappingProxyType({k: tuple(map(tuple, v)) for k, v in entry["constraint_sets"].items()})
+        self.parameter_info = {
+            p["name"]: ParameterInfo(p["name"], p["default"], p["unit"], p["description"], p["domain"],
+                                     tuple(p["group"]) if "group" in p else None)
+            for p in entry["parameters"]
+        }
+        values = {k: info.default for k, info in self.parameter_info.items()}
+        values.update(self._resolve(params or {}))
+        self.params = MappingProxyType(values)
+        self.p = np.array([values[k] for k in self.parameter_info])
+        self.p.flags.writeable = False
+        self.backend, self.functions = load_functions(name, backend)
+        self._point_index = {k: i for i, k in enumerate(self.points)}
+
+    @property
+    def n(self) -> int:
+        return len(self.coordinates)
+
+    @property
+    def m(self) -> int:
+        return len(self.inputs)
+
+    def with_params(self, **params) -> "Model":
+        """A new Model with some parameters changed (the rest kept)."""
+        return Model(self.name, dict(self.params) | params, self.backend)
+
+    def _resolve(self, params: dict) -> dict[str, float]:
+        groups: dict[str, list[ParameterInfo]] = {}
+        for info in self.parameter_info.values():
+            if info.group:
+                groups.setdefault(info.group[0], []).append(info)
+        out = {}
+        for key, value in params.items():
+            if key in self.parameter_info:
+                out[key] = self.parameter_info[key].check(value)
+            elif key in groups:
+                members = sorted(groups[key], key=lambda i: i.group[1])
+                vals = np.atleast_1d(np.asarray(value, dtype=object))
+                if vals.shape != (len(members),):
+                    raise ValueError(f"parameter {key} takes {len(members)} values "
+                                     f"({', '.join(i.name for i in members)}), got {value!r}")
+                out.update({i.name: i.check(v) for i, v in zip(members, vals)})
+            else:
+                allowed = sorted(self.parameter_info) + sorted(groups)
+                raise ValueError(f"unknown parameter {key!r} for model {self.name}; allowed: {', '.join(allowed)}")
+        return out
+
+    # --- argument checks -------------------------------------------------------------
+    def _vec(self, what: str, x, n: int) -> np.ndarray:
+        a = np.asarray(x, dtype=float)
+        if a.shape != (n,):
+            raise ValueError(f"{what} must have shape ({n},) for {self.name} "
+                             f"({', '.join(self.coordinates if n == self.n else self.inputs)}), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            bad = [i for i in range(n) if not np.isfinite(a[i])]
+            raise ValueError(f"{what} has non-finite entries at {bad}: {a[bad]}")
+        return a
+
+    def _q(self, q):
+        return self._vec("q", q, self.n)
+
+    def _qd(self, qd):
+        return self._vec("qd", qd, self.n)
+
+    def _index(self, point: str) -> int:
+        try:
+            return self._point_index[point]
+        except KeyError:
+            raise ValueError(f"unknown point {point!r} for {self.name}; points: {', '.join(self.points)}") from None
+
+    def _eval(self, fname: str, *args) -> list[np.ndarray]:
+        return [o.copy() for o in self.functions[fname](*args)]
+
+    # --- dynamics --------------------------------------------------------------------
+    def mass_matrix(self, q) -> np.ndarray:
+        return self._eval("mass_matrix", self._q(q), self.p)[0]
+
+    def bias_forces(self, q, qd) -> np.ndarray:
+        """C(q, qd) qd + G(q)."""
+        return self._eval("bias_forces", self._q(q), self._qd(qd), self.p)[0][:, 0]
+
+    def coriolis_matrix(self, q, qd) -> np.ndarray:
+        return self._eval("coriolis_matrix", self._q(q), self._qd(qd), self.p)[0]
+
+    def gravity_forces(self, q) -> np.ndarray:
+        return self._eval("gravity_forces", self._q(q), self.p)[0][:, 0]
+
+    def input_matrix(self, q) -> np.ndarray:
+        return self._eval("input_matrix", self._q(q), self.p)[0]
+
+    def kinetic_energy(self, q, qd) -> float:
+        return float(self._eval("kinetic_energy", self._q(q), self._qd(qd), self.p)[0][0, 0])
+
+    def potential_energy(self, q) -> float:
+        return float(self._eval("potential_energy", self._q(q), self.p)[0][0, 0])
+
+    def total_mass(self) -> float:
+        return float(self._eval("total_mass", self.p)[0][0, 0])
+
+    def forward_dynamics(self, q, qd, u) -> np.ndarray:
+        """Unconstrained accelerations M^-1 (B u - C qd - G)."""
+        u = self._vec("u", u, self.m)
+        return self._eval("forward_dynamics", self._q(q), self._qd(qd), u, self.p)[0][:, 0]
+
+    def constrained_dynamics(self, constraint_set: str, q, qd, u) -> tuple[np.ndarray, np.ndarray]:
+        """Accelerations and constraint forces (ground on robot, rows of the set)."""
+        if constraint_set not in self.constraint_sets:
+            raise ValueError(f"unknown constraint set {constraint_set!r} for {self.name}; "
+                             f"known: {', '.join(self.constraint_sets)}")
+        u = self._vec("u", u, self.m)
+        qdd, lam = self._eval(f"constrained_dynamics_{constraint_set}", self._q(q), self._qd(qd), u, self.p)
+        return qdd[:, 0], lam[:, 0]
+
+    # --- kinematics of named points --------------------------------------------------
+    def point_position(self, name: str, q) -> np.ndarray:
+        k = self._index(name)
+        return self.functions["point_positions"](self._q(q), self.p)[0][:, k].copy()
+
+    def point_velocity(self, name: str, q, qd) -> np.ndarray:
+        k = self._index(name)
+        return self.functions["point_velocities"](self._q(q), self._qd(qd), self.p)[0][:, k].copy()
+
+    def point_jacobian(self, name: str, q) -> np.ndarray:
+        k = self._index(name)
+        return self.functions["point_jacobians"](self._q(q), self.p)[0][2 * k:2 * k + 2].copy()
+
+    def point_jacobian_dot_qd(self, name: str, q, qd) -> np.ndarray:
+        k = self._index(name)
+        return self.functions["point_jacobian_dot_qd"](self._q(q), self._qd(qd), self.p)[0][:, k].copy()
+
+    def point_positions(self, q) -> dict[str, np.ndarray]:
+        r = self.functions["point_positions"](self._q(q), self.p)[0]
+        return {name: r[:, k].copy() for name, k in self._point_index.items()}
+
+    def summary(self) -> str:
+        lines = [f"{self.name}: {self.title}",
+                 f"  backend: {self.backend}",
+                 f"  coordinates ({self.n}): {', '.join(self.coordinates)}",
+                 f"  torques ({self.m}): {', '.join(self.inputs)}",
+                 f"  total mass: {self.total_mass():.4g} kg",
+                 f"  points ({len(self.points)}): {', '.join(self.points)}",
+                 f"  constraint sets: {', '.join(f'{k} {list(v)}' for k, v in self.constraint_sets.items())}",
+                 "  parameters:"]
+        lines += [f"    {k:<18} {self.params[k]:<10.6g} {i.unit:<7} {i.description}"
+                  for k, i in self.parameter_info.items()]
+        return "\n".join(lines)
+
+
+def load_model(name: str, backend: str | None = None, **params) -> Model:
+    """The generated model `name` ("olensek8" or "braun7") with parameters overridden.
+
+    Raises ValueError for an unknown model or parameter or a non-physical value, and
+    StaleModelError when generated/ no longer matches the sources (run `make codegen`).
+    """
+    if name not in model_names():
+        raise ValueError(f"unknown model {name!r}; available: {', '.join(model_names())}")
+    return Model(name, params, backend)

@@ -1,0 +1,88 @@
+"""`python -m codegen [--out DIR] [MODEL ...]`: regenerate the compiled models.
+
+Writes <model>.c, <model>.casadi and manifest.json into generated/.  The output is
+byte-identical for unchanged inputs (sympy's set iteration depends on the string hash
+seed, so the generator re-runs itself with PYTHONHASHSEED=0).  Timings go to
+build/codegen_timings.json, which is not part of the generated tree.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import casadi
+import sympy
+
+from .export import build_functions, write_manifest, write_model
+from .lagrangian import derive
+from .models import MODELS
+
+ROOT = Path(__file__).resolve().parent.parent
+FORMAT = 1
+
+
+def fingerprints() -> tuple[dict[str, str], dict[str, dict]]:
+    """sha256 of each generic codegen source, and path and sha256 of each model spec."""
+    specs = {name: Path(mod.__file__).resolve() for name, mod in MODELS.items()}
+    sources = {
+        str(p.relative_to(ROOT)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted((ROOT / "codegen").rglob("*.py")) if p.resolve() not in specs.values()
+    }
+    return sources, {
+        name: {"path": str(p.relative_to(ROOT)), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+        for name, p in specs.items()
+    }
+
+
+def main(argv=None) -> int:
+    if os.environ.get("PYTHONHASHSEED") != "0":
+        os.environ["PYTHONHASHSEED"] = "0"
+        os.execv(sys.executable, [sys.executable, "-m", "codegen", *(sys.argv[1:] if argv is None else argv)])
+    ap = argparse.ArgumentParser(prog="python -m codegen", description=__doc__.splitlines()[0])
+    ap.add_argument("models", nargs="*", help=f"models to regenerate (default: all of {sorted(MODELS)})")
+    ap.add_argument("--out", type=Path, default=ROOT / "generated")
+    args = ap.parse_args(argv)
+    unknown = set(args.models) - set(MODELS)
+    if unknown:
+        ap.error(f"unknown model(s) {sorted(unknown)}; known: {sorted(MODELS)}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    manifest_path = args.out / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    sources, specs = fingerprints()
+    manifest.update({
+        "format": FORMAT,
+        "versions": {"sympy": sympy.__version__, "casadi": casadi.__version__},
+        "codegen_sources": sources,
+        "codegen_hash": hashlib.sha256(json.dumps(sources, sort_keys=True).encode()).hexdigest(),
+    })
+    manifest.setdefault("models", {})
+    timings = {}
+    for name in args.models or sorted(MODELS):
+        t0 = time.perf_counter()
+        derivation = derive(MODELS[name].MODEL)
+        t1 = time.perf_counter()
+        exported = build_functions(derivation)
+        t2 = time.perf_counter()
+        entry = write_model(exported, name, args.out)
+        t3 = time.perf_counter()
+        entry["spec"] = specs[name]
+        manifest["models"][name] = entry
+        timings[name] = {"derivation_s": t1 - t0, "export_s": t2 - t1, "write_s": t3 - t2,
+                         "c_bytes": entry["files"]["c_source"]["bytes"]}
+        print(f"{name}: derivation {t1 - t0:.2f} s, SX and CSE {t2 - t1:.2f} s, C and serialization "
+              f"{t3 - t2:.2f} s, {entry['files']['c_source']['bytes'] / 1e3:.0f} kB of C")
+    write_manifest(args.out, manifest)
+    build = ROOT / "build"
+    build.mkdir(exist_ok=True)
+    (build / "codegen_timings.json").write_text(json.dumps(timings, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
