@@ -1,0 +1,93 @@
+"""generated/: current with the specs, reproducible, and refused when stale."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import bipedsim
+from bipedsim import generated
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_committed_generated_matches_current_specs():
+    """Fast check by the manifest's hashes of every codegen source and spec."""
+    for name in generated.model_names():
+        assert generated.staleness(name) == [], name
+
+
+def test_manifest_records_versions_and_hashes():
+    m = generated.manifest()
+    assert set(m["versions"]) == {"sympy", "casadi"}
+    assert m["codegen_sources"] and len(m["codegen_hash"]) == 64
+    for entry in m["models"].values():
+        assert len(entry["spec"]["sha256"]) == 64
+        assert {"c_source", "serialized"} <= set(entry["files"])
+
+
+@pytest.fixture
+def generated_copy(tmp_path, monkeypatch):
+    copy = tmp_path / "generated"
+    shutil.copytree(generated.generated_dir(), copy)
+    monkeypatch.setenv("BIPEDSIM_GENERATED", str(copy))
+    generated.manifest.cache_clear()
+    yield copy
+    generated.manifest.cache_clear()
+
+
+def test_stale_spec_is_refused(generated_copy):
+    path = generated_copy / "manifest.json"
+    m = json.loads(path.read_text())
+    m["models"]["olensek8"]["spec"]["sha256"] = "0" * 64
+    path.write_text(json.dumps(m))
+    with pytest.raises(bipedsim.StaleModelError, match=r"olensek8.py changed since generation.*make codegen"):
+        bipedsim.load_model("olensek8")
+    bipedsim.load_model("braun7")  # the other model is still current
+
+
+def test_edited_c_source_is_refused(generated_copy):
+    c = generated_copy / "braun7.c"
+    c.write_text(c.read_text() + "\n/* edited */\n")
+    with pytest.raises(bipedsim.StaleModelError, match=r"braun7.c was changed after generation"):
+        bipedsim.load_model("braun7")
+
+
+def test_missing_generated_tree(tmp_path, monkeypatch):
+    monkeypatch.setenv("BIPEDSIM_GENERATED", str(tmp_path / "nowhere"))
+    generated.manifest.cache_clear()
+    try:
+        with pytest.raises(bipedsim.StaleModelError, match="run `make codegen`"):
+            bipedsim.load_model("olensek8")
+    finally:
+        generated.manifest.cache_clear()
+
+
+def _codegen(out: Path):
+    env = dict(os.environ, PYTHONHASHSEED="0")
+    subprocess.run([sys.executable, "-m", "codegen", "--out", str(out)], cwd=ROOT, env=env, check=True,
+                   capture_output=True)
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+
+
+def test_codegen_is_byte_identical(tmp_path):
+    """Two regenerations agree byte for byte, and with the committed generated/."""
+    first = _codegen(tmp_path / "a")
+    second = _codegen(tmp_path / "b")
+    assert first == second
+    committed = {p.name: p.read_bytes() for p in sorted((ROOT / "generated").iterdir())}
+    assert first == committed
+
+
+def test_layers_do_not_cross():
+    """The runtime runs without sympy; the symbolic side never imports the runtime."""
+    code = ("import sys, numpy as np, bipedsim; m = bipedsim.load_model('olensek8'); "
+            "m.mass_matrix(np.zeros(10)); assert 'sympy' not in sys.modules, 'sympy imported'")
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
+    for path in (ROOT / "codegen").rglob("*.py"):
+        text = path.read_text()
+        assert "import bipedsim" not in text and "from bipedsim" not in text, path

@@ -1,0 +1,178 @@
+"""Physics of the generated models: structure of M and C, energy, masses, symmetry."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from .conftest import random_state
+
+N_STATES = 50
+
+
+def test_mass_matrix_symmetric_positive_definite(model):
+    rng = np.random.default_rng(2)
+    for _ in range(N_STATES):
+        q, _ = random_state(model, rng)
+        M = model.mass_matrix(q)
+        assert np.max(np.abs(M - M.T)) < 1e-12 * np.max(np.abs(M))
+        assert np.linalg.eigvalsh(M).min() > 1e-6
+
+
+def test_mass_matrix_sparsity_of_absolute_angles(model):
+    """With absolute angles the two legs do not couple except through the base."""
+    rng = np.random.default_rng(3)
+    q, _ = random_state(model, rng)
+    M = model.mass_matrix(q)
+    left = [k for k, c in enumerate(model.coordinates) if c in {"qL1", "qL2", "qL3", "theta4", "theta5", "theta6"}]
+    right = [k for k, c in enumerate(model.coordinates) if c in {"qR1", "qR2", "qR3", "theta1", "theta2", "theta3"}]
+    assert np.all(M[np.ix_(left, right)] == 0.0)
+
+
+def test_mdot_minus_2c_is_skew_symmetric(model):
+    rng = np.random.default_rng(4)
+    eps = 1e-6
+    for _ in range(N_STATES):
+        q, qd = random_state(model, rng)
+        Mdot = (model.mass_matrix(q + eps * qd) - model.mass_matrix(q - eps * qd)) / (2 * eps)
+        N = Mdot - 2 * model.coriolis_matrix(q, qd)
+        assert np.max(np.abs(N + N.T)) < 1e-6 * max(1.0, np.max(np.abs(Mdot)))
+
+
+def test_bias_forces_are_c_qd_plus_g(model):
+    rng = np.random.default_rng(5)
+    for _ in range(N_STATES):
+        q, qd = random_state(model, rng)
+        expected = model.coriolis_matrix(q, qd) @ qd + model.gravity_forces(q)
+        np.testing.assert_allclose(model.bias_forces(q, qd), expected, rtol=1e-12, atol=1e-10)
+
+
+def test_gravity_is_gradient_of_potential(model):
+    rng = np.random.default_rng(6)
+    eps = 1e-6
+    for slope in (0.0, 5.0):
+        m = model.with_params(slope_deg=slope)
+        q, _ = random_state(m, rng)
+        grad = [(m.potential_energy(q + eps * e) - m.potential_energy(q - eps * e)) / (2 * eps) for e in np.eye(m.n)]
+        np.testing.assert_allclose(m.gravity_forces(q), grad, rtol=1e-7, atol=1e-6)
+
+
+def test_kinetic_energy_is_quadratic_form(model):
+    rng = np.random.default_rng(7)
+    q, qd = random_state(model, rng)
+    assert model.kinetic_energy(q, qd) == pytest.approx(0.5 * qd @ model.mass_matrix(q) @ qd, rel=1e-12)
+
+
+def test_passive_flight_conserves_energy(model):
+    """Zero torque, no contact: total energy drifts < 1e-9 (relative) over 2 s."""
+    rng = np.random.default_rng(8)
+    q0, qd0 = random_state(model, rng)
+    qd0 *= 0.5
+    u = np.zeros(model.m)
+
+    def f(t, x):
+        return np.concatenate([x[model.n:], model.forward_dynamics(x[:model.n], x[model.n:], u)])
+
+    sol = solve_ivp(f, (0, 2.0), np.concatenate([q0, qd0]), method="DOP853", rtol=1e-13, atol=1e-13,
+                    dense_output=False, t_eval=np.linspace(0, 2, 41))
+    assert sol.success
+    E = np.array([model.kinetic_energy(x[:model.n], x[model.n:]) + model.potential_energy(x[:model.n])
+                  for x in sol.y.T])
+    scale = model.kinetic_energy(q0, qd0) + abs(model.potential_energy(q0))
+    assert np.max(np.abs(E - E[0])) / scale < 1e-9
+
+
+def test_free_fall_of_the_mass_centre(model):
+    """No contact: the whole-body mass centre accelerates at g along the tilted gravity."""
+    m = model.with_params(slope_deg=10.0)
+    rng = np.random.default_rng(9)
+    q, qd = random_state(m, rng)
+    qdd = m.forward_dynamics(q, qd, rng.normal(0, 50, m.m))  # internal torques do not move the com
+    J = m.point_jacobian("com", q)
+    a = J @ qdd + m.point_jacobian_dot_qd("com", q, qd)
+    g, s = m.params["gravity"], np.radians(10.0)
+    np.testing.assert_allclose(a, [-g * np.sin(s), -g * np.cos(s)], atol=1e-9)
+
+
+# Hand computations from the papers' tables, standing upright with the feet flat.
+def _upright(model):
+    q = np.zeros(model.n)
+    c = {k: i for i, k in enumerate(model.coordinates)}
+    if model.name == "olensek8":
+        q[c["qL1"]] = q[c["qR1"]] = -np.pi / 2
+        q[c["zH"]] = 1.0  # ankle at the ground: shank 0.5 + thigh 0.5
+    else:
+        for k in ("theta", "theta1", "theta2", "theta4", "theta5"):
+            q[c[k]] = np.pi / 2
+        q[c["y"]] = 0.039 * 1.8 + 0.246 * 1.8 + 0.245 * 1.8 + 0.626 * 0.288 * 1.8
+    return q
+
+
+def test_total_mass_and_mass_centre_match_tables(model):
+    q = _upright(model)
+    com = model.point_position("com", q)
+    if model.name == "olensek8":
+        assert model.total_mass() == pytest.approx(78.0, abs=1e-12)
+        # feet 2 x 1 kg at z = 0 (0.075 m ahead), shanks 2 x 5 at 0.25, thighs 2 x 7 at 0.75,
+        # hip 10 at 1.0, pelvis 7 at 1.075, torso 35 at 1.35
+        z = (2 * 5 * 0.25 + 2 * 7 * 0.75 + 10 * 1.0 + 7 * 1.075 + 35 * 1.35) / 78
+        np.testing.assert_allclose(com, [2 * 0.075 / 78, z], atol=1e-12)
+        np.testing.assert_allclose(model.point_position("left_toe", q), [0.15, 0.0], atol=1e-12)
+    else:
+        L, M = 1.8, 75.0
+        assert model.total_mass() == pytest.approx(M, abs=1e-12)
+        h, l3, l2 = 0.039 * L, 0.246 * L, 0.245 * L
+        parts = [  # (mass fraction, height of its mass centre), Table I
+            (0.678, h + l3 + l2 + 0.626 * 0.288 * L),
+            (2 * 0.1, h + l3 + l2 - 0.433 * l2),
+            (2 * 0.0465, h + l3 - 0.433 * l3),
+            (2 * 0.0145, h),  # foot mass centre at the ankle (docs/modelling.md)
+        ]
+        np.testing.assert_allclose(com, [0.0, sum(f * z for f, z in parts)], atol=1e-12)
+        np.testing.assert_allclose(model.point_position("right_toe", q), [0.75 * 0.152 * L, 0.0], atol=1e-12)
+        np.testing.assert_allclose(model.point_position("right_heel", q), [-0.25 * 0.152 * L, 0.0], atol=1e-12)
+
+
+def _mirror(model):
+    """The permutation that swaps the left and right legs."""
+    pairs = ({"qL1": "qR1", "qL2": "qR2", "qL3": "qR3"} if model.name == "olensek8"
+             else {"theta1": "theta4", "theta2": "theta5", "theta3": "theta6"})
+    pairs |= {v: k for k, v in pairs.items()}
+    idx = [model.coordinates.index(pairs.get(c, c)) for c in model.coordinates]
+    return np.eye(model.n)[idx]
+
+
+def test_left_right_symmetry(model):
+    rng = np.random.default_rng(10)
+    P = _mirror(model)
+    for _ in range(10):
+        q, qd = random_state(model, rng)
+        np.testing.assert_allclose(model.mass_matrix(P @ q), P @ model.mass_matrix(q) @ P.T, atol=1e-12)
+        np.testing.assert_allclose(model.bias_forces(P @ q, P @ qd), P @ model.bias_forces(q, qd), atol=1e-10)
+        np.testing.assert_allclose(model.point_position("left_toe", P @ q), model.point_position("right_toe", q),
+                                   atol=1e-13)
+
+
+def test_input_matrix_maps_joint_torques(model):
+    """A joint torque does no net work on the whole body's rotation: its column sums to 0."""
+    B = model.input_matrix(np.zeros(model.n))
+    assert B.shape == (model.n, model.m)
+    np.testing.assert_array_equal(B.sum(axis=0), 0.0)
+    np.testing.assert_array_equal(np.abs(B).sum(axis=0), 2.0)
+
+
+@pytest.mark.parametrize("name", ["olensek8", "braun7"])
+def test_constrained_dynamics_hold_the_contacts(name):
+    import bipedsim
+
+    model = bipedsim.load_model(name)
+    rng = np.random.default_rng(11)
+    for cset, rows in model.constraint_sets.items():
+        q, qd = random_state(model, rng)
+        u = rng.normal(0, 20, model.m)
+        qdd, lam = model.constrained_dynamics(cset, q, qd, u)
+        J = np.array([model.point_jacobian(p, q)["xz".index(a)] for p, a in rows])
+        jd = np.array([model.point_jacobian_dot_qd(p, q, qd)["xz".index(a)] for p, a in rows])
+        np.testing.assert_allclose(J @ qdd + jd, 0.0, atol=1e-9)
+        # Newton's law with the constraint forces: M qdd + h = B u + J^T lam
+        residual = model.mass_matrix(q) @ qdd + model.bias_forces(q, qd) - model.input_matrix(q) @ u - J.T @ lam
+        assert np.max(np.abs(residual)) < 1e-9 * max(1.0, np.max(np.abs(lam)))
