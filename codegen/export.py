@@ -97,18 +97,92 @@ def mass_matrix_solver(M: cs.SX):
     return lambda rhs: cs.ldl_solve(rhs, D, LT, perm)
 
 
-def constrained_accelerations(M, h, tau, J, Jdot_qd):
-    """M qdd + h = tau + J^T lam with J qdd + Jdot_qd = 0 (Schur complement on J M^-1 J^T).
+class SXModel:
+    """The model's quantities in SX, over symbols q, qd, u, p, for building Functions."""
 
-    lam are the forces the constraints apply to the system, in the rows' directions.
-    """
-    solve = mass_matrix_solver(M)
-    a_free = solve(tau - h)
-    MinvJT = solve(J.T)
-    S = J @ MinvJT
-    D, LT, perm = cs.ldl(cs.sparsify(S), True)
-    lam = cs.ldl_solve(-(Jdot_qd + J @ a_free), D, LT, perm)
-    return a_free + MinvJT @ lam, lam
+    def __init__(self, d: Derivation):
+        model = self.model = d.model
+        self.derivation = d
+        n, m = model.n, len(model.joints)
+        self.q, self.qd = cs.SX.sym("q", n), cs.SX.sym("qd", n)
+        self.u, self.p = cs.SX.sym("u", m), cs.SX.sym("p", len(model.parameters))
+        symbols = {}
+        for sym_vec, sx in ((d.q, self.q), (d.qd, self.qd), (d.u, self.u), (d.p, self.p)):
+            symbols.update({sym_vec[i]: sx[i] for i in range(sym_vec.shape[0])})
+        self.translate = SympyToSX(symbols)
+        self.M = self.sx(d.mass_matrix)
+        self.C = self.sx(d.coriolis_matrix)
+        self.G = self.sx(d.gravity_forces)
+        self.B = self.sx(d.input_matrix)
+        self.h = self.C @ self.qd + self.G
+        self.J_all = self.sx(sp.Matrix.vstack(*d.point_jacobians))
+        self.Jdqd = self.sx(jacobian_dot_qd(d))
+        self.solve = mass_matrix_solver(self.M)
+
+    def sx(self, e) -> cs.SX:
+        return to_sx_matrix(self.translate, e if isinstance(e, sp.MatrixBase) else sp.Matrix([e]))
+
+    def constraint_rows(self, set_name: str) -> tuple[cs.SX, cs.SX]:
+        """J and J_dot qd of a constraint set's rows."""
+        cset = next(c for c in self.model.constraint_sets if c.name == set_name)
+        rows = [2 * self.derivation.point_index(pt) + "xz".index(ax) for pt, ax in cset.rows]
+        J = cs.vertcat(*[self.J_all[r, :] for r in rows])
+        jd = cs.vertcat(*[self.Jdqd[r % 2, r // 2] for r in rows])
+        return J, jd
+
+    def _schur(self, set_name: str):
+        """J, J_dot qd, M^-1 J^T and a solve with S = J M^-1 J^T (LDL^T) for a set's rows."""
+        J, jd = self.constraint_rows(set_name)
+        MinvJT = self.solve(J.T)
+        D, LT, perm = cs.ldl(cs.sparsify(J @ MinvJT), True)
+        return J, jd, MinvJT, lambda rhs: cs.ldl_solve(rhs, D, LT, perm)
+
+    def accelerations(self, set_name: str | None, tau: cs.SX):
+        """q_dd and lambda for generalized force tau with the set's rows held.
+
+        M q_dd + C qd + G = tau + J^T lambda,  J q_dd + J_dot qd = 0: lambda is the force
+        the constraints apply, from the Schur complement S = J M^-1 J^T.
+        """
+        a = self.solve(tau - self.h)
+        if set_name is None:
+            return a, cs.SX(0, 1)
+        J, jd, MinvJT, solve_S = self._schur(set_name)
+        lam = solve_S(-(jd + J @ a))
+        return a + MinvJT @ lam, lam
+
+    def affine_dynamics(self, set_name: str):
+        """The same, affine in the torques: q_dd = f + g u, lambda = lambda_0 + Lambda u."""
+        f, g = self.solve(-self.h), self.solve(self.B)
+        J, jd, MinvJT, solve_S = self._schur(set_name)
+        lam0, Lam = solve_S(-(jd + J @ f)), solve_S(-(J @ g))
+        return f + MinvJT @ lam0, g + MinvJT @ Lam, lam0, Lam
+
+
+class FunctionSet:
+    """Named CasADi Functions of one model, and the metadata the runtime reads."""
+
+    def __init__(self, sxm: SXModel):
+        self.sxm = sxm
+        self.items: list[tuple[str, cs.Function, str]] = []
+
+    def add(self, name: str, inputs: list[tuple[str, cs.SX]], outputs: list[tuple[str, cs.SX]], doc: str):
+        f = cs.Function(
+            f"{self.sxm.model.name}_{name}", [v for _, v in inputs], [cs.densify(v) for _, v in outputs],
+            [k for k, _ in inputs], [k for k, _ in outputs], FUNCTION_OPTIONS,
+        )
+        self.items.append((name, f, doc))
+        return f
+
+    def metadata(self) -> dict:
+        return {
+            name: {
+                "symbol": f.name(),
+                "doc": doc,
+                "inputs": [[f.name_in(i), f.size1_in(i)] for i in range(f.n_in())],
+                "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
+            }
+            for name, f, doc in self.items
+        }
 
 
 @dataclass
@@ -119,59 +193,35 @@ class Exported:
     metadata: dict
 
 
-def build_functions(d: Derivation) -> Exported:
-    model = d.model
-    n, m = model.n, len(model.joints)
-    q, qd, u, p = cs.SX.sym("q", n), cs.SX.sym("qd", n), cs.SX.sym("u", m), cs.SX.sym("p", len(model.parameters))
-    symbols = {}
-    for sym_vec, sx in ((d.q, q), (d.qd, qd), (d.u, u), (d.p, p)):
-        symbols.update({sym_vec[i]: sx[i] for i in range(sym_vec.shape[0])})
-    tr = SympyToSX(symbols)
-    sx = lambda e: to_sx_matrix(tr, e if isinstance(e, sp.MatrixBase) else sp.Matrix([e]))  # noqa: E731
-
-    M = sx(d.mass_matrix)
-    C = sx(d.coriolis_matrix)
-    G = sx(d.gravity_forces)
-    B = sx(d.input_matrix)
-    P = sx(d.point_positions)
-    J_all = sx(sp.Matrix.vstack(*d.point_jacobians))
-    Jdqd = sx(jacobian_dot_qd(d))
-    h = C @ qd + G
-
-    funcs = []
-
-    def add(name, inputs, outputs, doc):
-        ins = [(k, {"q": q, "qd": qd, "u": u, "p": p}[k]) for k in inputs]
-        f = cs.Function(
-            f"{model.name}_{name}", [v for _, v in ins], [cs.densify(v) for _, v in outputs],
-            [k for k, _ in ins], [k for k, _ in outputs], FUNCTION_OPTIONS,
-        )
-        funcs.append((name, f, doc))
-
-    add("mass_matrix", "qp", [("M", M)], "M(q), eq. (1)")
-    add("bias_forces", ["q", "qd", "p"], [("h", h)], "C(q, qd) qd + G(q)")
-    add("coriolis_matrix", ["q", "qd", "p"], [("C", C)], "C(q, qd), Christoffel symbols")
-    add("gravity_forces", "qp", [("G", G)], "G(q) = dV/dq")
-    add("input_matrix", "qp", [("B", B)], "B: joint torques to generalized forces")
-    add("kinetic_energy", ["q", "qd", "p"], [("T", sx(d.kinetic_energy))], "T(q, qd)")
-    add("potential_energy", "qp", [("V", sx(d.potential_energy))], "V(q)")
-    add("total_mass", "p", [("m", sx(d.total_mass))], "total mass")
-    add("point_positions", "qp", [("r", P)], "positions of all named points, 2 x n_points")
-    add("point_velocities", ["q", "qd", "p"], [("v", sx(velocities(d)))], "velocities, 2 x n_points")
-    add("point_jacobians", "qp", [("J", J_all)], "Jacobians stacked: rows 2k, 2k+1 are point k")
-    add("point_jacobian_dot_qd", ["q", "qd", "p"], [("Jdqd", Jdqd)], "J_dot qd, 2 x n_points")
-    solve = mass_matrix_solver(M)
-    add("forward_dynamics", ["q", "qd", "u", "p"], [("qdd", solve(B @ u - h))],
-        "unconstrained accelerations M^-1 (B u - C qd - G)")
+def model_functions(sxm: SXModel) -> FunctionSet:
+    d, model = sxm.derivation, sxm.model
+    q, qd, u, p = sxm.q, sxm.qd, sxm.u, sxm.p
+    fs = FunctionSet(sxm)
+    qp, qqdp, all4 = [("q", q), ("p", p)], [("q", q), ("qd", qd), ("p", p)], [("q", q), ("qd", qd), ("u", u), ("p", p)]
+    fs.add("mass_matrix", qp, [("M", sxm.M)], "M(q), eq. (1)")
+    fs.add("bias_forces", qqdp, [("h", sxm.h)], "C(q, qd) qd + G(q)")
+    fs.add("coriolis_matrix", qqdp, [("C", sxm.C)], "C(q, qd), Christoffel symbols")
+    fs.add("gravity_forces", qp, [("G", sxm.G)], "G(q) = dV/dq")
+    fs.add("input_matrix", qp, [("B", sxm.B)], "B: joint torques to generalized forces")
+    fs.add("kinetic_energy", qqdp, [("T", sxm.sx(d.kinetic_energy))], "T(q, qd)")
+    fs.add("potential_energy", qp, [("V", sxm.sx(d.potential_energy))], "V(q)")
+    fs.add("total_mass", [("p", p)], [("m", sxm.sx(d.total_mass))], "total mass")
+    fs.add("point_positions", qp, [("r", sxm.sx(d.point_positions))], "positions of all named points, 2 x n_points")
+    fs.add("point_velocities", qqdp, [("v", sxm.sx(velocities(d)))], "velocities, 2 x n_points")
+    fs.add("point_jacobians", qp, [("J", sxm.J_all)], "Jacobians stacked: rows 2k, 2k+1 are point k")
+    fs.add("point_jacobian_dot_qd", qqdp, [("Jdqd", sxm.Jdqd)], "J_dot qd, 2 x n_points")
+    qdd, _ = sxm.accelerations(None, sxm.B @ u)
+    fs.add("forward_dynamics", all4, [("qdd", qdd)], "unconstrained accelerations M^-1 (B u - C qd - G)")
     for cset in model.constraint_sets:
-        rows = [2 * d.point_index(pt) + "xz".index(ax) for pt, ax in cset.rows]
-        J = cs.vertcat(*[J_all[r, :] for r in rows])
-        jd = cs.vertcat(*[Jdqd[r % 2, r // 2] for r in rows])
-        qdd, lam = constrained_accelerations(M, h, B @ u, J, jd)
-        add(f"constrained_dynamics_{cset.name}", ["q", "qd", "u", "p"], [("qdd", qdd), ("lam", lam)],
-            f"accelerations and contact forces with {', '.join(f'{a}({pt})' for pt, a in cset.rows)} fixed")
+        qdd, lam = sxm.accelerations(cset.name, sxm.B @ u)
+        fs.add(f"constrained_dynamics_{cset.name}", all4, [("qdd", qdd), ("lam", lam)],
+               f"accelerations and contact forces with {', '.join(f'{a}({pt})' for pt, a in cset.rows)} fixed")
+    return fs
 
-    metadata = {
+
+def model_metadata(d: Derivation) -> dict:
+    model = d.model
+    return {
         "title": model.title,
         "convention": model.convention,
         "coordinates": list(model.coordinates),
@@ -183,17 +233,18 @@ def build_functions(d: Derivation) -> Exported:
             for par in model.parameters
         ],
         "constraint_sets": {c.name: [list(r) for r in c.rows] for c in model.constraint_sets},
-        "functions": {
-            name: {
-                "symbol": f.name(),
-                "doc": doc,
-                "inputs": [[f.name_in(i), f.size1_in(i)] for i in range(f.n_in())],
-                "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
-            }
-            for name, f, doc in funcs
-        },
     }
-    return Exported([f for _, f, _ in funcs], metadata)
+
+
+def build_functions(d: Derivation, extensions=()) -> Exported:
+    """The model's Functions, then those of each extension(sxm, function_set) -> metadata."""
+    sxm = SXModel(d)
+    fs = model_functions(sxm)
+    metadata = model_metadata(d)
+    for extend in extensions:
+        metadata.update(extend(sxm, fs))
+    metadata["functions"] = fs.metadata()
+    return Exported([f for _, f, _ in fs.items], metadata)
 
 
 def sha256(path: Path) -> str:
