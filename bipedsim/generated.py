@@ -68,7 +68,7 @@ def staleness(name: str) -> list[str]:
         elif _sha256(path) != f["sha256"]:
             problems.append(f"{path} was changed after generation")
     if (ROOT / "codegen").is_dir():
-        recorded = dict(data["codegen_sources"]) | {entry["spec"]["path"]: entry["spec"]["sha256"]}
+        recorded = dict(data["codegen_sources"]) | entry["spec_files"]
         for rel, digest in recorded.items():
             path = ROOT / rel
             if not path.exists():
@@ -76,7 +76,7 @@ def staleness(name: str) -> list[str]:
             elif _sha256(path) != digest:
                 problems.append(f"{rel} changed since generation")
         current = {str(p.relative_to(ROOT)) for p in (ROOT / "codegen").rglob("*.py")}
-        specs = {e["spec"]["path"] for e in data["models"].values()}
+        specs = {path for e in data["models"].values() for path in e["spec_files"]}
         for rel in sorted(current - set(recorded) - specs):
             problems.append(f"{rel} is new since generation")
     return problems

@@ -19,6 +19,7 @@ from pathlib import Path
 import casadi
 import sympy
 
+from .control import phase_functions
 from .export import build_functions, write_manifest, write_model
 from .lagrangian import derive
 from .models import MODELS
@@ -28,16 +29,24 @@ FORMAT = 1
 
 
 def fingerprints() -> tuple[dict[str, str], dict[str, dict]]:
-    """sha256 of each generic codegen source, and path and sha256 of each model spec."""
-    specs = {name: Path(mod.__file__).resolve() for name, mod in MODELS.items()}
-    sources = {
-        str(p.relative_to(ROOT)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted((ROOT / "codegen").rglob("*.py")) if p.resolve() not in specs.values()
-    }
-    return sources, {
-        name: {"path": str(p.relative_to(ROOT)), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
-        for name, p in specs.items()
-    }
+    """sha256 of each generic codegen source, and of each model's spec files."""
+    digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()  # noqa: E731
+    specs = {name: [Path(m.__file__).resolve() for m in spec.modules] for name, spec in MODELS.items()}
+    spec_files = {p for files in specs.values() for p in files}
+    sources = {str(p.relative_to(ROOT)): digest(p)
+               for p in sorted((ROOT / "codegen").rglob("*.py")) if p.resolve() not in spec_files}
+    return sources, {name: {str(p.relative_to(ROOT)): digest(p) for p in files} for name, files in specs.items()}
+
+
+def extensions(spec) -> list:
+    """What a model's control module adds to its generated functions."""
+    if spec.control is None:
+        return []
+
+    def controlled_phases(sxm, fs):
+        return {"phases": {ph.name: phase_functions(sxm, fs, ph) for ph in spec.control.phases(sxm.derivation)}}
+
+    return [controlled_phases]
 
 
 def main(argv=None) -> int:
@@ -65,13 +74,13 @@ def main(argv=None) -> int:
     timings = {}
     for name in args.models or sorted(MODELS):
         t0 = time.perf_counter()
-        derivation = derive(MODELS[name].MODEL)
+        derivation = derive(MODELS[name].model.MODEL)
         t1 = time.perf_counter()
-        exported = build_functions(derivation)
+        exported = build_functions(derivation, extensions(MODELS[name]))
         t2 = time.perf_counter()
         entry = write_model(exported, name, args.out)
         t3 = time.perf_counter()
-        entry["spec"] = specs[name]
+        entry["spec_files"] = specs[name]
         manifest["models"][name] = entry
         timings[name] = {"derivation_s": t1 - t0, "export_s": t2 - t1, "write_s": t3 - t2,
                          "c_bytes": entry["files"]["c_source"]["bytes"]}

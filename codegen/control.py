@@ -27,6 +27,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as cs
+
+from .export import FUNCTION_OPTIONS
 import sympy as sp
 
 TIME = sp.Symbol("t", real=True)
@@ -47,6 +49,7 @@ class ControlledPhase:
     gains: tuple[tuple[sp.Expr, sp.Expr], ...]  # (K_P, K_D) per kinematic output, in c
     force_outputs: tuple[tuple[str, int, sp.Expr], ...] = ()  # (name, lambda row, r(t, c))
     guards: tuple[tuple[str, sp.Expr], ...] = ()  # in q, qd, t, c, lambda_j, CONDITION
+    monitors: tuple[tuple[str, sp.Expr], ...] = ()  # functions of q the runtime reads (and their rates)
 
     def symbol(self, name: str) -> sp.Symbol:
         if name not in self.params:
@@ -87,3 +90,70 @@ def solve_min_norm(A: cs.SX, c: cs.SX):
     D, LT, perm = cs.ldl(AAT, True)
     d = cs.fabs(D)
     return A.T @ cs.ldl_solve(c, D, LT, perm), cs.sqrt(cs.mmin(d) / cs.mmax(d))
+
+
+def phase_functions(sxm, fs, phase: ControlledPhase) -> dict:
+    """Add <phase>_closed_loop, <phase>_step and <phase>_guards to the function set."""
+    from .integrators import dopri5_step
+
+    d, n = sxm.derivation, sxm.model.n
+    c = cs.SX.sym("c", len(phase.params))
+    t = cs.SX.sym("t")
+    tr = sxm.translator({sp.Symbol(name, real=True): c[i] for i, name in enumerate(phase.params)} | {TIME: t})
+    sx = lambda e: sxm.sx(e, tr)  # noqa: E731
+
+    f, g, lam0, Lam = sxm.affine_dynamics(phase.constraint_set)
+    rows, rhs = [], []
+    if phase.outputs:
+        h = sp.Matrix([e for _, e in phase.outputs])
+        H, dh, drift = lie_derivatives(h, d.q, d.qd)
+        Hs, dhs, hs = sx(H), sx(dh), sx(h)
+        kp = cs.vertcat(*[sx(k) for k, _ in phase.gains])
+        kd = cs.vertcat(*[sx(k) for _, k in phase.gains])
+        rows.append(Hs @ g)  # L_g L_f h
+        rhs.append(-(Hs @ f + sx(drift) + kd * dhs + kp * hs))  # -(L_f^2 h + K_D L_f h + K_P h)
+    else:
+        hs = dhs = cs.SX(0, 1)
+    for _, row, ref in phase.force_outputs:
+        rows.append(Lam[row, :])
+        rhs.append(sx(ref) - lam0[row])
+    A, b = cs.vertcat(*rows), cs.vertcat(*rhs)
+    if A.shape[0] == A.shape[1]:
+        u, cond = solve_square(A, b)
+    elif A.shape[0] < A.shape[1]:
+        u, cond = solve_min_norm(A, b)
+    else:
+        raise ValueError(f"{phase.name}: {A.shape[0]} outputs for {A.shape[1]} torques")
+    qdd, lam = f + g @ u, lam0 + Lam @ u
+    q, qd, p = sxm.q, sxm.qd, sxm.p
+    ins = [("q", q), ("qd", qd), ("t", t), ("p", p), ("c", c)]
+    closed = fs.add(f"{phase.name}_closed_loop", ins,
+                    [("xdot", cs.vertcat(qd, qdd)), ("u", u), ("lam", lam), ("y", hs), ("dy", dhs), ("cond", cond)],
+                    f"closed-loop state derivative of {phase.name}, torques, contact forces, outputs")
+    # The step and the guards call the closed loop as a subfunction (MX), not inline copies.
+    X, T, Hs_, P, Cc = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h"), cs.MX.sym("p", p.shape[0]), \
+        cs.MX.sym("c", c.shape[0])
+    x_new, err = dopri5_step(lambda xx, tt: closed(xx[:n], xx[n:], tt, P, Cc)[0], X, T, Hs_)
+    fs.add(f"{phase.name}_step", [("x", X), ("t", T), ("h", Hs_), ("p", P), ("c", Cc)],
+           [("x_new", x_new), ("err", err)], f"one Dormand-Prince 5(4) step of {phase.name}")
+    lam_in, cond_in = cs.SX.sym("lam", lam.shape[0]), cs.SX.sym("cond")
+    for i in range(lam.shape[0]):
+        tr.bind(force_symbol(i), lam_in[i])
+    tr.bind(CONDITION, cond_in)
+    g_sx = cs.Function(f"{phase.name}_guard_values", [q, qd, t, p, c, lam_in, cond_in],
+                       [cs.vertcat(*[sx(e) for _, e in phase.guards])], FUNCTION_OPTIONS)
+    out = closed(X[:n], X[n:], T, P, Cc)
+    fs.add(f"{phase.name}_guards", [("x", X), ("t", T), ("p", P), ("c", Cc)],
+           [("g", g_sx(X[:n], X[n:], T, P, Cc, out[2], out[5]))], f"guard values of {phase.name}")
+    if phase.monitors:
+        m = sp.Matrix([e for _, e in phase.monitors])
+        fs.add(f"{phase.name}_monitors", [("q", q), ("qd", qd), ("p", p)],
+               [("m", sx(m)), ("mdot", sx(m.jacobian(d.q) * d.qd))], f"monitored quantities of {phase.name}")
+    return {
+        "monitors": [k for k, _ in phase.monitors],
+        "constraint_set": phase.constraint_set,
+        "params": list(phase.params),
+        "outputs": [o for o, _ in phase.outputs],
+        "force_outputs": [o for o, _, _ in phase.force_outputs],
+        "guards": [gname for gname, _ in phase.guards],
+    }

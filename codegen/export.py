@@ -34,6 +34,10 @@ class SympyToSX:
         self.memo: dict[sp.Expr, cs.SX] = dict(symbols)
         self.calls = 0
 
+    def bind(self, symbol: sp.Symbol, value: cs.SX) -> None:
+        """Translate `symbol` as `value` from now on (phase parameters, placeholders)."""
+        self.memo[symbol] = value
+
     def __call__(self, exprs: list[sp.Expr]) -> list[cs.SX]:
         self.calls += 1  # fresh names: a cse symbol means one thing only
         names = sp.numbered_symbols(f"_cse{self.calls}_", real=True)
@@ -109,6 +113,7 @@ class SXModel:
         symbols = {}
         for sym_vec, sx in ((d.q, self.q), (d.qd, self.qd), (d.u, self.u), (d.p, self.p)):
             symbols.update({sym_vec[i]: sx[i] for i in range(sym_vec.shape[0])})
+        self.symbols = symbols
         self.translate = SympyToSX(symbols)
         self.M = self.sx(d.mass_matrix)
         self.C = self.sx(d.coriolis_matrix)
@@ -119,8 +124,12 @@ class SXModel:
         self.Jdqd = self.sx(jacobian_dot_qd(d))
         self.solve = mass_matrix_solver(self.M)
 
-    def sx(self, e) -> cs.SX:
-        return to_sx_matrix(self.translate, e if isinstance(e, sp.MatrixBase) else sp.Matrix([e]))
+    def sx(self, e, translate: SympyToSX | None = None) -> cs.SX:
+        return to_sx_matrix(translate or self.translate, e if isinstance(e, sp.MatrixBase) else sp.Matrix([e]))
+
+    def translator(self, extra: dict) -> SympyToSX:
+        """A fresh translator that also knows `extra` (sympy symbol -> SX)."""
+        return SympyToSX(self.symbols | extra)
 
     def constraint_rows(self, set_name: str) -> tuple[cs.SX, cs.SX]:
         """J and J_dot qd of a constraint set's rows."""

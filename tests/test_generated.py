@@ -26,7 +26,7 @@ def test_manifest_records_versions_and_hashes():
     assert set(m["versions"]) == {"sympy", "casadi"}
     assert m["codegen_sources"] and len(m["codegen_hash"]) == 64
     for entry in m["models"].values():
-        assert len(entry["spec"]["sha256"]) == 64
+        assert all(len(h) == 64 for h in entry["spec_files"].values())
         assert {"c_source", "serialized"} <= set(entry["files"])
 
 
@@ -43,7 +43,7 @@ def generated_copy(tmp_path, monkeypatch):
 def test_stale_spec_is_refused(generated_copy):
     path = generated_copy / "manifest.json"
     m = json.loads(path.read_text())
-    m["models"]["olensek8"]["spec"]["sha256"] = "0" * 64
+    m["models"]["olensek8"]["spec_files"]["codegen/models/olensek8.py"] = "0" * 64
     path.write_text(json.dumps(m))
     with pytest.raises(bipedsim.StaleModelError, match=r"olensek8.py changed since generation.*make codegen"):
         bipedsim.load_model("olensek8")

@@ -1,5 +1,23 @@
-"""The model specs: one short file per paper, each defining MODEL."""
+"""The model specs: one short file per paper defining MODEL, and optionally its control.
 
-from . import braun7, olensek8
+A control module defines `phases(derivation) -> [ControlledPhase]`, generated and
+compiled with the model.
+"""
 
-MODELS = {m.MODEL.name: m for m in (olensek8, braun7)}
+from dataclasses import dataclass
+from types import ModuleType
+
+from . import braun7, olensek8, olensek8_control
+
+
+@dataclass(frozen=True)
+class Spec:
+    model: ModuleType
+    control: ModuleType | None = None
+
+    @property
+    def modules(self) -> tuple[ModuleType, ...]:
+        return tuple(m for m in (self.model, self.control) if m is not None)
+
+
+MODELS = {"olensek8": Spec(olensek8, olensek8_control), "braun7": Spec(braun7)}

@@ -1,0 +1,39 @@
+"""Contact maps shared by both bipeds: plastic impacts and releases.
+
+An impact with the rows J (the contacts held after it) is the M-orthogonal projection
+of the velocity onto {J qd = 0}, eq. (6) of Olensek & Matjacic:
+
+    [ M  -J^T ] [qd+]   [M qd-]
+    [ J   0   ] [ F ] = [  0  ]
+
+so that M (qd+ - qd-) = J^T F (F: impulses the ground applies), J qd+ = 0, and the
+kinetic energy drops by exactly 1/2 (qd+ - qd-)^T M (qd+ - qd-) >= 0.  A release
+(take-off, eq. 9) is the same projection with the rows that stay: a velocity that
+satisfied the larger set already satisfies them, so it passes unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+
+class SingularContactError(RuntimeError):
+    """The contact rows are dependent or M is not positive definite."""
+
+
+def impact_map(M: np.ndarray, J: np.ndarray, qd_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(qd_plus, impulses) of a plastic impact that enforces J qd_plus = 0, eq. (6)."""
+    try:
+        Mc = cho_factor(M)
+        MinvJT = cho_solve(Mc, J.T)
+        S = cho_factor(J @ MinvJT)
+    except np.linalg.LinAlgError as exc:
+        raise SingularContactError(f"impact with {J.shape[0]} contact rows: {exc}") from exc
+    impulse = cho_solve(S, -(J @ qd_minus))
+    return qd_minus + MinvJT @ impulse, impulse
+
+
+def energy_loss(M: np.ndarray, qd_minus: np.ndarray, qd_plus: np.ndarray) -> float:
+    """Kinetic energy lost in a velocity jump, 1/2 qd-^T M qd- - 1/2 qd+^T M qd+."""
+    return 0.5 * (qd_minus @ M @ qd_minus - qd_plus @ M @ qd_plus)

@@ -1,0 +1,46 @@
+"""A whole Dormand-Prince 5(4) step as one SX expression, so that it compiles to one call.
+
+The runtime's engine (bipedsim/hybrid.py) controls the step size from the returned
+error estimate y5 - y4 and locates events on this same step function.  Tableau: Hairer,
+Norsett & Wanner, Solving ODEs I, table II.5.2 (the runtime keeps the same table for its
+numpy reference step).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+R = sp.Rational
+C = (0, R(1, 5), R(3, 10), R(4, 5), R(8, 9), 1, 1)
+A = (
+    (),
+    (R(1, 5),),
+    (R(3, 40), R(9, 40)),
+    (R(44, 45), R(-56, 15), R(32, 9)),
+    (R(19372, 6561), R(-25360, 2187), R(64448, 6561), R(-212, 729)),
+    (R(9017, 3168), R(-355, 33), R(46732, 5247), R(49, 176), R(-5103, 18656)),
+    (R(35, 384), 0, R(500, 1113), R(125, 192), R(-2187, 6784), R(11, 84)),
+)
+B4 = (R(5179, 57600), 0, R(7571, 16695), R(393, 640), R(-92097, 339200), R(187, 2100), R(1, 40))
+E = tuple(b5 - b4 for b5, b4 in zip(A[-1] + (0,), B4))  # y5 - y4 = h sum E_i k_i
+
+
+def _combine(weights, k):
+    terms = [float(w) * kj for w, kj in zip(weights, k) if w != 0]
+    out = terms[0]
+    for term in terms[1:]:
+        out = out + term
+    return out
+
+
+def dopri5_step(rhs, x, t, h):
+    """(y5, y5 - y4) of one step of x' = rhs(x, t) from (t, x) with step h (SX or MX).
+
+    With MX and rhs a Function call, the generated step calls the right-hand side seven
+    times instead of inlining seven copies of it.
+    """
+    k = [rhs(x, t)]
+    for i in range(1, 7):
+        xi = x + h * _combine(A[i], k)
+        k.append(rhs(xi, t + float(C[i]) * h))
+    return xi, h * _combine(E, k)

@@ -1,0 +1,318 @@
+"""The hybrid engine against systems with analytic solutions: oscillators, a bouncing
+ball, a piecewise-linear oscillator.  Bounds are stated next to the measured values."""
+
+import math
+import re
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from bipedsim.hybrid import (DOPRI5_A, DOPRI5_B4, DOPRI5_B5, DOPRI5_C, DOPRI5_E, Guard, Phase, Stop,
+                             dopri5_step, simulate)
+
+GRAVITY = 9.81
+NO_GUARDS = np.empty(0)
+
+
+def oscillator(omega=1.0):
+    """x'' = -omega^2 x as a first-order system (x, v)."""
+    return lambda t, x: np.array([x[1], -omega**2 * x[0]])
+
+
+def free_phase(f, name="osc", project=None):
+    return Phase(name, dopri5_step(f), lambda x, t: NO_GUARDS, (), project)
+
+
+def ball_phase(*extra_guards, floor=Guard("floor"), level=1.0):
+    """Ballistic flight (y, v); guard 0 is the floor y = 0, the others the height y - level."""
+    specs = (floor, *extra_guards)
+    n_level = len(extra_guards)
+    return Phase("flight", dopri5_step(lambda t, x: np.array([x[1], -GRAVITY])),
+                 lambda x, t: np.array([x[0]] + [x[0] - level] * n_level), specs)
+
+
+def bounce(e):
+    """Reset map of an impact with coefficient of restitution e."""
+    def reset(guard, phase, t, x):
+        return "flight", np.array([x[0], -e * x[1]]), {"v_minus": x[1]}
+    return reset
+
+
+def bounce_times(y0, e, n):
+    """Impact times of a ball dropped from rest at height y0: t_1 = sqrt(2 y0 / g), then
+    flights of 2 e^k v_1 / g with impact speed v_1 = sqrt(2 g y0)."""
+    v1 = math.sqrt(2 * GRAVITY * y0)
+    return math.sqrt(2 * y0 / GRAVITY) + np.concatenate([[0.0], np.cumsum(2 * v1 * e ** np.arange(1, n) / GRAVITY)])
+
+
+# 1. Integrator accuracy ------------------------------------------------------------------
+
+def test_dopri5_tableau_is_consistent():
+    for c, row in zip(DOPRI5_C, DOPRI5_A):
+        assert math.isclose(sum(row), c, abs_tol=1e-15)
+    assert math.isclose(sum(DOPRI5_B5), 1.0) and math.isclose(sum(DOPRI5_B4), 1.0)
+    assert DOPRI5_A[-1] == DOPRI5_B5[:6]  # FSAL: the last stage is at the 5th-order solution
+    exact_e = [Fraction(b5).limit_denominator(10**6) - Fraction(b4).limit_denominator(10**6)
+               for b5, b4 in zip(DOPRI5_B5, DOPRI5_B4)]
+    assert DOPRI5_E == tuple(map(float, exact_e))  # B5 - B4 computed exactly, rounded once
+
+
+def test_dopri5_step_orders():
+    """Halving h divides the local error of y5 by 2^6 and the estimate y5 - y4 by 2^5
+    (measured 64.2 and 31.95 from h = 0.2 to 0.1)."""
+    step = dopri5_step(oscillator())
+    errors, estimates = [], []
+    for h in (0.2, 0.1):
+        y, est = step(np.array([1.0, 0.0]), 0.0, h)
+        errors.append(np.abs(y - [math.cos(h), -math.sin(h)]).max())
+        estimates.append(np.abs(est).max())
+    assert 60 < errors[0] / errors[1] < 68
+    assert 30 < estimates[0] / estimates[1] < 34
+
+
+def test_oscillator_global_error_scales_with_tolerance():
+    """Five periods of x'' = -x: max error 3.8e-10 at rtol=1e-10 (bound 1e-9), about 4*rtol
+    at every tolerance."""
+    t_end = 10 * math.pi
+    errors = {}
+    for rtol in (1e-6, 1e-8, 1e-10):
+        res = simulate({"osc": free_phase(oscillator())}, None, "osc", [1.0, 0.0], 0.0, t_end,
+                       rtol=rtol, atol=rtol / 100)
+        assert res.status == "completed" and res.t[-1] == t_end
+        errors[rtol] = np.abs(res.x - np.c_[np.cos(res.t), -np.sin(res.t)]).max()
+    assert errors[1e-10] < 1e-9
+    assert errors[1e-6] / errors[1e-8] > 30 and errors[1e-8] / errors[1e-10] > 30
+
+
+def test_relative_error_of_a_growing_solution():
+    """x' = x^2, x(0) = 1, so x = 1/(1 - t), up to x = 10: max relative error 1.4e-10 at rtol=1e-10."""
+    phase = free_phase(lambda t, x: x * x, "blowup")
+    res = simulate({"blowup": phase}, None, "blowup", [1.0], 0.0, 0.9, rtol=1e-10, atol=1e-14)
+    assert np.abs(res.x[:, 0] * (1 - res.t) - 1).max() < 5e-10
+
+
+def test_h_max_bounds_the_step():
+    res = simulate({"osc": free_phase(oscillator())}, None, "osc", [1.0, 0.0], 0.0, 2.0, h_max=0.01)
+    assert np.diff(res.t).max() <= 0.01 * (1 + 1e-12) and res.t[-1] == 2.0
+
+
+def test_projection_keeps_the_state_on_its_manifold():
+    """A point rotating on the unit circle, renormalized after every step."""
+    unit = free_phase(oscillator(), "circle", project=lambda x, t: x / np.linalg.norm(x))
+    res = simulate({"circle": unit}, None, "circle", [1.0, 0.0], 0.0, 20.0, rtol=1e-6)
+    assert np.abs(np.linalg.norm(res.x, axis=1) - 1).max() < 1e-15
+    assert np.abs(res.x[-1] - [math.cos(20.0), -math.sin(20.0)]).max() < 1e-5
+
+
+# 2. Bouncing ball: event location and resets ----------------------------------------------
+
+def test_bouncing_ball_impact_times_and_resets():
+    """Impact times within 1e-9 s of t_k (measured 1.4e-10), the pre-impact state on the
+    floor to 1e-9 m (measured 1.7e-10) and on its far side, v+ = -e v-."""
+    e, n = 0.8, 10
+    res = simulate({"flight": ball_phase()}, bounce(e), "flight", [1.0, 0.0], 0.0, 10.0,
+                   h_max=0.05, max_events=n)
+    assert res.status == "max_events" and len(res.events) == n
+    t_k = bounce_times(1.0, e, n)
+    v1 = math.sqrt(2 * GRAVITY)
+    for k, ev in enumerate(res.events):
+        assert (ev.name, ev.phase, ev.next_phase) == ("floor", "flight", "flight")
+        assert abs(ev.t - t_k[k]) < 1e-9
+        assert -1e-9 < ev.x_minus[0] <= 0 and ev.guard_value == ev.x_minus[0]
+        assert abs(ev.x_minus[1] + e**k * v1) < 1e-8
+        assert ev.x_plus[1] == -e * ev.x_minus[1] and ev.info == {"v_minus": ev.x_minus[1]}
+        i = np.flatnonzero(res.t == ev.t)  # both sides of the event are samples
+        assert len(i) == 2 and i[1] == i[0] + 1
+        assert np.array_equal(res.x[i[0]], ev.x_minus) and np.array_equal(res.x[i[1]], ev.x_plus)
+    assert res.t[-1] == res.events[-1].t  # stopped right after the last reset
+
+
+def test_on_event_can_stop_after_n_bounces():
+    def stop_after_five(event):
+        if len(seen) == 4:
+            raise Stop("done", "five bounces", {"n": 5})
+        seen.append(event)
+
+    seen = []
+    res = simulate({"flight": ball_phase()}, bounce(0.5), "flight", [1.0, 0.0], 0.0, 10.0,
+                   h_max=0.05, on_event=stop_after_five)
+    assert (res.status, res.reason, res.info) == ("done", "five bounces", {"n": 5})
+    assert len(res.events) == 5 and np.array_equal(res.x[-1], res.events[-1].x_plus)
+    assert np.allclose([ev.t for ev in res.events], bounce_times(1.0, 0.5, 5), rtol=0, atol=1e-9)
+
+
+# 3. Direction handling ------------------------------------------------------------------
+
+def test_guard_directions_and_non_terminal_events():
+    """Thrown up from y0 = 0.2 at v0 = 4 through the level y = 1: the +1 guard fires on the
+    way up, the -1 guard on the way down, the 0 guard both times; the flight goes on."""
+    level_guards = (Guard("down", -1, False), Guard("up", +1, False), Guard("either", 0, False))
+    y0, v0 = 0.2, 4.0
+    res = simulate({"flight": ball_phase(*level_guards)}, bounce(0.5), "flight", [y0, v0], 0.0, 10.0,
+                   h_max=0.05, max_events=5)
+    root = math.sqrt(v0**2 - 2 * GRAVITY * (1.0 - y0))  # y0 + v0 t - g t^2 / 2 = 1
+    t_up, t_down = (v0 - root) / GRAVITY, (v0 + root) / GRAVITY
+    names = [ev.name for ev in res.events]
+    assert names == ["up", "either", "down", "either", "floor"]
+    for ev, t in zip(res.events[:4], [t_up, t_up, t_down, t_down]):
+        assert abs(ev.t - t) < 1e-9 and ev.next_phase == "flight" and ev.x_plus is ev.x_minus
+    t_floor = (v0 + math.sqrt(v0**2 + 2 * GRAVITY * y0)) / GRAVITY
+    assert abs(res.events[4].t - t_floor) < 1e-9
+
+
+def test_simultaneous_crossings_record_the_non_terminal_then_reset():
+    """A non-terminal copy of the floor guard crosses at the same time as the floor."""
+    res = simulate({"flight": ball_phase(Guard("touch", -1, False), level=0.0)}, bounce(0.8), "flight",
+                   [1.0, 0.0], 0.0, 10.0, h_max=0.05, max_events=6)
+    assert [ev.name for ev in res.events] == ["touch", "floor"] * 3
+    for touch, floor in zip(res.events[::2], res.events[1::2]):
+        assert touch.t == floor.t and touch.next_phase == "flight" and touch.x_plus[1] < 0 < floor.x_plus[1]
+    assert np.allclose([ev.t for ev in res.events[1::2]], bounce_times(1.0, 0.8, 3), rtol=0, atol=1e-9)
+
+
+def test_upward_floor_guard_ignores_a_falling_ball():
+    phase = ball_phase(floor=Guard("floor", direction=+1))
+    res = simulate({"flight": phase}, bounce(0.8), "flight", [1.0, 0.0], 0.0, 2.0, h_max=0.05)
+    assert res.status == "completed" and res.events == [] and res.x[-1, 0] < -15
+
+
+def test_guard_starting_on_its_triggered_side_must_come_back_first():
+    """Below the floor and falling: no sign change from + to -, so no impact."""
+    res = simulate({"flight": ball_phase()}, bounce(0.8), "flight", [-0.1, -1.0], 0.0, 1.0, h_max=0.05)
+    assert res.status == "completed" and res.events == []
+
+
+# 4. Phase switching ---------------------------------------------------------------------
+
+def test_piecewise_linear_oscillator_alternates_phases():
+    """x'' = -w1^2 x for x > 0 (phase "right"), -w2^2 x for x < 0 ("left"), from x = 1 at
+    rest: crossings at pi/(2 w1) (a quarter period), then alternately half periods pi/w2 and
+    pi/w1, always at speed w1.  Crossing times within 1e-9 s."""
+    w1, w2 = 1.0, 3.0
+    phases = {
+        "right": Phase("right", dopri5_step(oscillator(w1)), lambda x, t: x[:1], (Guard("to_left", -1),)),
+        "left": Phase("left", dopri5_step(oscillator(w2)), lambda x, t: x[:1], (Guard("to_right", +1),)),
+    }
+    other = {"right": "left", "left": "right"}
+
+    def switch(guard, phase, t, x):
+        return other[phase], x, {}
+
+    res = simulate(phases, switch, "right", [1.0, 0.0], 0.0, 12.0, rtol=1e-12, atol=1e-14)
+    assert res.status == "completed" and res.t[-1] == 12.0
+    half_periods = np.resize([math.pi / w2, math.pi / w1], len(res.events) - 1)
+    t_cross = math.pi / (2 * w1) + np.concatenate([[0.0], np.cumsum(half_periods)])
+    assert len(res.events) == 6 and t_cross[-1] < 12.0 < t_cross[-1] + half_periods[0]
+    for k, ev in enumerate(res.events):
+        assert (ev.phase, ev.next_phase) == (("right", "left") if k % 2 == 0 else ("left", "right"))
+        assert abs(ev.t - t_cross[k]) < 1e-9
+        assert abs(ev.x_minus[0]) < 1e-9 and abs(abs(ev.x_minus[1]) - w1) < 1e-9
+    right = res.phase == "right"
+    assert res.x[right, 0].min() > -1e-9 and res.x[~right, 0].max() < 1e-9
+    assert math.isclose(-res.x[~right, 0].min(), w1 / w2, rel_tol=1e-3)  # amplitude in "left"
+
+
+# 5. Stops and failures keep the trajectory ----------------------------------------------
+
+def test_stop_from_reset_keeps_the_trajectory():
+    def fall_on_third(guard, phase, t, x):
+        fall_on_third.n += 1
+        if fall_on_third.n == 3:
+            raise Stop("fell", f"third impact at t={t:.3f}", {"speed": -x[1]})
+        return bounce(0.8)(guard, phase, t, x)
+
+    fall_on_third.n = 0
+    res = simulate({"flight": ball_phase()}, fall_on_third, "flight", [1.0, 0.0], 0.0, 10.0, h_max=0.05)
+    last = res.events[-1]
+    assert res.status == "fell" and res.reason.startswith("third impact at t=")
+    assert len(res.events) == 3 and last.next_phase is None and last.x_plus is last.x_minus
+    assert res.info == last.info == {"speed": -last.x_minus[1]}
+    assert res.t[-1] == last.t and np.array_equal(res.x[-1], last.x_minus)
+    assert abs(last.t - bounce_times(1.0, 0.8, 3)[-1]) < 1e-9
+
+
+def test_nan_right_hand_side_is_an_error_naming_phase_and_time():
+    def f(t, x):
+        return oscillator()(t, x) if t < 0.5 else np.full(2, np.nan)
+
+    res = simulate({"osc": free_phase(f)}, None, "osc", [1.0, 0.0], 0.0, 1.0, h_max=0.01)
+    assert res.status == "error" and "'osc'" in res.reason
+    t_fail = float(re.search(r"t=([-+.e\d]+)", res.reason).group(1))
+    assert abs(t_fail - res.t[-1]) < 1e-9 and 0.49 <= t_fail < 0.5  # the last accepted time
+    assert np.isfinite(res.x).all() and np.allclose(res.x[:, 0], np.cos(res.t), atol=1e-8)
+
+
+def test_nan_guard_is_an_error_naming_the_guard():
+    """The guard is undefined below x = -0.5 (after its non-terminal crossing at x = 0.5)."""
+    def guards(x, t):
+        return np.array([x[0] - 0.5 if x[0] > -0.5 else np.nan])
+
+    phase = Phase("p", dopri5_step(oscillator()), guards, (Guard("half", terminal=False),))
+    res = simulate({"p": phase}, None, "p", [1.0, 0.0], 0.0, 5.0)
+    assert res.status == "error" and "half" in res.reason and "'p'" in res.reason
+    assert len(res.events) == 1 and abs(res.events[0].t - math.acos(0.5)) < 1e-9
+    assert res.x[-1, 0] > -0.5 and abs(math.cos(res.t[-1]) + 0.5) < 0.1
+
+
+def test_step_size_below_h_min_is_an_error():
+    def never_accurate(x, t, h):
+        return x.copy(), np.ones_like(x)
+
+    phase = Phase("stuck", never_accurate, lambda x, t: NO_GUARDS, ())
+    res = simulate({"stuck": phase}, None, "stuck", [1.0], 0.0, 1.0, h_min=1e-6)
+    assert res.status == "error" and "h_min" in res.reason and "'stuck'" in res.reason
+    assert len(res.t) == 1 and res.stats["n_steps"] == 0 and res.stats["n_rejected"] > 0
+
+
+# 6. A guard at zero when a phase starts --------------------------------------------------
+
+@pytest.mark.parametrize("y0", [0.0, 1e-12, -1e-12])
+def test_guard_at_zero_at_phase_start_does_not_retrigger(y0):
+    """Launched upward from the floor: the first impact is after the flight time 2 v0 / g."""
+    v0 = 3.0
+    res = simulate({"flight": ball_phase()}, bounce(0.8), "flight", [y0, v0], 0.0, 5.0,
+                   h_max=0.05, max_events=1)
+    assert len(res.events) == 1 and abs(res.events[0].t - 2 * v0 / GRAVITY) < 1e-9
+
+
+@pytest.mark.parametrize("x0", [0.0, 1e-12, -1e-12, 5e-10])
+def test_guard_starting_on_zero_and_heading_down_waits_to_leave_zero(x0):
+    """x = x0 cos t - 0.1 sin t starts on the guard (within guard_tol) and dips below it, like
+    a scuffing swing foot: the first + to - crossing is at 2 pi + atan(10 x0), not at once."""
+    phase = Phase("p", dopri5_step(oscillator()), lambda x, t: x[:1], (Guard("zero", -1, False),))
+    res = simulate({"p": phase}, None, "p", [x0, -0.1], 0.0, 7.0, rtol=1e-10, atol=1e-14, max_events=1)
+    assert len(res.events) == 1 and abs(res.events[0].t - 2 * math.pi - math.atan(10 * x0)) < 1e-9
+
+
+# 7. Reproducibility ---------------------------------------------------------------------
+
+def test_two_runs_are_identical():
+    def run():
+        return simulate({"flight": ball_phase(Guard("level", 0, False))}, bounce(0.7), "flight",
+                        [1.5, 0.0], 0.0, 4.0, h_max=0.05)
+
+    a, b = run(), run()
+    assert np.array_equal(a.t, b.t) and np.array_equal(a.x, b.x) and np.array_equal(a.phase, b.phase)
+    assert [(ev.t, ev.name) for ev in a.events] == [(ev.t, ev.name) for ev in b.events]
+    assert a.stats == b.stats and len(a.events) > 5
+
+
+# 8. Programming errors ------------------------------------------------------------------
+
+def test_unknown_initial_phase_names_it_and_the_known_ones():
+    with pytest.raises(ValueError, match=r"'hopping'.*'flight'"):
+        simulate({"flight": ball_phase()}, bounce(0.8), "hopping", [1.0, 0.0], 0.0, 1.0)
+
+
+def test_reset_to_an_unknown_phase_names_it():
+    def reset(guard, phase, t, x):
+        return "stance", x, {}
+
+    with pytest.raises(ValueError, match=r"'stance'.*known phases: 'flight'"):
+        simulate({"flight": ball_phase()}, reset, "flight", [1.0, 0.0], 0.0, 1.0)
+
+
+def test_bad_guard_direction_is_rejected():
+    with pytest.raises(ValueError, match="direction"):
+        Guard("g", direction=2)
