@@ -1,4 +1,10 @@
-"""The command line: `python -m bipedsim {summary,params,build,bench} ...`."""
+"""The command line: `python -m bipedsim {run,params,summary,build,bench} ...`.
+
+    python -m bipedsim run case3 [--steps N] [--duration S] [--set NAME=VALUE ...]
+                                 [--out DIR] [--json FILE] [--quiet]
+
+Exit codes: 0 walking, 3 fell (or a numerical failure), 2 bad input.
+"""
 
 from __future__ import annotations
 
@@ -19,13 +25,55 @@ def _summary(args) -> int:
 
 
 def _params(args) -> int:
+    from .cases import all_cases, settings_table
     from .model import load_model
 
-    model = load_model(args.model)
-    print(f"{'name':<18} {'default':<12} {'unit':<8} description")
-    for k, info in model.parameter_info.items():
-        print(f"{k:<18} {info.default:<12.6g} {info.unit:<8} {info.description} ({info.domain})")
+    if args.name in model_names():
+        model = load_model(args.name)
+        print(f"{'name':<18} {'default':<12} {'unit':<8} description")
+        for k, info in model.parameter_info.items():
+            print(f"{k:<18} {info.default:<12.6g} {info.unit:<8} {info.description} ({info.domain})")
+        return 0
+    if args.name not in all_cases():
+        raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
+                         f"models: {', '.join(model_names())}")
+    print(f"settings of {args.name} (change any with --set NAME=VALUE):")
+    print(settings_table(args.name).listing(args.name))
     return 0
+
+
+def _run(args) -> int:
+    from pathlib import Path
+
+    from . import analysis, output
+    from .cases import settings_table, walker_for
+    from .settings import parse_assignments
+
+    walker = walker_for(args.case)
+    settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration must be > 0, got {args.duration}")
+    on_step = None
+    if not args.quiet:
+        print(output.TABLE_HEADER)
+        on_step = lambda r: print(output.table_row(r), flush=True)  # noqa: E731
+    result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
+                        on_step=on_step)
+    summary = analysis.summary(result)
+    if not args.quiet:
+        print(output.summary_text(summary))
+    if args.json:
+        output.write_json(Path(args.json), summary)
+    if args.out:
+        from .plotting import figures
+
+        out = Path(args.out)
+        written = output.write_run(result, summary, out) + figures(result, out)
+        if not args.quiet:
+            print(f"wrote {', '.join(str(p) for p in written)}")
+    return result.exit_code()
 
 
 def _build(args) -> int:
@@ -53,8 +101,19 @@ def main(argv=None) -> int:
     p = sub.add_parser("summary", help="coordinates, points and parameters of the generated models")
     p.add_argument("models", nargs="*", help="model names (default: all)")
     p.set_defaults(func=_summary)
-    p = sub.add_parser("params", help="list a model's parameters: names, defaults, units")
-    p.add_argument("model")
+    p = sub.add_parser("run", help="walk a case: case1..case7 (olensek8), braun-nominal/fast/slow (braun7)")
+    p.add_argument("case")
+    p.add_argument("--steps", type=int, help="steps to walk (olensek8 default: 60)")
+    p.add_argument("--duration", type=float, help="simulated seconds to walk")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="change a case, controller, initial-state or model setting (repeatable); "
+                        "`params CASE` lists them")
+    p.add_argument("--out", metavar="DIR", help="write trajectory (.npz, .csv), events, summary and figures")
+    p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no table, no summary")
+    p.set_defaults(func=_run)
+    p = sub.add_parser("params", help="list the settings of a case, or the parameters of a model")
+    p.add_argument("name", help="a case (case3, braun-nominal, ...) or a model (olensek8, braun7)")
     p.set_defaults(func=_params)
     p = sub.add_parser("build", help="compile the generated C into shared libraries (cached under build/)")
     p.set_defaults(func=_build)

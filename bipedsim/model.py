@@ -53,6 +53,8 @@ class Model:
         self.inputs: tuple[str, ...] = tuple(entry["inputs"])
         self.points: tuple[str, ...] = tuple(entry["points"])
         self.constraint_sets = MappingProxyType({k: tuple(map(tuple, v)) for k, v in entry["constraint_sets"].items()})
+        # Controlled phases generated with the model (olensek8): params, outputs, guards, monitors.
+        self.phases = MappingProxyType(entry.get("phases", {}))
         self.parameter_info = {
             p["name"]: ParameterInfo(p["name"], p["default"], p["unit"], p["description"], p["domain"],
                                      tuple(p["group"]) if "group" in p else None)

@@ -19,7 +19,6 @@ from pathlib import Path
 import casadi
 import sympy
 
-from .control import phase_functions
 from .export import build_functions, write_manifest, write_model
 from .lagrangian import derive
 from .models import MODELS
@@ -39,14 +38,8 @@ def fingerprints() -> tuple[dict[str, str], dict[str, dict]]:
 
 
 def extensions(spec) -> list:
-    """What a model's control module adds to its generated functions."""
-    if spec.control is None:
-        return []
-
-    def controlled_phases(sxm, fs):
-        return {"phases": {ph.name: phase_functions(sxm, fs, ph) for ph in spec.control.phases(sxm.derivation)}}
-
-    return [controlled_phases]
+    """What a model's control module adds: its export(sxm, function_set) -> metadata."""
+    return [spec.control.export] if spec.control is not None else []
 
 
 def main(argv=None) -> int:

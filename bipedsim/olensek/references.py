@@ -76,8 +76,8 @@ def double_support(names, m: dict, mdot: dict, t0: float, settings: dict, rear_f
 
     Each kinematic reference starts at the output's value and rate and settles towards
     its target: the torso to q_T,d, the rest to where their DS-start rate would take
-    them in T_ds_ref.  The rear toe's force ramps from rear_force (its value just
-    before the impact) to zero over T_ds.
+    them in T_ds_ref.  The rear toe's force ramps from rear_force to zero over T_ds
+    (the walker chooses rear_force so that the front toe starts unloaded).
     """
     s_ = settings
     T = s_["T_ds_ref"]

@@ -1,7 +1,7 @@
 """The model specs: one short file per paper defining MODEL, and optionally its control.
 
-A control module defines `phases(derivation) -> [ControlledPhase]`, generated and
-compiled with the model.
+A control module defines `export(sxm, function_set) -> dict`: it adds its Functions
+(generated and compiled with the model) and returns metadata for the manifest.
 """
 
 from dataclasses import dataclass

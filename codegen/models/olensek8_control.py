@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..control import CONDITION, TIME, ControlledPhase, force_symbol, param_symbols
+from ..control import CONDITION, TIME, ControlledPhase, force_symbol, param_symbols, phase_functions
 
 SIDES = ("left", "right")
 SS_POLY = {"pelvis": 6, "leg": 5, "ankle": 5, "swing_ankle": 2}  # number of coefficients
@@ -182,3 +182,8 @@ def double_support(d, stance: str) -> ControlledPhase:
 
 def phases(d) -> list[ControlledPhase]:
     return [make(d, side) for make in (single_support, double_support) for side in SIDES]
+
+
+def export(sxm, fs) -> dict:
+    """The closed-loop, step, guard and monitor Functions of the four phases."""
+    return {"phases": {ph.name: phase_functions(sxm, fs, ph) for ph in phases(sxm.derivation)}}

@@ -1,0 +1,315 @@
+"""olensek8 walking: the hybrid system of Olensek & Matjacic (2010), section 2-3.
+
+Phases (compiled, generated in codegen/models/olensek8_control.py):
+    ss_left, ss_right   single support, stance toe fixed, eqs. (1)-(2), control (21), (26)
+    ds_left, ds_right   double support after that leg's SS, both toes fixed, eqs. (7)-(8)
+Events:
+    toe_strike  swing toe reaches the ground -> plastic impact, eq. (6) -> DS
+    take_off    rear toe's normal force reaches zero -> eq. (9) -> SS of the other leg
+    any other   a fall: the run stops with the guard's name, time and step
+After each step (at take-off) the push-off velocity is adapted, eqs. (30)-(31).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from ..contact import energy_loss, impact_map
+from ..hybrid import Guard, Phase, Stop, simulate
+from ..model import load_model
+from ..walking import StepRecord, WalkResult
+from . import references
+from .between_step import PushOffAdaptation, gait_speed
+
+SIDES = ("left", "right")
+FALLS = {
+    "stance_unloaded": "the stance toe's normal force reached zero",
+    "front_unloaded": "the front toe's normal force reached zero in double support",
+    "hip_low": "the hip fell below z_fall",
+    "left_heel_strike": "the left heel (ankle) touched the ground",
+    "right_heel_strike": "the right heel (ankle) touched the ground",
+    "left_knee_down": "the left knee touched the ground",
+    "right_knee_down": "the right knee touched the ground",
+    "torso_down": "the torso touched the ground",
+    "singular_decoupling": "the decoupling matrix became singular (conditioning below cond_min)",
+}
+
+
+def other(side: str) -> str:
+    return SIDES[1 - SIDES.index(side)]
+
+
+class CompiledPhase:
+    """The compiled functions of one controlled phase, with its controller vector c."""
+
+    def __init__(self, model, name: str):
+        self.name = name
+        meta = model.phases[name]
+        self.params = tuple(meta["params"])
+        self.guard_names = tuple(meta["guards"])
+        self.monitor_names = tuple(meta["monitors"])
+        fn = model.functions
+        self._step, self._guards = fn[f"{name}_step"], fn[f"{name}_guards"]
+        self._closed, self._monitors = fn[f"{name}_closed_loop"], fn[f"{name}_monitors"]
+        n = model.n
+        self.n = n
+        for f, k in ((self._step, 3), (self._guards, 2), (self._closed, 3), (self._monitors, 2)):
+            f.inputs[k][:] = model.p
+        self.c = np.zeros(len(self.params))
+
+    def set_controller(self, c: np.ndarray) -> None:
+        self.c = np.array(c, dtype=float)
+        for f, k in ((self._step, 4), (self._guards, 3), (self._closed, 4)):
+            f.inputs[k][:] = self.c
+
+    def step(self, x, t, h):
+        f = self._step
+        f.inputs[0][:] = x
+        f.inputs[1][0] = t
+        f.inputs[2][0] = h
+        x_new, err = f.call()
+        return x_new[:, 0].copy(), err[:, 0].copy()
+
+    def guards(self, x, t):
+        f = self._guards
+        f.inputs[0][:] = x
+        f.inputs[1][0] = t
+        return f.call()[0][:, 0].copy()
+
+    def closed_loop(self, x, t) -> dict:
+        f = self._closed
+        f.inputs[0][:] = x[: self.n]
+        f.inputs[1][:] = x[self.n:]
+        f.inputs[2][0] = t
+        xdot, u, lam, y, dy, cond = (o[:, 0].copy() for o in f.call())
+        return {"xdot": xdot, "u": u, "lam": lam, "y": y, "dy": dy, "cond": float(cond[0])}
+
+    def monitors(self, x) -> tuple[dict, dict]:
+        f = self._monitors
+        f.inputs[0][:] = x[: self.n]
+        f.inputs[1][:] = x[self.n:]
+        m, mdot = f.call()
+        return dict(zip(self.monitor_names, m[:, 0])), dict(zip(self.monitor_names, mdot[:, 0]))
+
+    def engine_phase(self) -> Phase:
+        return Phase(self.name, self.step, self.guards, tuple(Guard(g, -1, True) for g in self.guard_names))
+
+
+def initial_state(model, s: dict) -> np.ndarray:
+    """A take-off state: both toes on the ground at rest, the left (front) leg about to stand.
+
+    The configuration follows from the hip position, the foot, torso and pelvis angles
+    (knees forward); the velocity from the hip's, with both toes, both feet, the torso
+    and the pelvis at rest (10 equations for the 10 rates).
+    """
+    c = {k: i for i, k in enumerate(model.coordinates)}
+    P = model.params
+    l1, l2, l3 = P["foot_length"], P["shank_length"], P["thigh_length"]
+    rear_toe = np.array([0.0, 0.0])
+    front_toe = np.array([s["init_separation"], 0.0])
+    hip = np.array([s["init_separation"] / 2 + s["init_hip_ahead"], s["init_hip_z"]])
+    q = np.zeros(model.n)
+    q[c["xH"]], q[c["zH"]] = hip
+    q[c["qT"]], q[c["qP"]] = s["init_torso"], s["init_pelvis"]
+    for tag, toe, foot in (("L", front_toe, s["init_front_foot"]), ("R", rear_toe, s["init_rear_foot"])):
+        ankle = toe + l1 * np.array([math.sin(foot), math.cos(foot)])
+        d = hip - ankle
+        D = float(np.hypot(*d))
+        if not abs(l2 - l3) < D < l2 + l3:
+            raise ValueError(f"initial state: the {'left' if tag == 'L' else 'right'} hip-ankle distance {D:.3f} m "
+                             f"is out of the leg's reach ({abs(l2 - l3):.3f}, {l2 + l3:.3f}) m")
+        phi = math.atan2(d[0], d[1])
+        alpha = math.acos((l2 * l2 + D * D - l3 * l3) / (2 * l2 * D))  # knee forward of the ankle-hip line
+        knee = ankle + l2 * np.array([math.sin(phi + alpha), math.cos(phi + alpha)])
+        q[c[f"q{tag}1"]] = foot
+        q[c[f"q{tag}2"]] = phi + alpha
+        q[c[f"q{tag}3"]] = math.atan2(hip[0] - knee[0], hip[1] - knee[1])
+    rows = [model.point_jacobian("left_toe", q), model.point_jacobian("right_toe", q)]
+    E = np.eye(model.n)
+    rows += [E[[c["qL1"], c["qR1"], c["qP"], c["qT"], c["xH"], c["zH"]]]]
+    A = np.vstack(rows)
+    b = np.zeros(model.n)
+    b[-2:] = s["init_vx"], s["init_vz"]
+    qd = np.linalg.solve(A, b)
+    return np.concatenate([q, qd])
+
+
+class OlensekWalker:
+    """One walking run of olensek8: phases, maps, between-step control and its record."""
+
+    def __init__(self, case: str, settings: dict, model_params: dict):
+        t0 = time.perf_counter()
+        self.case, self.s = case, settings
+        self.model = load_model("olensek8", **model_params)
+        self.phases = {name: CompiledPhase(self.model, name) for name in self.model.phases}
+        self.adaptation = PushOffAdaptation(settings["v_gait_d"], settings["kp_step"], settings["kd_step"],
+                                            settings["Ldot_init"])
+        self.x0 = initial_state(self.model, settings)
+        self.instances: list[tuple[str, np.ndarray]] = []  # (phase, c) in order of entry
+        self.steps: list[StepRecord] = []
+        self.impacts: list[dict] = []
+        self.strikes: list[dict] = []  # invariant state at each toe strike (periodicity)
+        self.step_start = None
+        self.on_step: Callable[[StepRecord], None] | None = None
+        self.max_steps: int | None = None
+        self.setup_time = time.perf_counter() - t0
+
+    # --- phase entries ---------------------------------------------------------------
+    def _enter(self, name: str, c: np.ndarray) -> None:
+        self.phases[name].set_controller(c)
+        self.instances.append((name, self.phases[name].c.copy()))
+
+    def _enter_single_support(self, stance: str, t: float, x: np.ndarray) -> str:
+        ph = self.phases[f"ss_{stance}"]
+        m, mdot = ph.monitors(x)
+        try:
+            c = references.single_support(ph.params, m, mdot, t, self.s, self.adaptation.Ldot)
+        except ValueError as exc:
+            raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1}: {exc}") from None
+        self._enter(ph.name, c)
+        self.step_start = {"k": len(self.steps) + 1, "leg": stance, "t": t, "x_hip": m["x_hip"],
+                           "Ldot": self.adaptation.Ldot}
+        return ph.name
+
+    # --- events --------------------------------------------------------------------
+    def reset(self, guard: str, phase: str, t: float, x: np.ndarray):
+        stance = phase.split("_")[1]
+        if phase.startswith("ss") and guard == "toe_strike":
+            return self._toe_strike(stance, t, x)
+        if phase.startswith("ds") and guard == "take_off":
+            return self._take_off(stance, t, x)
+        raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1} ({phase}): {FALLS.get(guard, guard)}",
+                   {"guard": guard})
+
+    def _toe_strike(self, stance: str, t: float, x: np.ndarray):
+        ss = self.phases[f"ss_{stance}"]
+        m, _ = ss.monitors(x)
+        k = len(self.steps) + 1
+        if m["x_sw_toe"] <= m["x_st_toe"]:
+            raise Stop("fell", f"t = {t:.4f} s, step {k}: the swing toe touched the ground "
+                               f"{m['x_st_toe'] - m['x_sw_toe']:.3f} m behind the stance toe")
+        n = self.model.n
+        q, qd = x[:n], x[n:]
+        M = self.model.mass_matrix(q)
+        J = np.vstack([self.model.point_jacobian("left_toe", q), self.model.point_jacobian("right_toe", q)])
+        qd_plus, impulse = impact_map(M, J, qd)  # eq. (6); impulse: left x, z, right x, z
+        side = {"left": slice(0, 2), "right": slice(2, 4)}
+        self.impacts.append({
+            "t": t, "k": k, "striking": other(stance), "striking_impulse": impulse[side[other(stance)]].tolist(),
+            "rear_impulse": impulse[side[stance]].tolist(), "energy_loss": energy_loss(M, qd, qd_plus),
+        })
+        x_plus = np.concatenate([q, qd_plus])
+        invariant = x.copy()
+        invariant[self.model.coordinates.index("xH")] -= m["x_sw_toe"]
+        self.strikes.append({"t": t, "k": k, "leg": other(stance), "state": invariant.tolist()})
+        ds = self.phases[f"ds_{stance}"]
+        m_ds, mdot_ds = ds.monitors(x_plus)
+        self._enter(ds.name, self._weight_transfer(ds, stance, m_ds, mdot_ds, t, x_plus))
+        self.step_start.update(t_strike=t, step_length=m["x_sw_toe"] - m["x_st_toe"])
+        return ds.name, x_plus, {"impulse": impulse.tolist()}
+
+    def _weight_transfer(self, ds: CompiledPhase, stance: str, m, mdot, t, x) -> np.ndarray:
+        """The DS controller vector whose rear-toe force ramp starts where the front toe carries nothing.
+
+        The DS torques, hence the contact forces, are affine in the ramp's start value
+        (lam_x0, lam_z0); three evaluations of the closed loop give that map, and its
+        2x2 solve makes the front toe's force zero at DS start: the load passes from the
+        rear toe to the front one over T_ds, with no pull on either.
+        """
+        front = slice(2, 4) if stance == "left" else slice(0, 2)
+        trial = {}
+        for key, lam0 in (("0", (0.0, 0.0)), ("x", (1.0, 0.0)), ("z", (0.0, 1.0))):
+            ds.set_controller(references.double_support(ds.params, m, mdot, t, self.s, np.array(lam0)))
+            trial[key] = ds.closed_loop(x, t)["lam"][front]
+        A = np.column_stack([trial["x"] - trial["0"], trial["z"] - trial["0"]])
+        rear0 = np.linalg.solve(A, -trial["0"])
+        return references.double_support(ds.params, m, mdot, t, self.s, rear0)
+
+    def _take_off(self, stance: str, t: float, x: np.ndarray):
+        n = self.model.n
+        q, qd = x[:n], x[n:]
+        new_stance = other(stance)  # the front leg
+        M = self.model.mass_matrix(q)
+        qd_plus, _ = impact_map(M, self.model.point_jacobian(f"{new_stance}_toe", q), qd)  # eq. (9)
+        x_plus = np.concatenate([q, qd_plus])
+        st = self.step_start
+        m, _ = self.phases[f"ds_{stance}"].monitors(x)
+        v = gait_speed(st["x_hip"], m["x_hip"], st["t"], t)  # eq. (31)
+        record = StepRecord(k=st["k"], leg=stance, t_start=st["t"], t_end=t, speed=v,
+                            step_length=st["step_length"], double_support=t - st["t_strike"],
+                            min_normal_force=math.nan, push_off_velocity=st["Ldot"])
+        self.steps.append(record)
+        self.adaptation.step_done(v)  # eq. (30)
+        if self.on_step is not None:
+            self.on_step(record)
+        if self.max_steps is not None and len(self.steps) >= self.max_steps:
+            raise Stop("walking", f"{len(self.steps)} steps")
+        return self._enter_single_support(new_stance, t, x_plus), x_plus, {}
+
+    # --- the run -----------------------------------------------------------------------
+    def run(self, steps: int | None = 60, duration: float | None = None,
+            on_step: Callable[[StepRecord], None] | None = None) -> WalkResult:
+        self.on_step, self.max_steps = on_step, steps
+        t_end = duration if duration is not None else 1e6
+        t0 = time.perf_counter()
+        first = self._enter_single_support("left", 0.0, self.x0)
+        s = self.s
+        res = simulate({k: p.engine_phase() for k, p in self.phases.items()}, self.reset, first, self.x0, 0.0, t_end,
+                       rtol=s["rtol"], atol=s["atol"], h0=1e-3, h_max=0.01)
+        wall = time.perf_counter() - t0
+        status, reason = res.status, res.reason
+        if status == "completed":
+            status, reason = "walking", f"{duration} s"
+        elif status not in ("walking", "fell"):
+            status = "error"
+        torques, forces, cond = self._loads(res)
+        in_contact = np.array([[p.startswith("ds") or p == f"ss_{side}" for side in SIDES] for p in res.phase])
+        for rec in self.steps:
+            inside = (res.t >= rec.t_start) & (res.t <= rec.t_end)
+            fz = forces[inside][:, [1, 3]][in_contact[inside]]
+            rec.min_normal_force = float(fz.min()) if fz.size else math.nan
+        weight = self.model.total_mass() * self.model.params["gravity"]
+        xH = res.x[:, self.model.coordinates.index("xH")]
+        return WalkResult(
+            model="olensek8", case=self.case, status=status, reason=reason, coordinates=self.model.coordinates,
+            inputs=self.model.inputs, t=res.t, x=res.x, phase=res.phase, torques=torques, forces=forces,
+            events=res.events, steps=self.steps, settings=dict(s), params=dict(self.model.params),
+            wall_time=wall, setup_time=self.setup_time,
+            extra={"impacts": self.impacts, "decoupling_condition": cond, "stats": res.stats,
+                   "strikes": self.strikes, "reference_x": xH, "in_contact": in_contact, "weight": weight,
+                   "summary": self._summary_extras(cond)},
+        )
+
+    def _summary_extras(self, cond) -> dict:
+        striking = [i["striking_impulse"][1] for i in self.impacts]
+        rear = [i["rear_impulse"][1] for i in self.impacts]
+        return {
+            "min_striking_normal_impulse": min(striking) if striking else math.nan,
+            "min_rear_normal_impulse": min(rear) if rear else math.nan,
+            "max_impact_energy_loss": max((i["energy_loss"] for i in self.impacts), default=math.nan),
+            "min_decoupling_condition": float(np.min(cond)),
+            "ds_design": "force_ramp",
+        }
+
+    def _loads(self, res):
+        """Torques, ground reaction forces and decoupling conditioning at every sample."""
+        N = len(res.t)
+        torques, forces, cond = np.zeros((N, self.model.m)), np.zeros((N, 4)), np.ones(N)
+        j, instance = -1, None
+        for i in range(N):
+            if i == 0 or res.phase[i] != res.phase[i - 1]:
+                j += 1
+                instance = self.instances[j]
+                self.phases[instance[0]].set_controller(instance[1])
+            name = instance[0]
+            out = self.phases[name].closed_loop(res.x[i], res.t[i])
+            torques[i], cond[i] = out["u"], out["cond"]
+            if name.startswith("ss"):
+                forces[i, (0, 1) if name.endswith("left") else (2, 3)] = out["lam"]
+            else:
+                forces[i] = out["lam"]
+        return torques, forces, cond

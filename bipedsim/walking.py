@@ -1,0 +1,72 @@
+"""What a walking run produces, for both bipeds: a plain result that analysis, plots and
+exporters read.
+
+A walker (bipedsim/olensek/walker.py, bipedsim/braun/walker.py) builds the hybrid
+system of its model, integrates it with bipedsim.hybrid.simulate and returns a
+`WalkResult`.  Status is "walking" (it reached the requested steps or duration),
+"fell" (a fall guard fired: the reason names time, step and cause) or "error"
+(a numerical failure); the trajectory up to the end is kept in every case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .hybrid import Event
+
+EXIT_WALKING, EXIT_BAD_INPUT, EXIT_FELL = 0, 2, 3
+
+
+@dataclass
+class StepRecord:
+    """One step: from the start of a single support to the end of the double support after it."""
+
+    k: int
+    leg: str  # the stance leg
+    t_start: float
+    t_end: float
+    speed: float  # mean forward speed over the step (olensek8: eq. 31, hip; braun7: upper-body com)
+    step_length: float  # toe (olensek8) / heel (braun7) separation at the contact that ends the step
+    double_support: float  # duration of the double support that ends the step, s
+    min_normal_force: float  # over the step, over the contacts in use, N
+    push_off_velocity: float | None = None  # olensek8: the Ldot_st,d used in this step (eq. 30)
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class WalkResult:
+    model: str
+    case: str
+    status: str
+    reason: str
+    coordinates: tuple[str, ...]
+    inputs: tuple[str, ...]
+    t: np.ndarray  # (N,)
+    x: np.ndarray  # (N, 2n): q then qd
+    phase: np.ndarray  # (N,) phase names
+    torques: np.ndarray  # (N, m)
+    forces: np.ndarray  # (N, 4): ground reaction on the left foot (x, z), right foot (x, z)
+    events: list[Event]
+    steps: list[StepRecord]
+    settings: dict
+    params: dict
+    wall_time: float  # the simulation alone, s
+    setup_time: float = 0.0  # loading, compiling, initial state, s
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def simulated_time(self) -> float:
+        return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[:, : len(self.coordinates)]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.x[:, len(self.coordinates):]
+
+    def exit_code(self) -> int:
+        return EXIT_WALKING if self.status == "walking" else EXIT_FELL
