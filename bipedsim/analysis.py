@@ -35,13 +35,13 @@ def periodicity(result: WalkResult, after_step: int = 0) -> float:
     return float(np.max(np.abs(np.diff(states, axis=0))))
 
 
-def friction_and_normal(result: WalkResult) -> tuple[float, float]:
+def friction_and_normal(result: WalkResult, samples: slice = slice(None)) -> tuple[float, float]:
     """(largest |F_T / F_N| over loaded contacts, smallest normal force in contact)."""
     weight = result.extra.get("weight", 1.0)
     ratios, normals = [], []
     for side in (0, 2):
-        ft, fn = result.forces[:, side], result.forces[:, side + 1]
-        contact = result.extra["in_contact"][:, side // 2]
+        ft, fn = result.forces[samples, side], result.forces[samples, side + 1]
+        contact = result.extra["in_contact"][samples, side // 2]
         if contact.any():
             normals.append(fn[contact].min())
             loaded = contact & (fn > LOADED * weight)
@@ -54,7 +54,8 @@ def settled(result: WalkResult) -> dict:
     steps = result.steps[-SETTLED_STEPS:]
     if not steps:
         return {"speed": math.nan, "step_length": math.nan, "cadence": math.nan,
-                "double_support_fraction": math.nan, "periodicity_residual": math.nan}
+                "double_support_fraction": math.nan, "periodicity_residual": math.nan,
+                "max_friction_ratio": math.nan}
     durations = [s.t_end - s.t_start for s in steps]
     step_time = float(np.mean(durations))
     return {
@@ -64,6 +65,7 @@ def settled(result: WalkResult) -> dict:
         # each double support as a share of the gait cycle (two steps)
         "double_support_fraction": float(np.mean([s.double_support for s in steps]) / (2 * step_time)),
         "periodicity_residual": periodicity(result, after_step=max(0, len(result.steps) - SETTLED_STEPS)),
+        "max_friction_ratio": friction_and_normal(result, last_cycle(result))[0],
     }
 
 

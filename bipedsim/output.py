@@ -28,8 +28,8 @@ def summary_text(s: dict) -> str:
         f"  {s['steps']} steps in {s['simulated_time']:.3f} s simulated; mean speed {s['mean_speed']:.4f} m/s",
         f"  settled (last steps): speed {st['speed']:.4f} m/s, step {st['step_length']:.4f} m, "
         f"cadence {st['cadence']:.1f} steps/min, DS {100 * st['double_support_fraction']:.1f}% of the gait cycle, "
-        f"periodicity residual {st['periodicity_residual']:.2e}",
-        f"  min normal force {s['min_normal_force']:.1f} N, max friction ratio {s['max_friction_ratio']:.3f}",
+        f"periodicity residual {st['periodicity_residual']:.2e}, friction ratio {st['max_friction_ratio']:.3f}",
+        f"  whole run: min normal force {s['min_normal_force']:.1f} N, max friction ratio {s['max_friction_ratio']:.3f}",
         f"  simulation {s['wall_time']:.3f} s wall ({s['realtime_factor']:.0f}x real time), "
         f"start-up {s['setup_time']:.3f} s",
     ]

@@ -30,7 +30,7 @@ class StepRecord:
     speed: float  # mean forward speed over the step (olensek8: eq. 31, hip; braun7: upper-body com)
     step_length: float  # toe (olensek8) / heel (braun7) separation at the contact that ends the step
     double_support: float  # duration of the double support that ends the step, s
-    min_normal_force: float  # over the step, over the contacts in use, N
+    min_normal_force: float  # the stance foot's smallest normal force in the step's single support, N
     push_off_velocity: float | None = None  # olensek8: the Ldot_st,d used in this step (eq. 30)
     extra: dict = field(default_factory=dict)
 

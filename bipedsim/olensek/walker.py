@@ -26,6 +26,12 @@ from . import references
 from .between_step import PushOffAdaptation, gait_speed
 
 SIDES = ("left", "right")
+TRANSITIONS = ("toe_strike", "take_off")
+NORMAL_FORCES = ("stance_unloaded",)  # the stance toe's normal force in SS (the step table's min F_N)
+# A fall guard fires a little past its physical limit (N for forces, m for heights, and
+# the conditioning ratio), so that one that starts a phase exactly at the limit (the front
+# toe's force at DS start) is armed at once and still fires as soon as it goes beyond.
+FALL_MARGIN = 1e-6
 FALLS = {
     "stance_unloaded": "the stance toe's normal force reached zero",
     "front_unloaded": "the front toe's normal force reached zero in double support",
@@ -60,6 +66,9 @@ class CompiledPhase:
         for f, k in ((self._step, 3), (self._guards, 2), (self._closed, 3), (self._monitors, 2)):
             f.inputs[k][:] = model.p
         self.c = np.zeros(len(self.params))
+        self.margin = np.array([0.0 if g in TRANSITIONS else FALL_MARGIN for g in self.guard_names])
+        self.force_guards = [i for i, g in enumerate(self.guard_names) if g in NORMAL_FORCES]
+        self.min_normal_force = math.inf  # over every guard evaluation since the last reset
 
     def set_controller(self, c: np.ndarray) -> None:
         self.c = np.array(c, dtype=float)
@@ -78,7 +87,14 @@ class CompiledPhase:
         f = self._guards
         f.inputs[0][:] = x
         f.inputs[1][0] = t
-        return f.call()[0][:, 0].copy()
+        g = f.call()[0][:, 0]
+        if self.force_guards:
+            self.min_normal_force = min(self.min_normal_force, g[self.force_guards].min())
+        return g + self.margin
+
+    def violated(self, x, t) -> list[str]:
+        """The fall guards already past their limit in state x (checked at phase entry)."""
+        return [g for g, v in zip(self.guard_names, self.guards(x, t)) if v < 0 and g not in TRANSITIONS]
 
     def closed_loop(self, x, t) -> dict:
         f = self._closed
@@ -159,18 +175,24 @@ class OlensekWalker:
         self.setup_time = time.perf_counter() - t0
 
     # --- phase entries ---------------------------------------------------------------
-    def _enter(self, name: str, c: np.ndarray) -> None:
-        self.phases[name].set_controller(c)
-        self.instances.append((name, self.phases[name].c.copy()))
+    def _enter(self, name: str, c: np.ndarray, t: float, x: np.ndarray) -> None:
+        ph = self.phases[name]
+        ph.set_controller(c)
+        self.instances.append((name, ph.c.copy()))
+        bad = ph.violated(x, t)
+        if bad:
+            raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1} ({name} starts): "
+                               + "; ".join(FALLS.get(g, g) for g in bad), {"guard": bad[0]})
 
     def _enter_single_support(self, stance: str, t: float, x: np.ndarray) -> str:
         ph = self.phases[f"ss_{stance}"]
+        ph.min_normal_force = math.inf
         m, mdot = ph.monitors(x)
         try:
             c = references.single_support(ph.params, m, mdot, t, self.s, self.adaptation.Ldot)
         except ValueError as exc:
             raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1}: {exc}") from None
-        self._enter(ph.name, c)
+        self._enter(ph.name, c, t, x)
         self.step_start = {"k": len(self.steps) + 1, "leg": stance, "t": t, "x_hip": m["x_hip"],
                            "Ldot": self.adaptation.Ldot}
         return ph.name
@@ -208,7 +230,7 @@ class OlensekWalker:
         self.strikes.append({"t": t, "k": k, "leg": other(stance), "state": invariant.tolist()})
         ds = self.phases[f"ds_{stance}"]
         m_ds, mdot_ds = ds.monitors(x_plus)
-        self._enter(ds.name, self._weight_transfer(ds, stance, m_ds, mdot_ds, t, x_plus))
+        self._enter(ds.name, self._weight_transfer(ds, stance, m_ds, mdot_ds, t, x_plus), t, x_plus)
         self.step_start.update(t_strike=t, step_length=m["x_sw_toe"] - m["x_st_toe"])
         return ds.name, x_plus, {"impulse": impulse.tolist()}
 
@@ -237,11 +259,13 @@ class OlensekWalker:
         qd_plus, _ = impact_map(M, self.model.point_jacobian(f"{new_stance}_toe", q), qd)  # eq. (9)
         x_plus = np.concatenate([q, qd_plus])
         st = self.step_start
-        m, _ = self.phases[f"ds_{stance}"].monitors(x)
+        ds = self.phases[f"ds_{stance}"]
+        min_force = self.phases[f"ss_{stance}"].min_normal_force
+        m, _ = ds.monitors(x)
         v = gait_speed(st["x_hip"], m["x_hip"], st["t"], t)  # eq. (31)
         record = StepRecord(k=st["k"], leg=stance, t_start=st["t"], t_end=t, speed=v,
                             step_length=st["step_length"], double_support=t - st["t_strike"],
-                            min_normal_force=math.nan, push_off_velocity=st["Ldot"])
+                            min_normal_force=min_force, push_off_velocity=st["Ldot"])
         self.steps.append(record)
         self.adaptation.step_done(v)  # eq. (30)
         if self.on_step is not None:
@@ -252,13 +276,16 @@ class OlensekWalker:
 
     # --- the run -----------------------------------------------------------------------
     def run(self, steps: int | None = 60, duration: float | None = None,
-            on_step: Callable[[StepRecord], None] | None = None) -> WalkResult:
+            on_step: Callable[[StepRecord], None] | None = None, start: np.ndarray | None = None,
+            leg: str = "left") -> WalkResult:
+        """Walk from the initial state (or `start`, an SS-start state with `leg` standing)."""
         self.on_step, self.max_steps = on_step, steps
         t_end = duration if duration is not None else 1e6
+        x0 = self.x0 if start is None else np.asarray(start, dtype=float)
         t0 = time.perf_counter()
-        first = self._enter_single_support("left", 0.0, self.x0)
+        first = self._enter_single_support(leg, 0.0, x0)
         s = self.s
-        res = simulate({k: p.engine_phase() for k, p in self.phases.items()}, self.reset, first, self.x0, 0.0, t_end,
+        res = simulate({k: p.engine_phase() for k, p in self.phases.items()}, self.reset, first, x0, 0.0, t_end,
                        rtol=s["rtol"], atol=s["atol"], h0=1e-3, h_max=0.01)
         wall = time.perf_counter() - t0
         status, reason = res.status, res.reason
@@ -268,10 +295,6 @@ class OlensekWalker:
             status = "error"
         torques, forces, cond = self._loads(res)
         in_contact = np.array([[p.startswith("ds") or p == f"ss_{side}" for side in SIDES] for p in res.phase])
-        for rec in self.steps:
-            inside = (res.t >= rec.t_start) & (res.t <= rec.t_end)
-            fz = forces[inside][:, [1, 3]][in_contact[inside]]
-            rec.min_normal_force = float(fz.min()) if fz.size else math.nan
         weight = self.model.total_mass() * self.model.params["gravity"]
         xH = res.x[:, self.model.coordinates.index("xH")]
         return WalkResult(

@@ -1,0 +1,73 @@
+"""The stride-to-stride (Poincare) map of olensek8, its fixed point and multipliers.
+
+Section: the start of a left single support (the right toe's take-off).  The map's
+state is the walker's state there, made translation-invariant (the stance toe at
+x = 0), with the between-step controller's memory (Ldot, the last step's speed):
+z = (q, qd, Ldot, v_prev).  One application walks two steps.  Its Jacobian, by
+central differences over perturbations tangent to the single-support constraints,
+gives the multipliers: the gait is a stable limit cycle when all lie inside the unit
+circle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import null_space
+
+from .walker import OlensekWalker
+
+
+class StrideMap:
+    def __init__(self, case: str, settings: dict, model_params: dict | None = None):
+        self.case, self.settings, self.model_params = case, settings, model_params or {}
+        probe = OlensekWalker(case, settings, self.model_params)
+        self.model = probe.model
+        self.n = probe.model.n
+        self.ix = probe.model.coordinates.index("xH")
+
+    def _normalize(self, x: np.ndarray) -> np.ndarray:
+        z = x.copy()
+        z[self.ix] -= self.model.point_position("left_toe", x[: self.n])[0]
+        return z
+
+    def __call__(self, z: np.ndarray) -> tuple[np.ndarray, str]:
+        """z = (x, Ldot, v_prev) at a left SS start -> the same two steps later, and the status."""
+        w = OlensekWalker(self.case, self.settings, self.model_params)
+        w.adaptation.Ldot = float(z[-2])
+        w.adaptation.speeds = [float(z[-1])]
+        res = w.run(steps=2, start=z[:-2], leg="left")
+        if res.status != "walking":
+            return np.full_like(z, np.nan), res.reason
+        x_end = self._normalize(res.x[-1])
+        return np.concatenate([x_end, [w.adaptation.Ldot, w.adaptation.speeds[-1]]]), res.status
+
+    def settle(self, strides: int = 30) -> np.ndarray:
+        """A point near the fixed point: the state after walking `strides` strides from the start."""
+        w = OlensekWalker(self.case, self.settings, self.model_params)
+        res = w.run(steps=2 * strides)
+        if res.status != "walking":
+            raise RuntimeError(f"{self.case} does not walk {2 * strides} steps: {res.reason}")
+        return np.concatenate([self._normalize(res.x[-1]), [w.adaptation.Ldot, w.adaptation.speeds[-1]]])
+
+    def tangent_basis(self, z: np.ndarray) -> np.ndarray:
+        """Directions in z that keep the stance toe on the ground and at rest (to first order)."""
+        n = self.n
+        J = self.model.point_jacobian("left_toe", z[:n])
+        Nq = null_space(J)
+        B = np.zeros((2 * n + 2, 2 * Nq.shape[1] + 2))
+        k = Nq.shape[1]
+        B[:n, :k] = Nq
+        B[n:2 * n, k:2 * k] = Nq  # velocity directions (J qd = 0 is linear in qd)
+        B[2 * n, 2 * k] = B[2 * n + 1, 2 * k + 1] = 1.0
+        return B
+
+    def multipliers(self, z: np.ndarray, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+        """Eigenvalues of the map's Jacobian in tangent coordinates, and the Jacobian."""
+        B = self.tangent_basis(z)
+        cols = []
+        for j in range(B.shape[1]):
+            plus, _ = self(z + eps * B[:, j])
+            minus, _ = self(z - eps * B[:, j])
+            cols.append(B.T @ (plus - minus) / (2 * eps))  # back into the basis (B orthonormal)
+        Jac = np.column_stack(cols)
+        return np.linalg.eigvals(Jac), Jac
