@@ -76,6 +76,21 @@ def _run(args) -> int:
     return result.exit_code()
 
 
+def _trends(args) -> int:
+    from .olensek import trends
+
+    measures = trends.measure(steps=args.steps)
+    print(trends.report(measures))
+    if args.json:
+        from pathlib import Path
+
+        from .output import write_json
+
+        write_json(Path(args.json), {"measures": measures, "claims": [
+            {"claim": t, "order": o, "holds": ok, "values": v} for t, o, ok, v in trends.check(measures)]})
+    return 0
+
+
 def _build(args) -> int:
     from .backend import compiler, shared_library
     from .generated import check_current
@@ -112,6 +127,10 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no table, no summary")
     p.set_defaults(func=_run)
+    p = sub.add_parser("trends", help="olensek8: the paper's trends across case1..case7 on settled cycles")
+    p.add_argument("--steps", type=int, default=60)
+    p.add_argument("--json", metavar="FILE")
+    p.set_defaults(func=_trends)
     p = sub.add_parser("params", help="list the settings of a case, or the parameters of a model")
     p.add_argument("name", help="a case (case3, braun-nominal, ...) or a model (olensek8, braun7)")
     p.set_defaults(func=_params)

@@ -4,8 +4,8 @@ A controlled phase is a constraint set (the contacts held) and outputs:
 
 * kinematic outputs y = h(q, t, c) of relative degree two, with their references folded
   in (c: values frozen at phase start, desired values, polynomial coefficients, gains);
-* force outputs: a constraint force row lambda_j that must follow a reference r(t, c)
-  (relative degree zero: lambda is affine in u).
+* force outputs: a combination sum_j w_j lambda_j of constraint forces (weights in t, c)
+  that must follow a reference r(t, c) (relative degree zero: lambda is affine in u).
 
 Under the phase's constraints the accelerations are affine in the torques,
 q_dd = f(x) + g(x) u, lambda = lambda_0(x) + Lambda(x) u (Schur complement on the sparse
@@ -17,7 +17,7 @@ LDL^T of M).  The Lie derivatives, with the references' time derivatives, are
 
 dh/dq and the drift terms are derived with sympy; f and g are numeric-form SX.  The
 feedback is eq. (26) of Olensek & Matjacic, L_g L_f h u = -(L_f^2 h + K_D L_f h + K_P h),
-stacked with the force rows Lambda_j u = r_j - lambda_0j; a square system is solved
+stacked with the force rows sum_j w_j (lambda_0j + Lambda_j u) = r; a square system is solved
 by QR (its conditioning reported as min|R_ii| / max|R_ii|), a wide one by the
 minimum-norm (right pseudo-) inverse A^T (A A^T)^-1, eq. (27) with the erratum of (28).
 """
@@ -47,7 +47,7 @@ class ControlledPhase:
     params: tuple[str, ...]  # names of the controller parameter vector c
     outputs: tuple[tuple[str, sp.Expr], ...]  # (name, h(q, t, c))
     gains: tuple[tuple[sp.Expr, sp.Expr], ...]  # (K_P, K_D) per kinematic output, in c
-    force_outputs: tuple[tuple[str, int, sp.Expr], ...] = ()  # (name, lambda row, r(t, c))
+    force_outputs: tuple[tuple[str, dict[int, sp.Expr], sp.Expr], ...] = ()  # (name, {row: weight}, r(t, c))
     guards: tuple[tuple[str, sp.Expr], ...] = ()  # in q, qd, t, c, lambda_j, CONDITION
     monitors: tuple[tuple[str, sp.Expr], ...] = ()  # functions of q the runtime reads (and their rates)
 
@@ -114,9 +114,10 @@ def phase_functions(sxm, fs, phase: ControlledPhase) -> dict:
         rhs.append(-(Hs @ f + sx(drift) + kd * dhs + kp * hs))  # -(L_f^2 h + K_D L_f h + K_P h)
     else:
         hs = dhs = cs.SX(0, 1)
-    for _, row, ref in phase.force_outputs:
-        rows.append(Lam[row, :])
-        rhs.append(sx(ref) - lam0[row])
+    for _, weights, ref in phase.force_outputs:
+        w = {row: sx(wt) for row, wt in weights.items()}
+        rows.append(sum((w[r] * Lam[r, :] for r in w), cs.SX.zeros(1, Lam.shape[1])))
+        rhs.append(sx(ref) - sum((w[r] * lam0[r] for r in w), cs.SX(0)))
     A, b = cs.vertcat(*rows), cs.vertcat(*rhs)
     if A.shape[0] == A.shape[1]:
         u, cond = solve_square(A, b)

@@ -49,6 +49,7 @@ def single_support(names, m: dict, mdot: dict, t0: float, settings: dict, Ldot_e
         "t0": t0, "sigma0": m["q_st_v"] + m["q_sw_v"], "T_sym": s_["T_sym"], "q_st0": q0, "q_std": q_d,
         "L_leg_nom": s_["L_leg_nominal"], "k1": s_["k1"], "T_clear": s_["T_clear"],
         "qT0": m["q_T"], "qT_d": s_["q_T_d"], "T_torso": s_["T_torso"], "z_fall": s_["z_fall"],
+        "roll_back": s_["roll_back"], "knee_min": s_["knee_min"],
         "cond_min": s_["cond_min"],
     }
     pelvis = polynomial(6, [(0, 0, m["q_P"]), (0, S / 2, s_["k2"] * s_["q_P_nominal"]), (0, S, s_["q_P_nominal"]),
@@ -71,18 +72,18 @@ DS_VALUES = {"torso": "q_T", "pelvis": "q_P", "leg_length": "L_st_v", "stance_an
              "swing_ankle": "L_sw_ankle_v"}
 
 
-def double_support(names, m: dict, mdot: dict, t0: float, settings: dict, rear_force: np.ndarray) -> np.ndarray:
+def double_support(names, m: dict, mdot: dict, t0: float, settings: dict) -> np.ndarray:
     """The DS controller vector at DS start (after the impact).
 
     Each kinematic reference starts at the output's value and rate and settles towards
     its target: the torso to q_T,d, the rest to where their DS-start rate would take
-    them in T_ds_ref.  The rear toe's force ramps from rear_force to zero over T_ds
-    (the walker chooses rear_force so that the front toe starts unloaded).
+    them in T_ds_ref.  The rear toe's share of the ground force falls from one to zero
+    over T_ds.
     """
     s_ = settings
     T = s_["T_ds_ref"]
-    c = {"t0": t0, "T_ds_ref": T, "T_ds": s_["T_ds"], "lam_x0": rear_force[0], "lam_z0": rear_force[1],
-         "z_fall": s_["z_fall"], "cond_min": s_["cond_min"]}
+    c = {"t0": t0, "T_ds_ref": T, "T_ds": s_["T_ds"], "z_fall": s_["z_fall"], "cond_min": s_["cond_min"],
+         "knee_min": s_["knee_min"]}
     w, z = s_["omega_ds"], s_["zeta_ds"]
     for o, key in DS_VALUES.items():
         c[f"y0_{o}"], c[f"yd0_{o}"] = m[key], mdot[key]

@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..contact import energy_loss, impact_map
-from ..hybrid import Guard, Phase, Stop, simulate
+from ..hybrid import Guard, Phase, Result, Stop, simulate
 from ..model import load_model
 from ..walking import StepRecord, WalkResult
 from . import references
@@ -34,11 +34,14 @@ NORMAL_FORCES = ("stance_unloaded",)  # the stance toe's normal force in SS (the
 FALL_MARGIN = 1e-6
 FALLS = {
     "stance_unloaded": "the stance toe's normal force reached zero",
+    "rolled_back": "the body fell back: the stance leg rotated backwards by roll_back",
     "front_unloaded": "the front toe's normal force reached zero in double support",
     "hip_low": "the hip fell below z_fall",
     "left_heel_strike": "the left heel (ankle) touched the ground",
     "right_heel_strike": "the right heel (ankle) touched the ground",
     "left_knee_down": "the left knee touched the ground",
+    "left_knee_straight": "the left knee reached full extension (knee_min), where the leg outputs are singular",
+    "right_knee_straight": "the right knee reached full extension (knee_min), where the leg outputs are singular",
     "right_knee_down": "the right knee touched the ground",
     "torso_down": "the torso touched the ground",
     "singular_decoupling": "the decoupling matrix became singular (conditioning below cond_min)",
@@ -230,26 +233,9 @@ class OlensekWalker:
         self.strikes.append({"t": t, "k": k, "leg": other(stance), "state": invariant.tolist()})
         ds = self.phases[f"ds_{stance}"]
         m_ds, mdot_ds = ds.monitors(x_plus)
-        self._enter(ds.name, self._weight_transfer(ds, stance, m_ds, mdot_ds, t, x_plus), t, x_plus)
+        self._enter(ds.name, references.double_support(ds.params, m_ds, mdot_ds, t, self.s), t, x_plus)
         self.step_start.update(t_strike=t, step_length=m["x_sw_toe"] - m["x_st_toe"])
         return ds.name, x_plus, {"impulse": impulse.tolist()}
-
-    def _weight_transfer(self, ds: CompiledPhase, stance: str, m, mdot, t, x) -> np.ndarray:
-        """The DS controller vector whose rear-toe force ramp starts where the front toe carries nothing.
-
-        The DS torques, hence the contact forces, are affine in the ramp's start value
-        (lam_x0, lam_z0); three evaluations of the closed loop give that map, and its
-        2x2 solve makes the front toe's force zero at DS start: the load passes from the
-        rear toe to the front one over T_ds, with no pull on either.
-        """
-        front = slice(2, 4) if stance == "left" else slice(0, 2)
-        trial = {}
-        for key, lam0 in (("0", (0.0, 0.0)), ("x", (1.0, 0.0)), ("z", (0.0, 1.0))):
-            ds.set_controller(references.double_support(ds.params, m, mdot, t, self.s, np.array(lam0)))
-            trial[key] = ds.closed_loop(x, t)["lam"][front]
-        A = np.column_stack([trial["x"] - trial["0"], trial["z"] - trial["0"]])
-        rear0 = np.linalg.solve(A, -trial["0"])
-        return references.double_support(ds.params, m, mdot, t, self.s, rear0)
 
     def _take_off(self, stance: str, t: float, x: np.ndarray):
         n = self.model.n
@@ -283,17 +269,22 @@ class OlensekWalker:
         t_end = duration if duration is not None else 1e6
         x0 = self.x0 if start is None else np.asarray(start, dtype=float)
         t0 = time.perf_counter()
-        first = self._enter_single_support(leg, 0.0, x0)
         s = self.s
-        res = simulate({k: p.engine_phase() for k, p in self.phases.items()}, self.reset, first, x0, 0.0, t_end,
-                       rtol=s["rtol"], atol=s["atol"], h0=1e-3, h_max=0.01)
+        try:
+            first = self._enter_single_support(leg, 0.0, x0)
+        except Stop as stop:  # the start itself is a fall: report it with the state it started from
+            res = Result(np.array([0.0]), x0[None, :], np.array([f"ss_{leg}"]), [], stop.status, stop.reason)
+            self.instances = [(f"ss_{leg}", self.phases[f"ss_{leg}"].c.copy())]
+        else:
+            res = simulate({k: p.engine_phase() for k, p in self.phases.items()}, self.reset, first, x0, 0.0,
+                           t_end, rtol=s["rtol"], atol=s["atol"], h0=1e-3, h_max=0.01)
         wall = time.perf_counter() - t0
         status, reason = res.status, res.reason
         if status == "completed":
             status, reason = "walking", f"{duration} s"
         elif status not in ("walking", "fell"):
             status = "error"
-        torques, forces, cond = self._loads(res)
+        torques, forces, cond, toes = self._loads(res)
         in_contact = np.array([[p.startswith("ds") or p == f"ss_{side}" for side in SIDES] for p in res.phase])
         weight = self.model.total_mass() * self.model.params["gravity"]
         xH = res.x[:, self.model.coordinates.index("xH")]
@@ -303,7 +294,7 @@ class OlensekWalker:
             events=res.events, steps=self.steps, settings=dict(s), params=dict(self.model.params),
             wall_time=wall, setup_time=self.setup_time,
             extra={"impacts": self.impacts, "decoupling_condition": cond, "stats": res.stats,
-                   "strikes": self.strikes, "reference_x": xH, "in_contact": in_contact, "weight": weight,
+                   "strikes": self.strikes, "reference_x": xH, "left_toe_x": toes[:, 0], "right_toe_x": toes[:, 1], "in_contact": in_contact, "weight": weight,
                    "summary": self._summary_extras(cond)},
         )
 
@@ -315,13 +306,17 @@ class OlensekWalker:
             "min_rear_normal_impulse": min(rear) if rear else math.nan,
             "max_impact_energy_loss": max((i["energy_loss"] for i in self.impacts), default=math.nan),
             "min_decoupling_condition": float(np.min(cond)),
-            "ds_design": "force_ramp",
+            "ds_design": "load_share_ramp",
         }
 
     def _loads(self, res):
         """Torques, ground reaction forces and decoupling conditioning at every sample."""
         N = len(res.t)
         torques, forces, cond = np.zeros((N, self.model.m)), np.zeros((N, 4)), np.ones(N)
+        toes = np.zeros((N, 2))  # x of the left and right toes
+        positions = self.model.functions["point_positions"]
+        positions.inputs[1][:] = self.model.p
+        k_toe = [self.model.points.index(f"{side}_toe") for side in SIDES]
         j, instance = -1, None
         for i in range(N):
             if i == 0 or res.phase[i] != res.phase[i - 1]:
@@ -330,9 +325,11 @@ class OlensekWalker:
                 self.phases[instance[0]].set_controller(instance[1])
             name = instance[0]
             out = self.phases[name].closed_loop(res.x[i], res.t[i])
+            positions.inputs[0][:] = res.x[i, : self.model.n]
+            toes[i] = positions.call()[0][0, k_toe]
             torques[i], cond[i] = out["u"], out["cond"]
             if name.startswith("ss"):
                 forces[i, (0, 1) if name.endswith("left") else (2, 3)] = out["lam"]
             else:
                 forces[i] = out["lam"]
-        return torques, forces, cond
+        return torques, forces, cond, toes

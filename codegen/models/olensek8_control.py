@@ -15,12 +15,13 @@ components of eqs. (17)-(18).  The polynomials are in s = q_st,v - q_st0; their
 coefficients are computed by the runtime at phase start (bipedsim/olensek/references.py).
 
 Double support (DS, both toes fixed): the paper's eq. (22) outputs less the symmetry
-output y1, which is replaced by the rear (stance) toe's two force components ramping
-linearly to zero over T_ds (a square 7x7 system; docs/modelling.md says why):
+output y1, which is replaced by the rear (stance) toe's share of the ground force,
+falling linearly from all to none over T_ds, in both components (a square 7x7 system;
+docs/modelling.md says why):
 
     y2..y6 = (q_T, q_P, L_st,v, L_st,ankle,v, L_sw,ankle,v) - r,
     r_i = y_target + (y0 - y_target + (yd0 + (y0 - y_target)/T) tau) exp(-tau/T),
-    lambda_rear = lambda_rear0 (1 - tau/T_ds),          tau = t - t0, T = T_ds_ref
+    lambda_rear = a (lambda_rear + lambda_front),  a = 1 - tau/T_ds,   tau = t - t0, T = T_ds_ref
 
 Each r_i starts at the output's value and rate at DS start (no initial error) and goes
 critically damped to its target (the runtime's choice: q_T,d for the torso).
@@ -43,14 +44,14 @@ DS_OUTPUTS = ("torso", "pelvis", "leg_length", "stance_ankle", "swing_ankle")
 
 def ss_parameter_names() -> tuple[str, ...]:
     names = ["t0", "sigma0", "T_sym", "q_st0", "q_std", "L_leg_nom", "k1", "T_clear", "qT0", "qT_d", "T_torso",
-             "z_fall"]
+             "z_fall", "roll_back", "knee_min"]
     names += [f"c_{k}{i}" for k, n in SS_POLY.items() for i in range(n)]
     names += [f"kp_{o}" for o in SS_OUTPUTS] + [f"kd_{o}" for o in SS_OUTPUTS] + ["cond_min"]
     return tuple(names)
 
 
 def ds_parameter_names() -> tuple[str, ...]:
-    names = ["t0", "T_ds_ref", "T_ds", "lam_x0", "lam_z0", "z_fall"]
+    names = ["t0", "T_ds_ref", "T_ds", "z_fall", "knee_min"]
     names += [f"{k}_{o}" for k in ("y0", "yd0", "ytgt") for o in DS_OUTPUTS]
     names += [f"kp_{o}" for o in DS_OUTPUTS] + [f"kd_{o}" for o in DS_OUTPUTS] + ["cond_min"]
     return tuple(names)
@@ -69,6 +70,8 @@ class _Legs:
         self.stance, self.swing = stance, swing
         coord = dict(zip(d.model.coordinates, d.q))
         self.qT, self.qP = coord["qT"], coord["qP"]
+        # eq. (33): knee angle q2 - q3, flexion positive; 0 is the straight (singular) leg
+        self.knee_flexion = {side: coord[f"q{tag}2"] - coord[f"q{tag}3"] for side, tag in zip(SIDES, "LR")}
 
     @staticmethod
     def angle(toe, hip):  # toe->hip from the upward vertical, clockwise positive
@@ -119,7 +122,8 @@ def _fall_guards(legs: _Legs, c) -> list[tuple[str, sp.Expr]]:
     z = lambda name: legs.pos(name)[1]  # noqa: E731
     guards = [("hip_low", legs.hip[1] - c["z_fall"])]
     for side in SIDES:
-        guards += [(f"{side}_heel_strike", z(f"{side}_ankle")), (f"{side}_knee_down", z(f"{side}_knee"))]
+        guards += [(f"{side}_heel_strike", z(f"{side}_ankle")), (f"{side}_knee_down", z(f"{side}_knee")),
+                   (f"{side}_knee_straight", legs.knee_flexion[side] - c["knee_min"])]
     guards += [("torso_down", z("torso_top")), ("singular_decoupling", CONDITION - c["cond_min"])]
     return guards
 
@@ -144,7 +148,8 @@ def single_support(d, stance: str) -> ControlledPhase:
         ("swing_ankle", legs.L_sw_ankle - poly("swing_ankle")),
     )
     row_z = 1  # the stance set's rows: toe x, toe z
-    guards = [("toe_strike", legs.toe_sw[1]), ("stance_unloaded", force_symbol(row_z))]
+    guards = [("toe_strike", legs.toe_sw[1]), ("stance_unloaded", force_symbol(row_z)),
+              ("rolled_back", q_st - c["q_st0"] + c["roll_back"])]
     guards += _fall_guards(legs, c)
     return ControlledPhase(
         name=f"ss_{stance}", constraint_set=f"{stance}_stance", params=names, outputs=outputs,
@@ -169,8 +174,9 @@ def double_support(d, stance: str) -> ControlledPhase:
     # double_support rows: left toe x, z, right toe x, z
     rear = 0 if stance == "left" else 2
     front = 2 - rear
-    unload = 1 - tau / c["T_ds"]
-    forces = (("rear_toe_x", rear, c["lam_x0"] * unload), ("rear_toe_z", rear + 1, c["lam_z0"] * unload))
+    share = 1 - tau / c["T_ds"]  # the rear toe's share: (1 - a) lambda_rear - a lambda_front = 0
+    forces = tuple((f"rear_share_{axis}", {rear + k: 1 - share, front + k: -share}, sp.S.Zero)
+                   for k, axis in enumerate("xz"))
     guards = [("take_off", force_symbol(rear + 1)), ("front_unloaded", force_symbol(front + 1))]
     guards += _fall_guards(legs, c)
     return ControlledPhase(
