@@ -21,9 +21,9 @@ codegen: $(STAMP)
 build: $(STAMP)
 	$(PY) -m bipedsim build
 
-# Until case3 walks (the olensek8 walking issue), `run` prints the model summaries.
+# Walk case 3 of Olensek & Matjacic's Table 2 for 60 steps; figures and data in out/case3.
 run: build
-	$(PY) -m bipedsim summary
+	$(PY) -m bipedsim run case3 --out out/case3
 
 test: build
 	$(PY) -m pytest -q
