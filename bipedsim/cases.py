@@ -10,16 +10,9 @@ from .settings import SettingsTable
 
 @cache
 def walkers() -> dict[str, ModuleType]:
-    from . import olensek
+    from . import braun, olensek
 
-    found = {"olensek8": olensek}
-    try:
-        from . import braun
-    except ImportError:  # the braun7 walker is optional while it is being built
-        braun = None
-    if braun is not None:
-        found["braun7"] = braun
-    return found
+    return {"olensek8": olensek, "braun7": braun}
 
 
 def all_cases() -> list[str]:

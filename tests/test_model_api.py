@@ -109,8 +109,10 @@ def test_casadi_fallback_gives_the_same_numbers(name):
         args = {"q": q, "qd": qd, "u": u, "p": compiled.p, "x": np.concatenate([q, qd]), "t": 0.1, "h": 1e-3}
         for fname, f in compiled.functions.items():
             spec = model_entry(name)["functions"][fname]["inputs"]
-            # controller vectors: positive values of order one keep time constants sane
-            inputs = [args[k] if k != "c" else rng.uniform(0.5, 1.5, size) for k, size in spec]
+            # controller vectors: positive values of order one keep time constants sane;
+            # braun7's row masks m are 0/1
+            inputs = [args[k] if k in args else rng.integers(0, 2, size).astype(float) if k == "m"
+                      else rng.uniform(0.5, 1.5, size) for k, size in spec]
             a, b = f(*inputs), vm.functions[fname](*inputs)
             for x, y in zip(a, b):
                 assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x))), fname

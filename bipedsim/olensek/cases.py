@@ -40,7 +40,7 @@ SETTINGS = [
             "positive", CTRL),
     Setting("cond_min", 1e-3, "-", "smallest allowed min|R_ii|/max|R_ii| of the decoupling matrix",
             "positive", CTRL),
-    Setting("T_ds", 0.03, "s", "rear-toe unloading time: the DS duration", "positive", DS),
+    Setting("T_ds", 0.055, "s", "rear-toe unloading time: the DS duration", "positive", DS),
     Setting("T_ds_ref", 0.05, "s", "time constant of the DS references", "positive", DS),
     Setting("omega_ds", 25.0, "rad/s", "DS output bandwidth", "positive", DS),
     Setting("zeta_ds", 1.0, "-", "DS output damping ratio", "positive", DS),

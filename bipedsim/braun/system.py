@@ -1,0 +1,195 @@
+"""The braun7 system at run time: masks, controller vectors, and the contact logic.
+
+The compiled functions (codegen/models/braun7_control.py) take a 0/1 mask over the ten
+constraint rows; here a *contact set* is the set of active unilateral items (toe and heel
+of each foot, each knee stop).  An active toe or heel holds its point's z (non-
+penetration) and x (no-slip) rows; an active knee its stop row.
+
+Contact logic (docs/modelling.md):
+
+* impact: when an inactive item's gap reaches zero, the velocity is projected
+  M-orthogonally onto the null space of the rows of the new set (plastic), with the
+  impact set chosen among the touching items so that no active item takes a pulling
+  impulse and no touching item left out approaches the ground or its stop;
+* active set: after every impact and every release, among the touching items (gap and
+  rate zero) the set is chosen by enumeration so that every active item's force pushes
+  (real, or of the Q_d-driven motion, by the reading) and no inactive touching item has a
+  penetrating acceleration; locked items (the stance knee in state 1 under the locked
+  readings) are always in.  If no set satisfies every condition (eq. (7) makes the forces
+  depend on the set), the set with the smallest violation is taken and the event counted.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from ..contact import impact_map
+
+ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
+        "left_toe_x", "left_toe_z", "left_heel_x", "left_heel_z", "right_knee", "left_knee")
+ITEMS = ("right_toe", "right_heel", "left_toe", "left_heel", "right_knee", "left_knee")
+ITEM_ROWS = {"right_toe": (0, 1), "right_heel": (2, 3), "left_toe": (4, 5), "left_heel": (6, 7),
+             "right_knee": (8,), "left_knee": (9,)}
+ITEM_ROW = {k: v[-1] for k, v in ITEM_ROWS.items()}  # the unilateral row of each item
+LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ankle", "theta_a")
+SIDES = ("right", "left")
+
+
+def row_mask(items) -> np.ndarray:
+    m = np.zeros(len(ROWS))
+    for k in items:
+        m[list(ITEM_ROWS[k])] = 1.0
+    return m
+
+
+def independent_rows(items) -> list[int]:
+    """The active rows without a flat foot's redundant toe x (the compiled rule)."""
+    rows = sorted(r for k in items for r in ITEM_ROWS[k])
+    for side in SIDES:
+        if f"{side}_toe" in items and f"{side}_heel" in items:
+            rows.remove(ITEM_ROWS[f"{side}_toe"][0])
+    return rows
+
+
+class BraunSystem:
+    """Compiled functions of one model and the settings of one run."""
+
+    def __init__(self, model, settings: dict):
+        self.model = model
+        self.f = model.functions
+        self.p = np.array(model.p)
+        self.s = settings
+        self.reading = settings["contact_release"]
+        self.use_desired = 1.0 if self.reading == "desired" else 0.0
+        self.locked_knee = self.reading in ("desired", "physical_locked")
+        self.gap_tol = float(settings["gap_tol"])
+        self.n = model.n
+        self.inconsistent_events = 0
+
+    # --- controller vector c and guard options o -----------------------------------
+    def control_vector(self, states: tuple[int, int], push: float) -> np.ndarray:
+        """c for leg states (right, left) and a push force (N)."""
+        s = self.s
+        c = [s["k_body"], s["b_body"], math.radians(s["theta_b"])]
+        for k in states:
+            for name in LEG_PARAMS:
+                v = s[f"{name}_s{k}"]
+                c.append(math.radians(v) if name.startswith("theta") else v)
+        c.append(push)
+        return np.array(c, dtype=float)
+
+    def locked(self, states: tuple[int, int]) -> set[str]:
+        """Items that may not release: the stance knee in state 1 under the locked readings."""
+        return {f"{side}_knee" for side, k in zip(SIDES, states) if self.locked_knee and k == 1}
+
+    # --- evaluations ----------------------------------------------------------------
+    def dynamics(self, q, qd, c, items) -> dict:
+        out = self.f["gauss_dynamics"](q, qd, self.p, c, row_mask(items))
+        names = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
+        return {k: out[i][:, 0].copy() for i, k in enumerate(names)} | {"A": out[10].copy(), "b": out[11][:, 0].copy()}
+
+    def rows(self, q, qd):
+        d = self.dynamics(q, qd, self.control_vector((1, 1), 0.0), ())
+        return d["rows"], d["row_rates"], d["A"]
+
+    def touching(self, q, qd) -> tuple[list[str], dict, dict]:
+        """Items at zero gap (within gap_tol), with their gap rates."""
+        rows, rates, _ = self.rows(q, qd)
+        gaps = {k: rows[ITEM_ROW[k]] for k in ITEMS}
+        vel = {k: rates[ITEM_ROW[k]] for k in ITEMS}
+        return [k for k in ITEMS if abs(gaps[k]) <= self.gap_tol], gaps, vel
+
+    # --- impact ---------------------------------------------------------------------
+    def impact(self, q, qd, items, new_items, locked=()) -> tuple[np.ndarray, frozenset, dict]:
+        """Plastic impact onto a consistent subset of the touching items.
+
+        `items` are the active items before, `new_items` the ones whose gap just closed.
+        Under the physical readings the subset is the largest in which no active item
+        takes a pulling impulse and no touching item left out approaches; under the
+        desired reading every active item stays (the desired forces decide after it).
+        Returns (qd_plus, impact set, info).
+        """
+        touch, gaps, vel = self.touching(q, qd)
+        cand = sorted(set(touch) | set(items) | set(new_items), key=ITEMS.index)
+        M = self.model.mass_matrix(q)
+        _, _, A = self.rows(q, qd)
+        if self.use_desired:  # no release at an impact: the desired forces decide after it
+            keep = sorted(set(items) | set(new_items) | {k for k in cand if vel[k] < 0}, key=ITEMS.index)
+            rows = independent_rows(keep)
+            qd_plus, imp = impact_map(M, A[rows], qd)
+            return qd_plus, frozenset(keep), {"impulses": {ROWS[r]: float(v) for r, v in zip(rows, imp)},
+                                              "impact_violation": 0.0}
+        best = None
+        for size in range(len(cand), 0, -1):
+            for subset in itertools.combinations(cand, size):
+                if not set(new_items) <= set(subset) or not set(locked) & set(cand) <= set(subset):
+                    continue
+                rows = independent_rows(subset)
+                qd_plus, imp = impact_map(M, A[rows], qd)
+                impulse = dict(zip(rows, imp))
+                viol = 0.0
+                for k in subset:
+                    if k not in locked:
+                        viol += max(0.0, -impulse.get(ITEM_ROW[k], 0.0))
+                rates = A @ qd_plus
+                for k in cand:
+                    if k not in subset:
+                        viol += max(0.0, -rates[ITEM_ROW[k]])
+                if best is None or viol < best[0] - 1e-12:
+                    best = (viol, frozenset(subset), qd_plus, impulse)
+                if viol <= 1e-12:
+                    break
+            if best is not None and best[0] <= 1e-12:
+                break
+        viol, subset, qd_plus, impulse = best
+        if viol > 1e-9:
+            self.inconsistent_events += 1
+        return qd_plus, subset, {"impulses": {ROWS[r]: float(v) for r, v in impulse.items()},
+                                 "impact_violation": float(viol)}
+
+    # --- consistent active set ------------------------------------------------------
+    def active_set(self, q, qd, items, states_for, control) -> tuple[frozenset, float]:
+        """The consistent set among the touching items at rest on their constraint.
+
+        states_for(items) -> leg states that the set implies (the gains depend on them);
+        control(items) -> the controller vector c under those states.
+        Returns (items, violation).  Violation 0: every active unilateral force pushes and no
+        inactive touching item accelerates into its gap, both in the real motion (physical
+        readings) or both in the Q_d-driven motion (desired reading: then it is that
+        motion's contact complementarity problem, which has a solution because Q_d does
+        not depend on the set); locked items are always in.
+        """
+        touch, gaps, vel = self.touching(q, qd)
+        tol_v = 1e-6
+        resting = [k for k in ITEMS if k in items or (k in touch and abs(vel[k]) <= tol_v)]
+        best = None
+        pref = frozenset(items)
+        cands = []
+        for size in range(len(resting), -1, -1):
+            cands += [frozenset(sub) for sub in itertools.combinations(resting, size)]
+        cands.sort(key=lambda sub: (len(sub ^ pref), -len(sub)))
+        for subset in cands:
+            states = states_for(subset)
+            lock = self.locked(states)
+            if not (lock & set(resting)) <= subset:
+                continue
+            d = self.dynamics(q, qd, control(subset), subset)
+            lam = d["lam_d"] if self.use_desired else d["lam"]
+            viol = 0.0
+            for k in subset:
+                if k not in lock:
+                    viol += max(0.0, -lam[ITEM_ROW[k]])  # N, or N m at a knee
+            acc = d["row_acc_d"] if self.use_desired and self.s["inactive_check"] == "desired" else d["row_acc"]
+            for k in resting:
+                if k not in subset:
+                    viol += 10.0 * max(0.0, -acc[ITEM_ROW[k]])  # m/s^2 (rad/s^2) x 10 kg
+            if best is None or viol < best[1] - 1e-9:
+                best = (subset, viol)
+            if viol <= 1e-9:
+                break
+        if best[1] > 1e-9:
+            self.inconsistent_events += 1
+        return best

@@ -1,0 +1,298 @@
+"""braun7 walking: the hybrid system of one model for all phases, on the shared engine.
+
+A *mode* is (active items, leg states, push stage).  Each mode is one engine Phase whose
+step is one compiled DOPRI5 step of the closed loop (eqs. 4, 7, 8 with the mode's row
+mask and controller vector) and whose guards are compiled too: an inactive item's gap,
+an active item's force (release), the fall conditions and the push's start and end.
+Modes are made on first use.  A reset applies the impact map and the contact logic of
+bipedsim/braun/system.py, then the per-leg state machine of Fig. 3:
+
+    state 1 (stance, from heel strike) -> 2 at heel-off (the heel releases)
+    -> 3 at toe-off (the foot leaves the ground entirely) -> 4 at full knee extension
+    (the knee stop engages) -> 1 at heel strike (from 3 or 4).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..hybrid import Guard, Phase, Stop, simulate
+from ..model import load_model
+from ..walking import StepRecord, WalkResult
+from .cases import PAPER_SPEED
+from .system import ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
+
+GUARD_NAMES = (*ITEMS, "upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground",
+               "upper_body_top_ground", "push_on", "push_off")
+GUARD_SPECS = tuple(Guard(name, +1 if name.startswith("push") else -1) for name in GUARD_NAMES)
+FALLS = {"upper_body_low": "the upper body's mass centre fell below y_fall",
+         "right_knee_ground": "the right knee hit the ground", "left_knee_ground": "the left knee hit the ground",
+         "hip_ground": "the hip hit the ground", "upper_body_top_ground": "the upper body hit the ground"}
+COORDS = ("x", "y", "theta", "theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
+SEGMENT_MASSES = ("upper_body_mass", "thigh_mass", "shank_mass", "foot_mass")
+SEGMENT_INERTIAS = ("upper_body_inertia", "thigh_inertia", "shank_inertia", "foot_inertia")
+SEGMENT_LENGTHS = ("upper_body_length", "upper_body_com", "thigh_length", "thigh_com", "shank_length", "shank_com",
+                   "foot_toe", "foot_heel", "ankle_height", "foot_com_along", "foot_com_normal")
+
+
+@dataclass(frozen=True)
+class Mode:
+    items: frozenset
+    states: tuple[int, int]  # right, left
+    push: int  # 0 before, 1 during, 2 after the push
+
+    @property
+    def name(self) -> str:
+        bits = "".join("1" if k in self.items else "0" for k in ITEMS)
+        return f"c{bits}-R{self.states[0]}L{self.states[1]}-p{self.push}"
+
+    def state(self, side: str) -> int:
+        return self.states[SIDES.index(side)]
+
+
+def leg_transition(state: int, side: str, before, after) -> int:
+    """Fig. 3 for one leg from the change of its items (before -> after)."""
+    toe, heel, knee = f"{side}_toe", f"{side}_heel", f"{side}_knee"
+    if heel in after and heel not in before and state in (3, 4):
+        return 1  # heel strike
+    if state == 1 and heel not in after and heel in before:
+        state = 2  # heel-off
+    if state in (1, 2) and toe not in after and heel not in after and (toe in before or heel in before):
+        state = 3  # toe-off
+    if state == 3 and knee in after and knee not in before:
+        state = 4  # full knee extension
+    return state
+
+
+def transition(states, before, after) -> tuple[int, int]:
+    return tuple(leg_transition(s, side, before, after) for s, side in zip(states, SIDES))
+
+
+def model_parameters(settings: dict, model_params: dict) -> dict:
+    """--set model parameters, then mass_scale, length_scale and slope_deg applied."""
+    base = load_model("braun7")
+    values = dict(base.params) | dict(model_params)
+    ms, ls = float(settings["mass_scale"]), float(settings["length_scale"])
+    for k in SEGMENT_MASSES:
+        values[k] *= ms
+    for k in SEGMENT_LENGTHS:
+        values[k] *= ls
+    for k in SEGMENT_INERTIAS:
+        values[k] *= ms * ls**2  # I = m r^2, r proportional to length
+    values["slope_deg"] = float(settings["slope_deg"])
+    return values
+
+
+def initial_state(system: BraunSystem, settings: dict) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The printed q(0), made constraint-consistent (docs/modelling.md).
+
+    On a slope the printed posture is taken relative to the ground (the robot starts
+    tilted by the slope against gravity; turning the posture upright instead puts the rear
+    foot into a -5 deg slope).  Then the smallest change of
+    (y, theta1..theta6) (Euclidean, metres and radians; x and the upper-body angle are
+    kept) that puts the declared contact points on the ground and keeps straight knees
+    at their stop, by Gauss-Newton minimum-norm steps to 1e-13.
+    """
+    q_printed = np.array([float(settings[f"init_{k}"]) for k in COORDS])
+    q = q_printed.copy()
+    declared = {"right_flat": ["right_toe", "right_heel"], "both_flat": ["right_toe", "right_heel", "left_toe",
+                                                                          "left_heel"],
+                "right_heel+left_toe": ["right_heel", "left_toe"],
+                "right_flat+left_toe": ["right_toe", "right_heel", "left_toe"]}[settings["init_contacts"]]
+    rows0, _, _ = system.rows(q, np.zeros(9))
+    knees = [k for k in ("right_knee", "left_knee") if abs(rows0[ITEM_ROW[k]]) < 1e-3]
+    eq_items = declared + knees
+    free = [1, 3, 4, 5, 6, 7, 8]
+    for _ in range(50):
+        rows, _, A = system.rows(q, np.zeros(9))
+        r = np.array([rows[ITEM_ROW[k]] for k in eq_items])
+        if np.abs(r).max() < 1e-13:
+            break
+        J = np.array([A[ITEM_ROW[k], free] for k in eq_items])
+        q[free] -= np.linalg.lstsq(J, r, rcond=None)[0]
+    else:
+        raise ValueError(f"initial state: cannot put {eq_items} on their constraints from q(0) = {q_printed}")
+    rows, _, _ = system.rows(q, np.zeros(9))
+    for k in ITEMS:
+        if k not in eq_items and rows[ITEM_ROW[k]] < -1e-9:
+            raise ValueError(f"initial state: {k} penetrates ({rows[ITEM_ROW[k]]:.3g}) after the correction "
+                             f"onto {settings['init_contacts']}; choose another init_contacts")
+    return q_printed, q, eq_items
+
+
+class _Modes(Mapping):
+    """Engine phases made on first use, one per registered mode."""
+
+    def __init__(self, make: Callable[[str], Phase], known: dict):
+        self._make, self._known, self._phases = make, known, {}
+
+    def __getitem__(self, name):
+        if name not in self._phases:
+            self._phases[name] = self._make(name)
+        return self._phases[name]
+
+    def __contains__(self, name):
+        return name in self._known
+
+    def __iter__(self):
+        return iter(self._phases)
+
+    def __len__(self):
+        return len(self._phases)
+
+
+class BraunWalk:
+    """One run: the model, its system, its modes and the reset map."""
+
+    def __init__(self, settings: dict, model_params: dict):
+        self.settings = settings
+        self.params = model_parameters(settings, model_params)
+        self.model = load_model("braun7", **self.params)
+        self.system = BraunSystem(self.model, settings)
+        self.n = self.model.n
+        t_on = float(settings["push_start"])
+        self.push_window = (t_on, t_on + float(settings["push_duration"]))
+        self.push_force = float(settings["push_force"])
+        self.alpha = math.radians(float(settings["slope_deg"]))
+        self.modes: dict[str, Mode] = {}
+        self.transitions: list[dict] = []
+
+    # --- modes ------------------------------------------------------------------------
+    def control_vector(self, mode: Mode) -> np.ndarray:
+        c = self.system.control_vector(mode.states, self.push_force if mode.push == 1 else 0.0)
+        # inertial-frame springs (upper body, thighs) in the ground-aligned frame
+        c[[2, 5, 13]] -= self.alpha
+        return c
+
+    def register(self, mode: Mode) -> str:
+        self.modes[mode.name] = mode
+        return mode.name
+
+    def phase(self, name: str) -> Phase:
+        mode = self.modes[name]
+        f_step, f_guard = self.model.functions["gauss_step"], self.model.functions["gauss_guards"]
+        p, c, m = self.model.p, self.control_vector(mode), row_mask(mode.items)
+        lock = self.system.locked(mode.states)
+        big = 1e9
+        window = {0: self.push_window, 1: (-big, self.push_window[1]), 2: (-big, -big)}[mode.push]
+        if self.push_force == 0.0:
+            window = (big, big)
+        o = np.array([*(0.0 if k in lock else 1.0 for k in ITEMS), self.system.use_desired,
+                      float(self.settings["y_fall"]), *window, float(self.settings["gap_allowance"])])
+
+        def step(x, t, h):
+            x_new, err = f_step(x, t, h, p, c, m)
+            return x_new[:, 0].copy(), err[:, 0].copy()
+
+        def guards(x, t):
+            return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
+
+        return Phase(name, step, guards, GUARD_SPECS)
+
+    # --- events -----------------------------------------------------------------------
+    def settle(self, q, qd, mode: Mode, items, t: float, cause: str) -> Mode:
+        """The consistent set and the leg states after a change to `items`."""
+        states = transition(mode.states, mode.items, items)
+
+        def states_for(sub):
+            return transition(states, items, sub)
+
+        def control(sub):
+            st = states_for(sub)
+            return self.control_vector(Mode(frozenset(sub), st, mode.push))
+
+        chosen, viol = self.system.active_set(q, qd, frozenset(items), states_for, control)
+        new = Mode(frozenset(chosen), transition(states, items, chosen), mode.push)
+        self.transitions.append({"t": t, "cause": cause, "from": mode.name, "to": new.name,
+                                 "violation": float(viol)})
+        return new
+
+    def reset(self, guard: str, phase: str, t: float, x: np.ndarray):
+        mode = self.modes[phase]
+        n = self.n
+        q, qd = x[:n], x[n:].copy()
+        info: dict = {}
+        if guard in FALLS:
+            raise Stop("fell", f"fell at t={t:.3f} s ({self.step_count()} steps): {FALLS[guard]}")
+        if guard in ("push_on", "push_off"):
+            mode = Mode(mode.items, mode.states, 1 if guard == "push_on" else 2)
+            items = mode.items
+        elif guard in mode.items:  # release
+            items = mode.items - {guard}
+            info["release"] = guard
+        else:  # impact
+            states_after = transition(mode.states, mode.items, mode.items | {guard})
+            lock = self.system.locked(states_after)
+            qd, items, imp = self.system.impact(q, qd, mode.items, [guard], lock)
+            info.update(imp)
+            info["impact"] = guard
+        new = self.settle(q, qd, mode, items, t, guard)
+        info["items"] = sorted(new.items)
+        info["states"] = new.states
+        return self.register(new), np.concatenate([q, qd]), info
+
+    def step_count(self) -> int:
+        return sum(1 for tr in self.transitions if "-R1" in tr["to"] and "-R1" not in tr["from"]
+                   or "L1-" in tr["to"] and "L1-" not in tr["from"])
+
+
+def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
+        on_step: Callable[[StepRecord], None] | None = None) -> WalkResult:
+    """Simulate braun7 walking: the case's settings (resolved), physical parameters by name."""
+    t_setup = time.perf_counter()
+    if steps is not None and (int(steps) != steps or steps < 1):
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    t_end = float(duration) if duration is not None else (1e6 if steps is not None else 10.0)
+    walk = BraunWalk(settings, model_params)
+    system = walk.system
+    q_printed, q0, eq_items = initial_state(system, settings)
+    qd0 = np.zeros(walk.n)
+    states0 = (int(settings["init_state_right"]), int(settings["init_state_left"]))
+    push0 = 1 if (walk.push_force != 0 and walk.push_window[0] <= 0.0 < walk.push_window[1]) else 0
+    touch, _, _ = system.touching(q0, qd0)
+    mode0 = walk.settle(q0, qd0, Mode(frozenset(touch), states0, push0), frozenset(touch), 0.0, "start")
+    mode0 = Mode(mode0.items, states0, push0)  # the case's states, whatever the contacts imply
+    walk.transitions[-1]["to"] = mode0.name
+    phases = _Modes(walk.phase, walk.modes)
+    walk.register(mode0)
+    heel_strikes: list[float] = []
+
+    def on_event(ev):
+        if ev.next_phase is None or ev.next_phase == ev.phase:
+            return
+        a, b = walk.modes[ev.phase], walk.modes[ev.next_phase]
+        for side in SIDES:
+            if b.state(side) == 1 and a.state(side) != 1:
+                heel_strikes.append(ev.t)
+                if steps is not None and len(heel_strikes) >= steps:
+                    raise Stop("walking", f"completed {steps} steps at t={ev.t:.3f} s")
+
+    setup = time.perf_counter() - t_setup
+    t0 = time.perf_counter()
+    s = settings
+    res = simulate(phases, walk.reset, mode0.name, np.concatenate([q0, qd0]), 0.0, t_end,
+                   rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event)
+    wall = time.perf_counter() - t0
+    if res.status in ("completed", "walking"):
+        status, reason = "walking", (res.reason if res.status == "walking" else f"walked to t={t_end:g} s")
+    elif res.status == "fell":
+        status, reason = "fell", res.reason
+    else:
+        status, reason = "error", f"{res.status}: {res.reason}"
+    last = heel_strikes[-1] if heel_strikes else 0.0
+    stall = float(s["stall_time"])
+    if status == "walking" and res.t[-1] - last > stall:
+        status = "fell"
+        reason = (f"stopped walking: no heel strike after t={last:.3f} s ({len(heel_strikes)} steps) "
+                  f"for {res.t[-1] - last:.1f} s > stall_time={stall:g} s (standing deadlock)")
+    from .analysis import summarize
+
+    return summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, on_step,
+                     PAPER_SPEED.get(case))

@@ -1,0 +1,211 @@
+"""braun7 dynamics and control of Braun & Goldfarb (2009), generated: eqs. (3), (4), (7), (8).
+
+One model for every phase.  The ten constraint rows A q_dd = b (eq. 3), in this order,
+
+    0 right_toe x   1 right_toe z   2 right_heel x  3 right_heel z
+    4 left_toe x    5 left_toe z    6 left_heel x   7 left_heel z
+    8 right_knee    9 left_knee
+
+are contact rows (no-slip x, non-penetration z: J q_dd = -J_dot qd) and the knees'
+full-extension stops (gap theta_thigh - theta_shank >= 0: A = e_thigh - e_shank, b = 0),
+each written so that its force lambda_i >= 0 pushes (ground on robot along +x/+z; a
+knee-stop moment that extends the knee).  A 0/1 activity mask m (an input) selects the
+rows: D = diag(m), with the one redundancy a flat foot has removed exactly (toe x is
+dropped when heel x is active: at a flat foot the two rows are equal, and the
+acceleration of eq. (4) does not depend on which of the dependent rows are present).
+
+Eq. (4), q_dd = a + R^-1 C^+ (b - A a) with C = A R^-1, equals
+q_dd = a + M^-1 A^T S^+ (b - A a), S = A M^-1 A^T (from C^+ = C^T (C C^T)^+).  With the
+masked rows S^+ is exact without an SVD: S~ = D S D + (I - D) is S's active block with
+unit diagonal entries on the inactive rows, nonsingular when the active rows are
+independent, and lambda = S~^-1 D (b - A a) is zero on the inactive rows.
+
+Eq. (7), u = (N R^-T E)^+ N R^-T Q_d, N = I - C^+ C.  With W = N R^-T E its normal
+equations are G u = E^T P Q_d, G = W^T W = E^T P E, P = M^-1 - M^-1 A^T S^+ A M^-1 (the
+constrained inverse inertia).  G is singular exactly when a torque direction only loads
+the constraints (E u in range(A^T): a knee torque against its stop, internal forces
+between two contacts); that null space is range(E^+ A^T Pi), Pi the projector onto the
+active rows whose forces are self-equilibrated (K mu = 0, K = L A^T: net force and
+moment on the robot).  Then u = (G + H)^-1 E^T P Q_d with H = (E^+ A^T Pi)(E^+ A^T Pi)^T
+is the minimum-norm solution W^+ (N R^-T Q_d), exactly: G + H is positive definite and
+H adds nothing along range(G).  Pi = D_knee when fewer than two contact points are
+active (then K restricted to the active contact rows is injective), else
+Pi = D - D K^T (K D K^T)^-1 K D.
+
+Eq. (8): Q_d = (d phi/dq)^T (-K_d (phi - phi_d) - B_d phi_dot) on
+phi = [theta, theta1, theta2 - theta1, theta3 - theta2 + pi/2, theta4, theta5 - theta4,
+theta6 - theta5 + pi/2], plus an external horizontal force F_push at the upper body's
+mass centre (generalized force F_push e_x, since (x, y) is that point).  The gains and
+equilibrium angles of the per-leg states (Table II) are the controller vector c.
+"""
+
+from __future__ import annotations
+
+import casadi as cs
+import numpy as np
+
+from ..export import FUNCTION_OPTIONS
+
+ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
+        "left_toe_x", "left_toe_z", "left_heel_x", "left_heel_z", "right_knee", "left_knee")
+# The unilateral items (guards, consistency): z rows of the contact points and the knees.
+UNILATERAL = ("right_toe", "right_heel", "left_toe", "left_heel", "right_knee", "left_knee")
+UNILATERAL_ROWS = (1, 3, 5, 7, 8, 9)
+LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ankle", "theta_a")
+CONTROL_PARAMS = ("k_body", "b_body", "theta_b", *(f"right_{k}" for k in LEG_PARAMS),
+                  *(f"left_{k}" for k in LEG_PARAMS), "push_force")
+GUARD_OPTIONS = (*(f"release_{k}" for k in UNILATERAL), "use_desired", "y_fall", "push_start", "push_end",
+                 "gap_allowance")
+FALL_GUARDS = ("upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground", "upper_body_top_ground")
+GUARDS = (*UNILATERAL, *FALL_GUARDS, "push_on", "push_off")
+
+
+def _rows(sxm):
+    """A (10 x n), b (10), and the row values phi (positions / knee gaps), all rows."""
+    d = sxm.derivation
+    A, b, phi = [], [], []
+    P = sxm.sx(d.point_positions)
+    for name in ROWS[:8]:
+        point, axis = name.rsplit("_", 1)
+        r = 2 * d.point_index(point) + "xz".index(axis)
+        A.append(sxm.J_all[r, :])
+        b.append(-sxm.Jdqd[r % 2, r // 2])
+        phi.append(P[r % 2, r // 2])
+    coords = sxm.model.coordinates
+    for thigh, shank in (("theta1", "theta2"), ("theta4", "theta5")):
+        i, j = coords.index(thigh), coords.index(shank)
+        row = cs.SX(1, sxm.model.n)
+        row[i], row[j] = 1, -1
+        A.append(row)
+        b.append(cs.SX(0))
+        phi.append(sxm.q[i] - sxm.q[j])
+    return cs.vertcat(*A), cs.vertcat(*b), cs.vertcat(*phi)
+
+
+def effective_mask(m):
+    """Row mask with a flat foot's redundant toe-x row dropped (0/1 inputs)."""
+    rows = [m[i] for i in range(10)]
+    rows[0] = m[0] * (1 - m[2])
+    rows[4] = m[4] * (1 - m[6])
+    return cs.vertcat(*rows)
+
+
+def _two_points(z):
+    """1 when at least two of the four contact points are active (0/1 entries)."""
+    none = (1 - z[0]) * (1 - z[1]) * (1 - z[2]) * (1 - z[3])
+    one = sum(z[i] * np.prod([1 - z[j] for j in range(4) if j != i]) for i in range(4))
+    return 1 - none - one
+
+
+def desired_forces(sxm, c):
+    """Q_d of eq. (8) and the push force, in generalized coordinates."""
+    q, qd, n = sxm.q, sxm.qd, sxm.model.n
+    k = {name: c[i] for i, name in enumerate(CONTROL_PARAMS)}
+    phi = cs.vertcat(q[2], q[3], q[4] - q[3], q[5] - q[4] + np.pi / 2, q[6], q[7] - q[6], q[8] - q[7] + np.pi / 2)
+    Jphi = cs.jacobian(phi, q)
+    leg = lambda s: [k[f"{s}_theta_l"], 0, k[f"{s}_theta_a"]]  # noqa: E731
+    phi_d = cs.vertcat(k["theta_b"], *leg("right"), *leg("left"))
+    K = cs.vertcat(k["k_body"], *[k[f"{s}_{g}"] for s in ("right", "left") for g in ("k_hip", "k_knee", "k_ankle")])
+    B = cs.vertcat(k["b_body"], *[k[f"{s}_{g}"] for s in ("right", "left") for g in ("b_hip", "b_knee", "b_ankle")])
+    Qd = Jphi.T @ (-K * (phi - phi_d) - B * (Jphi @ qd))
+    push = cs.SX(n, 1)
+    push[0] = k["push_force"]
+    return Qd, push
+
+
+def gauss_dynamics(sxm, c, m):
+    """Everything eqs. (3), (4), (7) give for masks m: a dict of SX expressions."""
+    n = sxm.model.n
+    A, b, phi = _rows(sxm)
+    D = effective_mask(m)
+    Dm = cs.diag(D)
+    E = sxm.B
+    E_num = np.array(cs.evalf(E))
+    E_pinv = cs.DM(np.linalg.solve(E_num.T @ E_num, E_num.T))  # E^+, constant
+    MinvAT = sxm.solve(A.T)  # M^-1 A^T, n x 10
+    S = A @ MinvAT
+    S_tilde = Dm @ S @ Dm + cs.diag(1 - D)  # eq. (4)'s C^+ on the active rows, unit entries elsewhere
+    LD, LT, perm = cs.ldl(S_tilde, True)
+    solve_S = lambda rhs: cs.ldl_solve(rhs, LD, LT, perm)  # noqa: E731
+
+    def constrained(Q):  # eq. (4): q_dd and lambda for generalized force Q (h = C qd + G)
+        a = sxm.solve(Q - sxm.h)
+        lam = solve_S(Dm @ (b - A @ a))
+        return a + MinvAT @ (Dm @ lam), lam
+
+    def project(F):  # P F = M^-1 F - M^-1 A^T S^+ A M^-1 F
+        MinvF = sxm.solve(F)
+        return MinvF - MinvAT @ (Dm @ solve_S(Dm @ (A @ MinvF)))
+
+    Qd, push = desired_forces(sxm, c)
+    G = E.T @ project(E)
+    rhs = E.T @ project(Qd)  # E^T P Q_d = W^T N R^-T Q_d
+    # Null space of G: self-equilibrated constraint forces, K mu = 0 (K = L A^T).
+    L = cs.DM.zeros(3, n)
+    L[0, 0], L[1, 1] = 1, 1
+    L[2, 2:] = 1
+    K = L @ A.T
+    zc = cs.vertcat(D[1], D[3], D[5], D[7])
+    delta = _two_points(zc)
+    Dc = cs.diag(cs.vertcat(D[:8], 0, 0))
+    KDK = K @ Dc @ K.T + (1 - delta) * cs.DM.eye(3)
+    Pi_c = Dc - Dc @ K.T @ cs.solve(KDK, K @ Dc)
+    Pi = cs.diag(cs.vertcat(cs.SX.zeros(8), D[8], D[9])) + delta * Pi_c
+    Z = E_pinv @ A.T @ Pi
+    GH = G + Z @ Z.T
+    LD2, LT2, perm2 = cs.ldl(GH, True)
+    u = cs.ldl_solve(rhs, LD2, LT2, perm2)  # eq. (7)
+    qdd, lam = constrained(E @ u + push)
+    qdd_d, lam_d = constrained(Qd + push)
+    row_acc = A @ qdd - b  # second derivative of each row's value (gap acceleration)
+    row_acc_d = A @ qdd_d - b
+    return {"qdd": qdd, "u": u, "lam": lam, "qdd_d": qdd_d, "lam_d": lam_d, "row_acc": row_acc,
+            "row_acc_d": row_acc_d, "rows": phi, "row_rates": A @ sxm.qd, "Qd": Qd, "A": A, "b": b,
+            "mask": D, "gauss_matrix": GH}
+
+
+def export(sxm, fs) -> dict:
+    """braun7_dynamics (diagnostics), braun7_closed_loop, braun7_step, braun7_guards."""
+    from ..integrators import dopri5_step
+
+    n = sxm.model.n
+    q, qd, p = sxm.q, sxm.qd, sxm.p
+    c = cs.SX.sym("c", len(CONTROL_PARAMS))
+    m = cs.SX.sym("m", len(ROWS))
+    t = cs.SX.sym("t")
+    out = gauss_dynamics(sxm, c, m)
+    names = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
+    fs.add("gauss_dynamics", [("q", q), ("qd", qd), ("p", p), ("c", c), ("m", m)],
+           [(k, out[k]) for k in names] + [("A", out["A"]), ("b", out["b"])],
+           "eqs. (3), (4), (7), (8) with row masks m: accelerations, torques, constraint forces "
+           "(real and of the Q_d-driven motion), row values, rates and accelerations")
+    closed = fs.add("gauss_closed_loop", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
+                    [("xdot", cs.vertcat(qd, out["qdd"]))], "closed-loop state derivative with eq. (7) torques")
+    X, T, H = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h")
+    P, Cc, Mm = cs.MX.sym("p", p.shape[0]), cs.MX.sym("c", c.shape[0]), cs.MX.sym("m", m.shape[0])
+    x_new, err = dopri5_step(lambda xx, tt: closed(xx, tt, P, Cc, Mm), X, T, H)
+    fs.add("gauss_step", [("x", X), ("t", T), ("h", H), ("p", P), ("c", Cc), ("m", Mm)],
+           [("x_new", x_new), ("err", err)], "one Dormand-Prince 5(4) step of the closed loop")
+    # Guards: an inactive unilateral item's gap (plus a small allowance, so that an item
+    # released at zero gap is armed at once and a penetration beyond the allowance is an
+    # impact), an active one's force (real or desired; 1 when it may not release), the
+    # fall conditions and the push's start and end.
+    o = cs.SX.sym("o", len(GUARD_OPTIONS))
+    rel, use_d, y_fall, t_on, t_off, allowance = o[:6], o[6], o[7], o[8], o[9], o[10]
+    D = out["mask"]
+    g = []
+    for k, r in enumerate(UNILATERAL_ROWS):
+        force = use_d * out["lam_d"][r] + (1 - use_d) * out["lam"][r]
+        held = rel[k] * force + (1 - rel[k])
+        g.append(D[r] * held + (1 - D[r]) * (out["rows"][r] + allowance))
+    d = sxm.derivation
+    Pz = sxm.sx(d.point_positions)[1, :]
+    z = lambda name: Pz[d.point_index(name)]  # noqa: E731
+    g += [q[1] - y_fall, z("right_knee"), z("left_knee"), z("hip"), z("upper_body_top"), t - t_on, t - t_off]
+    gfun = cs.Function("braun7_guard_values", [q, qd, t, p, c, m, o], [cs.vertcat(*g)], FUNCTION_OPTIONS)
+    O = cs.MX.sym("o", o.shape[0])
+    fs.add("gauss_guards", [("x", X), ("t", T), ("p", P), ("c", Cc), ("m", Mm), ("o", O)],
+           [("g", gfun(X[:n], X[n:], T, P, Cc, Mm, O))], "guard values: " + ", ".join(GUARDS))
+    return {"gauss": {"rows": list(ROWS), "unilateral": list(UNILATERAL), "unilateral_rows": list(UNILATERAL_ROWS),
+                      "control_params": list(CONTROL_PARAMS), "guard_options": list(GUARD_OPTIONS),
+                      "guards": list(GUARDS)}}

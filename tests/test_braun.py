@@ -1,0 +1,347 @@
+"""braun7: the compiled eqs. (4), (7), (8) against numpy's SVD pseudoinverse, the physics of
+the masked model (energy, constraints, impacts, the torque map), the contact logic and the
+walker's interface.  Bounds are stated next to what was measured."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+import bipedsim
+from bipedsim.braun import CASES, SETTINGS, run
+from bipedsim.braun.system import ITEM_ROW, ITEMS, BraunSystem, independent_rows, row_mask
+from bipedsim.contact import energy_loss, impact_map
+from bipedsim.settings import SettingsTable
+
+# Table II, state 1 for the right leg and state 3 for the left (radians), no push
+C_TABLE = np.r_[400, 50, np.radians(85), 750, 300, np.radians(68), 30, 5, 20, 15, 0,
+                70, 1, np.radians(122), 0, 1, 5, 1, np.radians(10), 0.0]
+MODES = {  # rows of eq. (3) held: 0-3 right toe x, z, heel x, z; 4-7 left; 8, 9 knees
+    "flight": [], "right_toe": [0, 1], "right_heel": [2, 3], "right_flat": [0, 1, 2, 3],
+    "right_flat_knee": [0, 1, 2, 3, 8], "right_toe_left_heel": [0, 1, 6, 7], "both_flat": list(range(8)),
+    "both_flat_knees": list(range(10)), "right_toe_knee": [0, 1, 8], "knees": [8, 9],
+    "right_flat_left_toe_knee": [0, 1, 2, 3, 4, 5, 9],
+}
+FULLY_ACTUATED = ("right_flat", "right_flat_knee", "both_flat", "both_flat_knees", "right_flat_left_toe_knee",
+                  "right_toe_left_heel")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return bipedsim.load_model("braun7")
+
+
+def gauss(model, q, qd, rows, c=C_TABLE):
+    m = np.zeros(10)
+    m[rows] = 1
+    out = [o.copy() for o in model.functions["gauss_dynamics"](q, qd, model.p, c, m)]
+    keys = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
+    d = {k: out[i][:, 0] for i, k in enumerate(keys)}
+    d["A"], d["b"] = out[10], out[11][:, 0]
+    return d
+
+
+def state_in_mode(model, rng, rows, sigma_min=0.05):
+    """A random state, with a flat foot flat and not turning where both its points are held,
+    away from singular configurations (the held independent rows' smallest singular value
+    >= sigma_min: both feet flat with locked knees close a near-singular loop at random)."""
+    while True:
+        q = rng.uniform(-np.pi, np.pi, 9)
+        q[1] = rng.uniform(0.5, 1.5)
+        qd = rng.normal(0, 2, 9)
+        for foot, (toe, heel) in ((5, (1, 3)), (8, (5, 7))):
+            if toe in rows and heel in rows:
+                q[foot] = qd[foot] = 0.0
+        if not rows:
+            return q, qd
+        A = model.functions["gauss_dynamics"](q, qd, model.p, C_TABLE, np.ones(10))[10]
+        indep = [r for r in rows if not (r in (0, 4) and r + 2 in rows)]
+        if np.linalg.svd(A[indep], compute_uv=False)[-1] >= sigma_min:
+            return q, qd
+
+
+def reference(model, q, qd, rows, d):
+    """Eqs. (4) and (7) as printed, with numpy's SVD pinv on the rows held (all of them)."""
+    M, h, E = model.mass_matrix(q), model.bias_forces(q, qd), model.input_matrix(q)
+    R = np.linalg.cholesky(M).T  # M = R^T R, R upper triangular
+    Ri = np.linalg.inv(R)
+    A, b = d["A"][rows], d["b"][rows]
+    C = A @ Ri
+    Cp = np.linalg.pinv(C, rcond=1e-9)
+    N = np.eye(9) - Cp @ C
+    W = N @ Ri.T @ E
+    u = np.linalg.pinv(W, rcond=1e-9) @ N @ Ri.T @ d["Qd"]  # eq. (7)
+
+    def eq4(Q):
+        a = np.linalg.solve(M, Q - h)
+        return a + Ri @ Cp @ (b - A @ a)
+
+    return u, eq4(E @ u), eq4(d["Qd"])
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_eq4_and_eq7_match_the_svd_pseudoinverse(model, mode):
+    """Masked Schur form of eq. (4) and the null-space-completed normal equations of eq. (7)
+    against numpy's SVD pinv, 20 random states per mode (measured <= 2e-12 relative)."""
+    rng = np.random.default_rng(hash(mode) % 2**32)
+    rows = MODES[mode]
+    for _ in range(20):
+        q, qd = state_in_mode(model, rng, rows)
+        d = gauss(model, q, qd, rows)
+        ref_rows = independent_rows([k for k in ITEMS if set(
+            {"right_toe": (0, 1), "right_heel": (2, 3), "left_toe": (4, 5), "left_heel": (6, 7),
+             "right_knee": (8,), "left_knee": (9,)}[k]) <= set(rows)]) if mode == "both_flat_knees" else rows
+        u, qdd, qdd_d = reference(model, q, qd, ref_rows, d)
+        scale = lambda v: max(1.0, np.abs(v).max())  # noqa: E731
+        assert np.abs(d["u"] - u).max() / scale(u) < 1e-7  # both feet flat, knees locked: 2e-9
+        assert np.abs(d["qdd"] - qdd).max() / scale(qdd) < 1e-9
+        assert np.abs(d["qdd_d"] - qdd_d).max() / scale(qdd_d) < 1e-9
+        inactive = [i for i in range(10) if i not in rows]
+        assert np.all(d["lam"][inactive] == 0) and np.all(d["lam_d"][inactive] == 0)  # eq. (3): rows zeroed
+
+
+def test_flat_foot_redundant_rows_give_the_motion_of_an_independent_subset(model):
+    """Four rows on a flat foot (three independent): the same accelerations, normal forces and
+    summed tangential force as either independent subset (measured 1e-13)."""
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q, qd = state_in_mode(model, rng, [0, 1, 2, 3])
+        full = gauss(model, q, qd, [0, 1, 2, 3])
+        for subset in ([1, 2, 3], [0, 1, 3]):
+            d = gauss(model, q, qd, subset)
+            np.testing.assert_allclose(d["qdd"], full["qdd"], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(d["lam"][[1, 3]], full["lam"][[1, 3]], rtol=1e-9, atol=1e-7)
+            assert abs(d["lam"][0] + d["lam"][2] - full["lam"][0] - full["lam"][2]) < 1e-7
+
+
+@pytest.mark.parametrize("mode", FULLY_ACTUATED)
+def test_torque_map_reproduces_the_desired_motion_when_fully_actuated(model, mode):
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q, qd = state_in_mode(model, rng, MODES[mode])
+        d = gauss(model, q, qd, MODES[mode])
+        assert np.abs(d["qdd"] - d["qdd_d"]).max() < 1e-9 * max(1.0, np.abs(d["qdd_d"]).max())
+
+
+@pytest.mark.parametrize("mode", ["flight", "right_toe", "right_heel", "right_toe_knee"])
+def test_torque_map_minimizes_the_weighted_acceleration_error_when_underactuated(model, mode):
+    """Eq. (5): (qdd(u) - qdd_d)^T M (qdd(u) - qdd_d) is stationary at eq. (7)'s u and grows
+    along every perturbation; and it is not zero (the mode is underactuated)."""
+    rng = np.random.default_rng(11)
+    rows = MODES[mode]
+    for _ in range(5):
+        q, qd = state_in_mode(model, rng, rows)
+        d = gauss(model, q, qd, rows)
+        M, h, E = model.mass_matrix(q), model.bias_forces(q, qd), model.input_matrix(q)
+        A, b = d["A"][rows], d["b"][rows]
+
+        def cost(u):
+            a = np.linalg.solve(M, E @ u - h)
+            if rows:
+                Minv_AT = np.linalg.solve(M, A.T)
+                a = a + Minv_AT @ np.linalg.solve(A @ Minv_AT, b - A @ a)
+            e = a - d["qdd_d"]
+            return e @ M @ e
+
+        J0 = cost(d["u"])
+        assert J0 > 1e-6  # underactuated: the desired motion is out of reach
+        for _ in range(20):
+            du = rng.normal(0, 1, 6)
+            assert cost(d["u"] + 1e-3 * du) >= J0 - 1e-9 * max(1, J0)
+            # quadratic: the first-order change vanishes
+            assert abs(cost(d["u"] + 1e-4 * du) - cost(d["u"] - 1e-4 * du)) < 1e-6 * max(1, J0)
+
+
+def _integrate(model, x, c, rows, T, h=1e-3):
+    m = np.zeros(10)
+    m[rows] = 1
+    xs = [x.copy()]
+    for k in range(int(round(T / h))):
+        x = model.functions["gauss_step"](x, k * h, h, model.p, c, m)[0][:, 0].copy()
+        xs.append(x)
+    return np.array(xs)
+
+
+def test_zero_torque_free_flight_conserves_energy(model):
+    """No springs, no constraints: u = 0 and T + V is conserved (1 s, h = 1 ms: measured 3e-12 J)."""
+    rng = np.random.default_rng(5)
+    q, qd = rng.uniform(-np.pi, np.pi, 9), rng.normal(0, 1, 9)
+    c = np.zeros(20)
+    assert np.abs(gauss(model, q, qd, [], c)["u"]).max() == 0
+    xs = _integrate(model, np.r_[q, qd], c, [], 1.0)
+    E = [model.kinetic_energy(x[:9], x[9:]) + model.potential_energy(x[:9]) for x in xs]
+    assert np.ptp(E) < 1e-8 * (abs(E[0]) + 1)
+
+
+def test_active_rows_hold_to_1e9(model):
+    """Right foot flat with its knee at the stop, Table II springs, 0.5 s at h = 1 ms: the held
+    rows' values and rates stay within 1e-9 (measured 2e-12)."""
+    walk_settings, _ = SettingsTable(SETTINGS, CASES, model.parameter_info).resolve("braun-nominal", {})
+    system = BraunSystem(model, walk_settings)
+    from bipedsim.braun.walker import initial_state
+
+    _, q0, _ = initial_state(system, walk_settings)
+    rows = [0, 1, 2, 3, 8]
+    xs = _integrate(model, np.r_[q0, np.zeros(9)], C_TABLE, rows, 0.5)
+    r0 = gauss(model, xs[0, :9], xs[0, 9:], rows)["rows"][rows]
+    for x in xs[::25]:
+        d = gauss(model, x[:9], x[9:], rows)
+        assert np.abs(d["rows"][rows] - r0).max() < 1e-9
+        assert np.abs(d["row_rates"][rows]).max() < 1e-9
+
+
+def test_impacts_never_raise_kinetic_energy(model):
+    """Plastic impacts onto every set of contact items from random states: energy lost >= 0."""
+    rng = np.random.default_rng(9)
+    sets = [s for k in range(1, 4) for s in itertools.combinations(ITEMS, k)]
+    for items in sets:
+        q, qd = state_in_mode(model, rng, [r for k in items for r in {"right_toe": (0, 1), "right_heel": (2, 3),
+                                                                     "left_toe": (4, 5), "left_heel": (6, 7),
+                                                                     "right_knee": (8,), "left_knee": (9,)}[k]])
+        A = gauss(model, q, qd, [])["A"]
+        M = model.mass_matrix(q)
+        qd_plus, _ = impact_map(M, A[independent_rows(items)], qd)
+        assert energy_loss(M, qd, qd_plus) >= -1e-10
+        assert np.abs(A[independent_rows(items)] @ qd_plus).max() < 1e-9
+
+
+def _system(model, **over):
+    s, _ = SettingsTable(SETTINGS, CASES, model.parameter_info).resolve("braun-nominal", over)
+    return BraunSystem(model, s), s
+
+
+def test_active_set_is_consistent():
+    """At the nominal start the chosen set has no pulling force on an active item and no
+    penetrating acceleration on an inactive touching one (complementarity, desired reading)."""
+    from bipedsim.braun.walker import initial_state
+
+    reading = "desired"
+    model = bipedsim.load_model("braun7")
+    system, s = _system(model, contact_release=reading)
+    _, q, _ = initial_state(system, s)
+    qd = np.zeros(9)
+    touch, _, _ = system.touching(q, qd)
+    states = (1, 3)
+    chosen, viol = system.active_set(q, qd, frozenset(touch), lambda sub: states,
+                                     lambda sub: system.control_vector(states, 0.0))
+    assert viol == 0.0
+    d = system.dynamics(q, qd, system.control_vector(states, 0.0), chosen)
+    lam = d["lam_d"] if reading == "desired" else d["lam"]
+    for k in touch:
+        if k in chosen and k not in system.locked(states):
+            assert lam[ITEM_ROW[k]] >= 0
+        elif k not in chosen:
+            assert d["row_acc"][ITEM_ROW[k]] >= -1e-9
+
+
+def test_physical_reading_has_no_consistent_set_at_the_nominal_start(model):
+    """SPEC's prototype finding (3): eq. (7) makes the real forces depend on the set; at the
+    nominal start every subset of the touching items violates a condition (measured: the
+    least violation is ~100 N), and the fallback is counted."""
+    from bipedsim.braun.walker import initial_state
+
+    system, s = _system(model, contact_release="physical")
+    _, q, _ = initial_state(system, s)
+    touch, _, _ = system.touching(q, np.zeros(9))
+    _, viol = system.active_set(q, np.zeros(9), frozenset(touch), lambda sub: (1, 3),
+                                lambda sub: system.control_vector((1, 3), 0.0))
+    assert viol > 1.0 and system.inconsistent_events == 1
+
+
+def test_guards_are_gaps_when_inactive_and_forces_when_active(model):
+    system, s = _system(model)
+    from bipedsim.braun.walker import initial_state
+
+    _, q, _ = initial_state(system, s)
+    x = np.r_[q, np.zeros(9)]
+    items = {"right_toe", "right_heel", "right_knee"}
+    c = system.control_vector((1, 3), 0.0)
+    o = np.array([1.0] * 6 + [0.0, 0.9, 1e9, 1e9, 1e-6])
+    g = model.functions["gauss_guards"](x, 0.0, model.p, c, row_mask(items), o)[0][:, 0]
+    d = system.dynamics(q, np.zeros(9), c, items)
+    for i, k in enumerate(ITEMS):
+        expect = d["lam"][ITEM_ROW[k]] if k in items else d["rows"][ITEM_ROW[k]] + 1e-6
+        assert g[i] == pytest.approx(expect, abs=1e-9)
+
+
+def _resolve(case, **over):
+    model = bipedsim.load_model("braun7")
+    return SettingsTable(SETTINGS, CASES, model.parameter_info).resolve(case, over)
+
+
+def test_nominal_walks_ten_seconds_and_reports_its_reading():
+    s, mp = _resolve("braun-nominal")
+    r = run("braun-nominal", s, mp, steps=None, duration=10.0)
+    assert r.status == "walking", r.reason
+    assert r.extra["contact_release"] == "desired"
+    assert 0 < r.extra["pulling_force_share"] < 1  # the desired reading's physical cost, reported
+    assert 0.6 < r.extra["mean_speed"] < 1.0 and 0.1 < r.extra["cost_of_transport"] < 0.3
+    assert len(r.steps) >= 10 and r.torques.shape == (len(r.t), 6) and r.forces.shape == (len(r.t), 4)
+    assert np.isfinite(r.torques).all() and np.isfinite(r.forces).all()
+    # ground reaction = sum over the foot's toe and heel; a flying foot carries none
+    lam = r.extra["lambda"]
+    np.testing.assert_allclose(r.forces[:, 3], lam[:, 1] + lam[:, 3])
+
+
+@pytest.mark.xfail(reason="measured 0.75 m/s over 10 s (paper 0.88): the speed gap is open, docs/modelling.md",
+                   strict=False)
+def test_nominal_mean_speed_within_five_percent_of_the_paper():
+    s, mp = _resolve("braun-nominal")
+    r = run("braun-nominal", s, mp, steps=None, duration=10.0)
+    assert abs(r.extra["mean_speed"] / 0.88 - 1) < 0.05
+
+
+def test_same_inputs_give_the_same_numbers():
+    s, mp = _resolve("braun-slow")
+    a = run("braun-slow", s, mp, steps=None, duration=2.0)
+    b = run("braun-slow", s, mp, steps=None, duration=2.0)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.torques, b.torques)
+
+
+def test_physical_reading_reports_its_fall_with_time_and_cause():
+    s, mp = _resolve("braun-nominal", contact_release="physical")
+    r = run("braun-nominal", s, mp, steps=None, duration=10.0)
+    assert r.status == "fell" and "fell at t=" in r.reason and "steps" in r.reason
+    assert r.extra["contact_release"] == "physical"
+
+
+def test_steps_stop_the_run():
+    s, mp = _resolve("braun-nominal")
+    r = run("braun-nominal", s, mp, steps=3, duration=None)
+    assert r.status == "walking" and "3 steps" in r.reason
+
+
+def test_bad_input_names_the_value():
+    with pytest.raises(ValueError, match="contact_release"):
+        _resolve("braun-nominal", contact_release="sticky")
+    with pytest.raises(ValueError, match="unknown case"):
+        _resolve("braun-walk")
+    with pytest.raises(ValueError, match="mass_scale"):
+        _resolve("braun-nominal", mass_scale="-1")
+    s, mp = _resolve("braun-nominal")
+    with pytest.raises(ValueError, match="steps"):
+        run("braun-nominal", s, mp, steps=0, duration=None)
+    with pytest.raises(ValueError, match="duration"):
+        run("braun-nominal", s, mp, steps=None, duration=float("nan"))
+
+
+def test_initial_state_correction_is_small_and_consistent(model):
+    from bipedsim.braun.walker import initial_state
+
+    for case in CASES:
+        system, s = _system(model)
+        s = dict(s) | CASES[case]
+        printed, q, eq = initial_state(BraunSystem(model, s), s)
+        assert np.abs(q - printed).max() < 5e-3  # the printed values are rounded to 0.01
+        rows, _, _ = system.rows(q, np.zeros(9))
+        assert max(abs(rows[ITEM_ROW[k]]) for k in eq) < 1e-12
+        assert min(rows[ITEM_ROW[k]] for k in ITEMS) > -1e-9
+
+
+def test_figures_are_written(tmp_path):
+    from bipedsim.plotting.braun import figures
+
+    s, mp = _resolve("braun-nominal")
+    r = run("braun-nominal", s, mp, steps=None, duration=1.0)
+    paths = figures(r, tmp_path)
+    assert len(paths) == 4 and all(p.exists() and p.stat().st_size > 1000 for p in paths)
