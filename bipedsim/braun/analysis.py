@@ -109,12 +109,33 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "cadence_steps_per_min": (60.0 * (len(steps) - 1) / (steps[-1].t_end - steps[1].t_start)
                                   if len(steps) > 2 else None),
     }
+    # what bipedsim.analysis reads for every walker
+    extra["in_contact"] = np.column_stack([active[:, 2] | active[:, 3], active[:, 0] | active[:, 1]])
+    extra["reference_x"] = x[:, 0]
+    extra["weight"] = weight
+    extra["strikes"] = _strikes(walk, res, steps)
+    extra["summary"] = {k: extra[k] for k in (
+        "contact_release", "pulling_force_share", "worst_pulling_force", "worst_pulling_knee_moment",
+        "cost_of_transport", "cost_of_transport_abs", "paper_mean_speed", "speed_error_vs_paper",
+        "initial_state_correction", "inconsistent_contact_events")}
     return WalkResult(
         model="braun7", case=case, status=status, reason=reason, coordinates=model.coordinates,
         inputs=model.inputs, t=t, x=x, phase=res.phase, torques=u, forces=forces, events=res.events,
         steps=steps, settings=dict(walk.settings), params=dict(walk.params), wall_time=wall, setup_time=setup,
         extra=extra | {"lambda": lam, "lambda_desired": lam_d, "active": active},
     )
+
+
+def _strikes(walk, res, steps) -> list[dict]:
+    """The translation-invariant state (x relative to the striking heel) at each heel strike."""
+    n = walk.n
+    out = []
+    for prev, rec in zip(steps, steps[1:]):
+        i = int(np.searchsorted(res.t, rec.t_start, side="right") - 1)
+        state = res.x[i].copy()
+        state[0] -= walk.model.point_position(f"{rec.leg}_heel", res.x[i, :n])[0]
+        out.append({"t": rec.t_start, "k": prev.k, "leg": rec.leg, "state": state.tolist()})
+    return out
 
 
 def theta_stats(t, theta, steps):
