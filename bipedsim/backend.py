@@ -24,6 +24,7 @@ import numpy as np
 from .generated import ROOT, generated_dir, model_entry
 
 CFLAGS = ("-O3", "-fPIC", "-shared")
+MAIN, DERIVATIVES = "main", "derivatives"  # the runtime's library; the benchmark's, built on demand
 _c_double_p = ctypes.POINTER(ctypes.c_double)
 _warned_fallback = False
 
@@ -46,14 +47,18 @@ def _compiler_id(cc: str) -> str:
     return out.stdout.splitlines()[0] if out.stdout else cc
 
 
-def shared_library(name: str, cc: str | None = None) -> Path:
-    """Compile generated/<name>.c (once) and return the shared library's path."""
+def _file_key(library: str, kind: str) -> str:
+    return kind if library == MAIN else f"{library}_{kind}"
+
+
+def shared_library(name: str, cc: str | None = None, library: str = MAIN) -> Path:
+    """Compile generated/<name>.c (or <name>_derivatives.c) once; return the library's path."""
     cc = cc or compiler()
     if cc is None:
         raise BuildError("no C compiler found (set CC)")
-    src = generated_dir() / model_entry(name)["files"]["c_source"]["path"]
+    src = generated_dir() / model_entry(name)["files"][_file_key(library, "c_source")]["path"]
     key = hashlib.sha256(src.read_bytes() + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()
-    lib = build_dir() / "lib" / f"{name}-{key[:16]}.so"
+    lib = build_dir() / "lib" / f"{src.stem}-{key[:16]}.so"
     if lib.exists():
         return lib
     lib.parent.mkdir(parents=True, exist_ok=True)
@@ -126,14 +131,18 @@ class CasadiFunction:
         return self.call()
 
 
-def load_functions(name: str, backend: str | None = None) -> tuple[str, dict]:
-    """All generated functions of a model, by short name, and the backend used.
+def load_functions(name: str, backend: str | None = None, library: str = MAIN) -> tuple[str, dict]:
+    """The generated functions of a model's library, by short name, and the backend used.
 
     backend: "compiled", "casadi", or None to choose (BIPEDSIM_BACKEND, else compiled
-    when a C compiler exists).
+    when a C compiler exists).  library: MAIN (the runtime's) or DERIVATIVES (the
+    benchmark's Jacobians and Lie derivatives, compiled on first use).
     """
     global _warned_fallback
     entry = model_entry(name)
+    functions = {k: f for k, f in entry["functions"].items() if f.get("library", MAIN) == library}
+    if not functions:
+        raise ValueError(f"model {name!r} has no {library!r} library")
     backend = backend or os.environ.get("BIPEDSIM_BACKEND") or ("compiled" if compiler() else None)
     if backend is None:
         if not _warned_fallback:
@@ -142,12 +151,12 @@ def load_functions(name: str, backend: str | None = None) -> tuple[str, dict]:
             _warned_fallback = True
         backend = "casadi"
     if backend == "compiled":
-        lib = ctypes.CDLL(str(shared_library(name)))
-        return backend, {k: CompiledFunction(lib, f["symbol"], f) for k, f in entry["functions"].items()}
+        lib = ctypes.CDLL(str(shared_library(name, library=library)))
+        return backend, {k: CompiledFunction(lib, f["symbol"], f) for k, f in functions.items()}
     if backend == "casadi":
         import casadi
 
-        text = (generated_dir() / entry["files"]["serialized"]["path"]).read_text()
+        text = (generated_dir() / entry["files"][_file_key(library, "serialized")]["path"]).read_text()
         loaded = {f.name(): f for f in casadi.StringDeserializer(text).unpack()}
-        return backend, {k: CasadiFunction(loaded[f["symbol"]], f) for k, f in entry["functions"].items()}
+        return backend, {k: CasadiFunction(loaded[f["symbol"]], f) for k, f in functions.items()}
     raise ValueError(f"unknown backend {backend!r}; use 'compiled' or 'casadi'")

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import casadi as cs
 
-from .export import FUNCTION_OPTIONS
+from .export import DERIVATIVES, FUNCTION_OPTIONS
 import sympy as sp
 
 TIME = sp.Symbol("t", real=True)
@@ -92,8 +92,12 @@ def solve_min_norm(A: cs.SX, c: cs.SX):
     return A.T @ cs.ldl_solve(c, D, LT, perm), cs.sqrt(cs.mmin(d) / cs.mmax(d))
 
 
-def phase_functions(sxm, fs, phase: ControlledPhase) -> dict:
-    """Add <phase>_closed_loop, <phase>_step and <phase>_guards to the function set."""
+def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) -> dict:
+    """Add <phase>_closed_loop, <phase>_step, <phase>_guards, <phase>_monitors to the function set.
+
+    With `derivatives`, also the benchmark's <phase>_jacobian, <phase>_lie and
+    <phase>_output_terms, in the separately compiled derivatives library.
+    """
     from .integrators import dopri5_step
 
     d, n = sxm.derivation, sxm.model.n
@@ -110,8 +114,10 @@ def phase_functions(sxm, fs, phase: ControlledPhase) -> dict:
         Hs, dhs, hs = sx(H), sx(dh), sx(h)
         kp = cs.vertcat(*[sx(k) for k, _ in phase.gains])
         kd = cs.vertcat(*[sx(k) for _, k in phase.gains])
-        rows.append(Hs @ g)  # L_g L_f h
-        rhs.append(-(Hs @ f + sx(drift) + kd * dhs + kp * hs))  # -(L_f^2 h + K_D L_f h + K_P h)
+        drift_s = sx(drift)
+        LgLfh, Lf2h = Hs @ g, Hs @ f + drift_s
+        rows.append(LgLfh)
+        rhs.append(-(Lf2h + kd * dhs + kp * hs))  # eq. (26): -(L_f^2 h + K_D L_f h + K_P h)
     else:
         hs = dhs = cs.SX(0, 1)
     for _, weights, ref in phase.force_outputs:
@@ -131,6 +137,16 @@ def phase_functions(sxm, fs, phase: ControlledPhase) -> dict:
     closed = fs.add(f"{phase.name}_closed_loop", ins,
                     [("xdot", cs.vertcat(qd, qdd)), ("u", u), ("lam", lam), ("y", hs), ("dy", dhs), ("cond", cond)],
                     f"closed-loop state derivative of {phase.name}, torques, contact forces, outputs")
+    if derivatives:
+        xdot = cs.vertcat(qd, qdd)
+        fs.add(f"{phase.name}_jacobian", ins, [("dxdot_dx", cs.jacobian(xdot, cs.vertcat(q, qd)))],
+               f"Jacobian of the closed-loop state derivative of {phase.name} (forward AD)", DERIVATIVES)
+    if derivatives and phase.outputs:
+        fs.add(f"{phase.name}_lie", ins, [("h", hs), ("Lfh", dhs), ("Lf2h", Lf2h), ("LgLfh", LgLfh)],
+               f"outputs of {phase.name} and their Lie derivatives under its constraints", DERIVATIVES)
+        fs.add(f"{phase.name}_output_terms", ins, [("h", hs), ("H", Hs), ("Lfh", dhs), ("drift", drift_s)],
+               f"dh/dq and the drift of y_ddot of {phase.name}, for numeric composition with f and g",
+               DERIVATIVES)
     # The step and the guards call the closed loop as a subfunction (MX), not inline copies.
     X, T, Hs_, P, Cc = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h"), cs.MX.sym("p", p.shape[0]), \
         cs.MX.sym("c", c.shape[0])

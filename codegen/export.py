@@ -20,6 +20,7 @@ import sympy as sp
 from .lagrangian import Derivation, jacobian_dot_qd, velocities
 
 FUNCTION_OPTIONS = {"cse": True}
+MAIN, DERIVATIVES = "main", "derivatives"  # the runtime library, and the benchmark's (compiled on demand)
 _UNARY = {
     sp.sin: cs.sin, sp.cos: cs.cos, sp.tan: cs.tan, sp.exp: cs.exp, sp.log: cs.log,
     sp.Abs: cs.fabs, sp.sign: cs.sign, sp.tanh: cs.tanh, sp.atan: cs.atan,
@@ -172,14 +173,16 @@ class FunctionSet:
 
     def __init__(self, sxm: SXModel):
         self.sxm = sxm
-        self.items: list[tuple[str, cs.Function, str]] = []
+        self.items: list[tuple[str, cs.Function, str, str]] = []
 
-    def add(self, name: str, inputs: list[tuple[str, cs.SX]], outputs: list[tuple[str, cs.SX]], doc: str):
+    def add(self, name: str, inputs: list[tuple[str, cs.SX]], outputs: list[tuple[str, cs.SX]], doc: str,
+            library: str = MAIN):
+        """Add a Function; library DERIVATIVES puts it in the separately compiled benchmark library."""
         f = cs.Function(
             f"{self.sxm.model.name}_{name}", [v for _, v in inputs], [cs.densify(v) for _, v in outputs],
             [k for k, _ in inputs], [k for k, _ in outputs], FUNCTION_OPTIONS,
         )
-        self.items.append((name, f, doc))
+        self.items.append((name, f, doc, library))
         return f
 
     def metadata(self) -> dict:
@@ -189,8 +192,9 @@ class FunctionSet:
                 "doc": doc,
                 "inputs": [[f.name_in(i), f.size1_in(i)] for i in range(f.n_in())],
                 "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
+                "library": library,
             }
-            for name, f, doc in self.items
+            for name, f, doc, library in self.items
         }
 
 
@@ -198,7 +202,7 @@ class FunctionSet:
 class Exported:
     """The SX Functions of one model and the metadata the runtime needs."""
 
-    functions: list[cs.Function]
+    functions: dict[str, list[cs.Function]]  # by library
     metadata: dict
 
 
@@ -253,27 +257,35 @@ def build_functions(d: Derivation, extensions=()) -> Exported:
     for extend in extensions:
         metadata.update(extend(sxm, fs))
     metadata["functions"] = fs.metadata()
-    return Exported([f for _, f, _ in fs.items], metadata)
+    libraries = {lib: [f for _, f, _, flib in fs.items if flib == lib] for lib in (MAIN, DERIVATIVES)}
+    return Exported({lib: fns for lib, fns in libraries.items() if fns}, metadata)
 
 
 def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def library_stem(name: str, library: str) -> str:
+    return name if library == MAIN else f"{name}_{library}"
+
+
 def write_model(exported: Exported, name: str, out: Path) -> dict:
-    """Write <name>.c and <name>.casadi into out; return the manifest entry."""
-    cg = cs.CodeGenerator(f"{name}.c", {"with_header": False, "verbose": False})
-    for f in exported.functions:
-        cg.add(f)
-    cg.generate(str(out) + "/")
-    serializer = cs.StringSerializer()
-    serializer.pack(exported.functions)
-    (out / f"{name}.casadi").write_text(serializer.encode())
+    """Write <name>.c and <name>.casadi (and <name>_derivatives.*) into out; return the manifest entry."""
     entry = dict(exported.metadata)
-    entry["files"] = {
-        kind: {"path": f"{name}{ext}", "sha256": sha256(out / f"{name}{ext}"), "bytes": (out / f"{name}{ext}").stat().st_size}
-        for kind, ext in (("c_source", ".c"), ("serialized", ".casadi"))
-    }
+    entry["files"] = {}
+    for library, functions in exported.functions.items():
+        stem = library_stem(name, library)
+        cg = cs.CodeGenerator(f"{stem}.c", {"with_header": False, "verbose": False})
+        for f in functions:
+            cg.add(f)
+        cg.generate(str(out) + "/")
+        serializer = cs.StringSerializer()
+        serializer.pack(functions)
+        (out / f"{stem}.casadi").write_text(serializer.encode())
+        prefix = "" if library == MAIN else f"{library}_"
+        for kind, ext in (("c_source", ".c"), ("serialized", ".casadi")):
+            path = out / f"{stem}{ext}"
+            entry["files"][prefix + kind] = {"path": path.name, "sha256": sha256(path), "bytes": path.stat().st_size}
     return entry
 
 

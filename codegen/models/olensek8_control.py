@@ -191,5 +191,7 @@ def phases(d) -> list[ControlledPhase]:
 
 
 def export(sxm, fs) -> dict:
-    """The closed-loop, step, guard and monitor Functions of the four phases."""
-    return {"phases": {ph.name: phase_functions(sxm, fs, ph) for ph in phases(sxm.derivation)}}
+    """The closed-loop, step, guard and monitor Functions of the four phases, and the
+    benchmark's derivatives of the left-stance ones (the right ones mirror them)."""
+    return {"phases": {ph.name: phase_functions(sxm, fs, ph, derivatives=ph.name.endswith("left"))
+                       for ph in phases(sxm.derivation)}}
