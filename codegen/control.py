@@ -15,7 +15,8 @@ LDL^T of M).  The Lie derivatives, with the references' time derivatives, are
     L_f^2 h   = dh/dq f + d(L_f h)/dq qd + d(L_f h)/dt
     L_g L_f h = dh/dq g                                     (the decoupling matrix)
 
-dh/dq and the drift terms are derived with sympy; f and g are numeric-form SX.  The
+h is a sympy expression; its derivatives are taken symbolically on its SX graph
+(CasADi's algorithmic differentiation, exact); f and g are numeric-form SX.  The
 feedback is eq. (26) of Olensek & Matjacic, L_g L_f h u = -(L_f^2 h + K_D L_f h + K_P h),
 stacked with the force rows sum_j w_j (lambda_0j + Lambda_j u) = r; a square system is solved
 by QR (its conditioning reported as min|R_ii| / max|R_ii|), a wide one by the
@@ -61,11 +62,15 @@ def param_symbols(names) -> dict[str, sp.Symbol]:
     return {k: sp.Symbol(k, real=True) for k in names}
 
 
-def lie_derivatives(h: sp.Matrix, q: sp.Matrix, qd: sp.Matrix):
-    """dh/dq, L_f h (= y_dot) and the drift part of y_ddot (all but dh/dq q_dd)."""
-    H = h.jacobian(q)
-    dh = H * qd + h.diff(TIME)
-    drift = dh.jacobian(q) * qd + dh.diff(TIME)
+def lie_derivatives(h: cs.SX, q: cs.SX, qd: cs.SX, t: cs.SX):
+    """dh/dq, L_f h (= y_dot) and the drift part of y_ddot (all but dh/dq q_dd).
+
+    By CasADi's symbolic differentiation of the SX graph of the sympy outputs: exact,
+    and far cheaper to generate than sympy's diff of the atan2 and square-root chains.
+    """
+    H = cs.jacobian(h, q)
+    dh = H @ qd + cs.jacobian(h, t)
+    drift = cs.jtimes(dh, q, qd) + cs.jacobian(dh, t)
     return H, dh, drift
 
 
@@ -109,12 +114,10 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
     f, g, lam0, Lam = sxm.affine_dynamics(phase.constraint_set)
     rows, rhs = [], []
     if phase.outputs:
-        h = sp.Matrix([e for _, e in phase.outputs])
-        H, dh, drift = lie_derivatives(h, d.q, d.qd)
-        Hs, dhs, hs = sx(H), sx(dh), sx(h)
+        hs = sx(sp.Matrix([e for _, e in phase.outputs]))
+        Hs, dhs, drift_s = lie_derivatives(hs, sxm.q, sxm.qd, t)
         kp = cs.vertcat(*[sx(k) for k, _ in phase.gains])
         kd = cs.vertcat(*[sx(k) for _, k in phase.gains])
-        drift_s = sx(drift)
         LgLfh, Lf2h = Hs @ g, Hs @ f + drift_s
         rows.append(LgLfh)
         rhs.append(-(Lf2h + kd * dhs + kp * hs))  # eq. (26): -(L_f^2 h + K_D L_f h + K_P h)

@@ -5,7 +5,7 @@ import pytest
 
 import bipedsim
 from bipedsim.backend import compiler, shared_library
-from bipedsim.bench import _harness, c_loop_ns, median_time
+from bipedsim.bench.timing import build_harness, c_loop_ns, median_time
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
 
@@ -22,7 +22,7 @@ def test_c_harness_computes_the_python_values(tmp_path, name, fname):
 
     spec = model_entry(name)["functions"][fname]
     inputs = [args[k] for k, _ in spec["inputs"]]
-    ns, values = c_loop_ns(_harness(tmp_path), shared_library(name), spec["symbol"], inputs, 10)
+    ns, values = c_loop_ns(build_harness(tmp_path), shared_library(name), spec["symbol"], inputs, 10)
     assert ns > 0
     np.testing.assert_allclose(values, np.ravel(f(*inputs)[0], order="F"), rtol=1e-13, atol=1e-13)
 
@@ -31,3 +31,86 @@ def test_median_time_counts_calls():
     calls = []
     median_time(lambda: calls.append(1), reps=10, batches=3)
     assert len(calls) == 1 + 30
+
+
+# --- the compared methods are right (so a fast but wrong one cannot look good) ------------
+
+@pytest.fixture(scope="module")
+def phase_states():
+    from bipedsim.bench.jacobians import settled_states
+
+    return settled_states(walk_steps=6)
+
+
+@pytest.fixture(scope="module")
+def derivatives_vm():
+    from bipedsim.backend import DERIVATIVES, load_functions
+
+    return load_functions("olensek8", "casadi", DERIVATIVES)[1]
+
+
+def test_closed_loop_jacobians_agree(phase_states, derivatives_vm):
+    """Compiled AD (same Function in the VM), finite differences and the 50-digit reference."""
+    from bipedsim.backend import load_functions
+    from bipedsim.bench.jacobians import _fd_python, rel_err
+    from bipedsim.bench.precision import reference_jacobian
+
+    model = bipedsim.load_model("olensek8")
+    _, vm_main = load_functions("olensek8", "casadi")
+    for phase, (x, t, c) in phase_states.items():
+        inputs = [x[:10], x[10:], np.array([t]), model.p, c]
+        ref = reference_jacobian(vm_main[f"{phase}_closed_loop"]._f, inputs)
+        ad = derivatives_vm[f"{phase}_jacobian"](*inputs)[0]
+        assert rel_err(ad, ref) < 1e-11
+        central = _fd_python(model.functions[f"{phase}_closed_loop"], inputs, 2, 6e-6, True)
+        assert rel_err(central, ref) < 1e-5
+        assert rel_err(central, ref) > 100 * rel_err(ad, ref)  # what the benchmark reports as more accurate
+
+
+def test_lie_derivative_methods_agree(phase_states, derivatives_vm):
+    from bipedsim.bench.jacobians import _fd_python, _numeric_f_g, rel_err
+
+    model = bipedsim.load_model("olensek8")
+    for phase, (x, t, c) in phase_states.items():
+        q, qd = x[:10], x[10:]
+        inputs = [q, qd, np.array([t]), model.p, c]
+        _, _, Lf2h, LgLfh = (o.copy() for o in derivatives_vm[f"{phase}_lie"](*inputs))
+        _, H, _, drift = derivatives_vm[f"{phase}_output_terms"](*inputs)
+        f, g = _numeric_f_g(model, phase, q, qd)
+        assert rel_err(H @ g, LgLfh) < 1e-9  # FROST's composition
+        assert rel_err(H @ f + drift[:, 0], Lf2h[:, 0]) < 1e-9
+        dLfh = _fd_python(lambda *a: [derivatives_vm[f"{phase}_lie"](*a)[1]], inputs, 3, 6e-6, True)
+        assert rel_err(dLfh[:, 10:20] @ g, LgLfh) < 1e-5
+
+
+@pytest.mark.parametrize("name", ["olensek8", "braun7"])
+def test_pinocchio_aba_derivatives_agree_with_compiled(name):
+    pin = pytest.importorskip("pinocchio")
+    from bipedsim.backend import DERIVATIVES, load_functions
+    from bipedsim.bench.pinocchio_models import BUILDERS
+
+    model = bipedsim.load_model(name)
+    ref = BUILDERS[name](dict(model.params), model.coordinates)
+    jac = load_functions(name, "casadi", DERIVATIVES)[1]["forward_dynamics_jacobian"]
+    rng = np.random.default_rng(5)
+    q, qd, u = rng.uniform(-0.5, 0.5, model.n), rng.normal(0, 1, model.n), rng.normal(0, 10, model.m)
+    T = ref.T
+    Tinv = np.linalg.inv(T)
+    pin.computeABADerivatives(ref.model, ref.data, T @ q, T @ qd, Tinv.T @ (model.input_matrix(q) @ u))
+    J_pin = np.hstack([Tinv @ ref.data.ddq_dq @ T, Tinv @ ref.data.ddq_dv @ T])
+    J = jac(q, qd, u, model.p)[0]
+    assert np.max(np.abs(J - J_pin)) < 1e-9 * max(1.0, np.max(np.abs(J_pin)))
+
+
+def test_c_finite_differences_match_python(tmp_path, phase_states):
+    from bipedsim.bench.jacobians import _fd_python
+    from bipedsim.generated import model_entry
+
+    model = bipedsim.load_model("olensek8")
+    x, t, c = phase_states["ss_left"]
+    inputs = [x[:10], x[10:], np.array([t]), model.p, c]
+    symbol = model_entry("olensek8")["functions"]["ss_left_closed_loop"]["symbol"]
+    _, values = c_loop_ns(build_harness(tmp_path), shared_library("olensek8"), symbol, inputs, 1,
+                          fd=("central", 2, 6e-6))
+    J_py = _fd_python(model.functions["ss_left_closed_loop"], inputs, 2, 6e-6, True)
+    np.testing.assert_allclose(values.reshape(20, 20, order="F"), J_py, rtol=1e-9, atol=1e-9)

@@ -6,7 +6,7 @@ import pytest
 import bipedsim
 
 from .conftest import random_state
-from .pinocchio_models import BUILDERS
+from bipedsim.bench.pinocchio_models import BUILDERS
 
 N_STATES = 200
 TOL = 1e-10

@@ -1,14 +1,18 @@
-"""`make bench`: what the generated code costs, measured on this machine in one run.
+"""`make bench` (`python -m bipedsim bench [--quick] [--json FILE]`): measured here, in one run.
 
-* codegen: derivation, SX/CSE and C writing per model (a fresh `python -m codegen`
-  into a temporary folder), compile time and generated C size;
-* per call of the main functions: in a C loop (harness.c, dlopen on the same library),
-  from Python through ctypes with preallocated buffers (`CompiledFunction.call`), the
-  checked Model API, `casadi.external` with numpy arguments, and CasADi's virtual
-  machine on the serialized functions.
+1. Jacobians, compiled against numeric (jacobians.py): the closed-loop state derivative
+   of each olensek8 phase, its decoupling matrix and L_f^2 h, and the unconstrained
+   dynamics against Pinocchio's analytical derivatives; errors against an
+   extended-precision reference (precision.py), finite-difference errors over steps.
+2. Per-call costs of the main compiled functions, in a C loop (harness.c) and from
+   Python (ctypes, the checked API, casadi.external, CasADi's virtual machine).
+3. Whole runs: case3 for 60 steps, braun-nominal for 10 s (simulation alone).
+4. Codegen: derivation, SX/CSE, writing and compilation per model, C size, and the
+   derivation time of a generic planar chain of 3..15 links with its fitted exponent.
 
-Each timing is a median over batches after a warm-up.  Compare ratios within one run:
-the machine's speed drifts.
+Timings are medians over batches after a warm-up; compare them as ratios within one
+run (the machine drifts).  Figures and the JSON go to build/bench/ unless --json says
+otherwise.  docs/benchmarks.md says how to read the table.
 """
 
 from __future__ import annotations
@@ -24,66 +28,55 @@ from pathlib import Path
 
 import numpy as np
 
-from ..backend import CFLAGS, compiler, load_functions, shared_library
-from ..generated import ROOT, generated_dir, model_entry, model_names
+from ..backend import CFLAGS, DERIVATIVES, compiler, load_functions, shared_library
+from ..generated import ROOT, model_entry, model_names
+from . import jacobians
+from .timing import build_harness, c_loop_ns, median_time
 
-HARNESS = Path(__file__).with_name("harness.c")
-
-
-def median_time(fn, reps: int, batches: int = 7) -> float:
-    """Median seconds per call of fn() over `batches` batches of `reps` calls."""
-    for _ in range(max(1, reps // 10)):
-        fn()
-    times = []
-    for _ in range(batches):
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            fn()
-        times.append((time.perf_counter() - t0) / reps)
-    return float(np.median(times))
+OUT = ROOT / "build" / "bench"
+TARGETS = {  # the issue's aims, checked in the table (no test asserts a time)
+    "rhs_c_us": 2.0, "rhs_python_us": 5.0, "speedup_c": 5.0, "speedup_python": 20.0, "accuracy_gain": 1000.0,
+    "realtime_factor": 200.0, "codegen_seconds": 20.0,
+}
 
 
-def _harness(tmp: Path) -> Path:
-    exe = tmp / "harness"
-    subprocess.run([compiler(), "-O2", "-o", str(exe), str(HARNESS), "-ldl"], check=True)
-    return exe
-
-
-def c_loop_ns(exe: Path, lib: Path, symbol: str, inputs: list[np.ndarray], reps: int) -> tuple[float, np.ndarray]:
-    stdin = " ".join(f"{v:.17g}" for a in inputs for v in np.ravel(a))
-    out = subprocess.run([str(exe), str(lib), symbol, str(reps)], input=stdin, capture_output=True, text=True,
-                         check=True).stdout.split("\n")
-    return float(out[0]), np.array([float(v) for v in out[1].split()])
-
-
-def codegen_costs(tmp: Path) -> dict:
+def codegen_costs(tmp: Path, chain_max: int) -> dict:
+    """A fresh `python -m codegen` into tmp, compiled; and the chain's scaling."""
     out = tmp / "generated"
+    env = dict(os.environ, PYTHONHASHSEED="0")
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "codegen", "--out", str(out)], cwd=ROOT, check=True, capture_output=True,
-                   env=dict(os.environ, PYTHONHASHSEED="0"))
-    total = time.perf_counter() - t0
+                   env=env)
+    codegen_wall = time.perf_counter() - t0
     per_model = json.loads((ROOT / "build" / "codegen_timings.json").read_text())
+    compile_wall = 0.0
     for name, entry in per_model.items():
         t0 = time.perf_counter()
         subprocess.run([compiler(), *CFLAGS, "-o", str(tmp / f"{name}.so"), str(out / f"{name}.c"), "-lm"],
                        check=True)
         entry["compile_s"] = time.perf_counter() - t0
-    return {"codegen_wall_s": total, "models": per_model}
+        compile_wall += entry["compile_s"]
+        deriv = out / f"{name}_derivatives.c"
+        entry["derivatives_c_bytes"] = deriv.stat().st_size if deriv.exists() else 0
+    chain = json.loads(subprocess.run([sys.executable, "-m", "codegen.chain", "3", str(chain_max)], cwd=ROOT,
+                                      check=True, capture_output=True, text=True, env=env).stdout)
+    n = np.array([int(k) for k in chain])
+    t = np.array([v["derivation_s"] + v["sx_s"] for v in chain.values()])
+    exponent = float(np.polyfit(np.log(n), np.log(t), 1)[0])
+    return {"codegen_wall_s": codegen_wall, "compile_wall_s": compile_wall, "models": per_model,
+            "chain": chain, "chain_exponent": exponent}
 
 
-def per_call_costs(name: str, exe: Path | None, quick: bool) -> dict:
+def per_call_costs(name: str, exe: Path, quick: bool) -> dict:
     from ..model import load_model
+    import casadi
 
     model = load_model(name)
     rng = np.random.default_rng(0)
-    q = rng.uniform(-1, 1, model.n)
-    qd = rng.normal(0, 1, model.n)
-    u = rng.normal(0, 10, model.m)
+    q, qd, u = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n), rng.normal(0, 10, model.m)
     args = {"q": q, "qd": qd, "u": u, "p": model.p}
     entry = model_entry(name)
     _, vm = load_functions(name, "casadi")
-    import casadi
-
     lib = shared_library(name)
     reps = 2000 if quick else 20000
     api = {
@@ -94,52 +87,125 @@ def per_call_costs(name: str, exe: Path | None, quick: bool) -> dict:
     }
     for cset in model.constraint_sets:
         api[f"constrained_dynamics_{cset}"] = lambda c=cset: model.constrained_dynamics(c, q, qd, u)
-    timed = list(api)
     rows = {}
-    for fname in timed:
+    for fname, call_api in api.items():
         spec = entry["functions"][fname]
         inputs = [args[k] for k, _ in spec["inputs"]]
         f = model.functions[fname]
         f(*inputs)
         ext = casadi.external(spec["symbol"], str(lib))
-        row = {
+        ns, first = c_loop_ns(exe, lib, spec["symbol"], inputs, reps * 10)
+        rows[fname] = {
+            "c_loop_us": ns / 1e3,
             "python_ctypes_us": median_time(f.call, reps) * 1e6,
-            "python_api_us": median_time(api[fname], reps) * 1e6,
+            "python_api_us": median_time(call_api, reps) * 1e6,
             "casadi_external_numpy_us": median_time(lambda: ext(*inputs), max(reps // 20, 50)) * 1e6,
             "casadi_vm_us": median_time(lambda: vm[fname](*inputs), max(reps // 20, 50)) * 1e6,
+            "c_matches_python": bool(np.allclose(first, np.ravel(f.call()[0], order="F"), rtol=1e-12, atol=1e-12)),
         }
-        if exe is not None:
-            ns, first = c_loop_ns(exe, lib, spec["symbol"], inputs, reps * 10)
-            row["c_loop_us"] = ns / 1e3
-            row["c_matches_python"] = bool(np.allclose(first, np.ravel(f.call()[0], order="F"), rtol=1e-12,
-                                                       atol=1e-12))
-        rows[fname] = row
     return rows
+
+
+def whole_runs() -> dict:
+    from ..cases import settings_table, walker_for
+
+    out = {}
+    for case, kw in (("case3", {"steps": 60, "duration": None}), ("braun-nominal", {"steps": None, "duration": 10.0})):
+        settings, params = settings_table(case).resolve(case, {})
+        result = walker_for(case).run(case, settings, params, **kw)
+        out[case] = {"status": result.status, "simulated_s": result.simulated_time, "wall_s": result.wall_time,
+                     "setup_s": result.setup_time, "realtime_factor": result.simulated_time / result.wall_time,
+                     "numeric_jacobian": "not used: the integrator is explicit (DOPRI5), no run uses a Jacobian"}
+    return out
+
+
+def figures(result: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for phase, row in result["closed_loop"]["olensek8"].items():
+        for kind, errors in row["fd_error_by_step"].items():
+            h = [float(k) for k in errors]
+            ax.loglog(h, list(errors.values()), "o-", ms=3, label=f"{phase} {kind} differences")
+        ax.axhline(row["jacobian_max_error"] or 1e-17, ls="--", lw=0.8, color="k")
+    ax.set_xlabel("finite-difference step")
+    ax.set_ylabel("max |J - J_ref| / max |J_ref|")
+    ax.set_title("olensek8 closed-loop Jacobian: finite differences vs compiled AD (dashed)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "fd_error.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    chain = result["codegen"]["chain"]
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    n = [int(k) for k in chain]
+    ax.loglog(n, [v["derivation_s"] + v["sx_s"] for v in chain.values()], "o-")
+    ax.set_xlabel("links")
+    ax.set_ylabel("derivation + SX translation [s]")
+    ax.set_title(f"planar chain: time ~ n^{result['codegen']['chain_exponent']:.2f}")
+    fig.tight_layout()
+    paths.append(out / "chain_scaling.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def _by(result_rows: dict, key: str) -> dict:
+    return {model: {phase: row[key] for phase, row in rows.items()} for model, rows in result_rows.items()}
 
 
 def main(quick: bool = False, json_path: str | None = None) -> int:
     if compiler() is None:
         print("bench: needs a C compiler", file=sys.stderr)
         return 2
+    from ..model import load_model
+
+    OUT.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        exe = _harness(tmp)
-        costs = codegen_costs(tmp)
+        exe = build_harness(tmp)
+        costs = codegen_costs(tmp, chain_max=9 if quick else 15)
+        t0 = time.perf_counter()
+        shared_library("olensek8", library=DERIVATIVES)
+        derivatives_build = time.perf_counter() - t0
+        o8 = load_model("olensek8")
+        closed = {"olensek8": jacobians.closed_loop(o8, exe, quick)}
+        lie = {"olensek8": jacobians.lie_derivatives(o8, quick)}
+        aba = {name: jacobians.pinocchio_aba(load_model(name), exe, quick) for name in model_names()}
         calls = {name: per_call_costs(name, exe, quick) for name in model_names()}
+    runs = whole_runs()
     result = {
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count(), "python": sys.version.split()[0]},
         "versions": _versions(),
         "cflags": list(CFLAGS),
-        "codegen_seconds": costs["codegen_wall_s"],
-        "codegen": costs["models"],
+        "quick": quick,
+        "codegen_seconds": costs["codegen_wall_s"] + costs["compile_wall_s"],
+        "codegen": costs,
+        "derivatives_library_build_s": derivatives_build,
+        "closed_loop": closed,
+        "lie_derivatives": lie,
+        "unconstrained_vs_pinocchio": aba,
         "per_call": calls,
+        "runs": runs,
+        "realtime_factor": {case: r["realtime_factor"] for case, r in runs.items()},
     }
+    for key in ("rhs_c_us", "rhs_python_us", "jacobian_c_us", "jacobian_python_us", "jacobian_max_error"):
+        result[key] = _by(closed, key)
+    for src, dst in (("jacobian_fd_central_c_us", "jacobian_fd_c_us"),
+                     ("jacobian_fd_central_python_us", "jacobian_fd_python_us"),
+                     ("jacobian_fd_central_max_error", "jacobian_fd_max_error")):
+        result[dst] = _by(closed, src)
+    result["figures"] = [str(p) for p in figures(result, OUT)]
     print(render(result))
-    if json_path:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(result, indent=1))
-        print(f"\nwrote {json_path}")
+    path = Path(json_path) if json_path else OUT / "bench.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1, default=float))
+    print(f"\nwrote {path} and {', '.join(result['figures'])}")
     return 0
 
 
@@ -147,23 +213,79 @@ def _versions() -> dict:
     import casadi
     import scipy
 
-    return {"numpy": np.__version__, "scipy": scipy.__version__, "casadi": casadi.__version__}
+    versions = {"numpy": np.__version__, "scipy": scipy.__version__, "casadi": casadi.__version__}
+    try:
+        import pinocchio
+
+        versions["pinocchio"] = pinocchio.__version__
+    except ImportError:
+        pass
+    return versions
+
+
+def _mark(ok: bool) -> str:
+    return "ok " if ok else "MISS"
 
 
 def render(r: dict) -> str:
-    lines = [f"codegen, both models from a clean tree: {r['codegen_seconds']:.2f} s (wall, incl. start-up)",
-             f"{'model':<10} {'derive s':>9} {'SX+CSE s':>9} {'write s':>8} {'compile s':>10} {'C kB':>7}"]
-    for name, c in r["codegen"].items():
-        lines.append(f"{name:<10} {c['derivation_s']:>9.2f} {c['export_s']:>9.2f} {c['write_s']:>8.2f} "
-                     f"{c['compile_s']:>10.2f} {c['c_bytes'] / 1e3:>7.0f}")
-    lines.append("")
-    lines.append(f"{'per call, µs (median)':<40} {'C loop':>6} {'ctypes':>6} {'API':>5} {'external':>8} "
-                 f"{'VM':>6} {'ctypes/C':>9}")
+    T = TARGETS
+    L = []
+    L.append("1. Jacobian of the closed-loop state derivative (olensek8, settled case3 state)")
+    L.append(f"{'phase':<9} {'method':<26} {'C µs':>9} {'Python µs':>10} {'error':>9}")
+    for phase, row in r["closed_loop"]["olensek8"].items():
+        L.append(f"{phase:<9} {'right-hand side':<26} {row['rhs_c_us']:>9.2f} {row['rhs_python_us']:>10.2f} {'':>9}"
+                 f"  {_mark(row['rhs_c_us'] <= T['rhs_c_us'])} C<={T['rhs_c_us']}"
+                 f" {_mark(row['rhs_python_us'] <= T['rhs_python_us'])} Py<={T['rhs_python_us']}")
+        L.append(f"{'':<9} {'compiled AD':<26} {row['jacobian_c_us']:>9.2f} {row['jacobian_python_us']:>10.2f} "
+                 f"{row['jacobian_max_error']:>9.1e}")
+        L.append(f"{'':<9} {'CasADi VM (same Function)':<26} {'':>9} {row['jacobian_vm_us']:>10.1f}")
+        for kind in ("forward", "central"):
+            L.append(f"{'':<9} {kind + ' differences':<26} {row[f'jacobian_fd_{kind}_c_us']:>9.2f} "
+                     f"{row[f'jacobian_fd_{kind}_python_us']:>10.1f} {row[f'jacobian_fd_{kind}_max_error']:>9.1e}")
+        sc = row["jacobian_fd_central_c_us"] / row["jacobian_c_us"]
+        sp = row["jacobian_fd_central_python_us"] / row["jacobian_python_us"]
+        acc = row["jacobian_fd_central_max_error"] / max(row["jacobian_max_error"], 1e-300)
+        L.append(f"{'':<9} AD vs central: {sc:.1f}x faster in C ({_mark(sc >= T['speedup_c'])}), {sp:.1f}x from "
+                 f"Python ({_mark(sp >= T['speedup_python'])}), {acc:.1e}x more accurate "
+                 f"({_mark(acc >= T['accuracy_gain'])})")
+    L.append("")
+    L.append("   decoupling matrix L_g L_f h and L_f^2 h (Python µs; errors of LgLfh / Lf2h)")
+    for phase, row in r["lie_derivatives"]["olensek8"].items():
+        for key, label in (("compiled", "compiled"), ("frost", "FROST: compiled dh/dq + numpy f, g"),
+                           ("fd", "finite differences of L_f h")):
+            L.append(f"{phase:<9} {label:<36} {row[f'{key}_python_us']:>9.1f}   "
+                     f"{row[f'{key}_LgLfh_error']:.1e} / {row[f'{key}_Lf2h_error']:.1e}")
+    L.append("")
+    L.append("   unconstrained dynamics d qdd / d (q, qd): compiled AD vs Pinocchio computeABADerivatives")
+    for name, row in r["unconstrained_vs_pinocchio"].items():
+        if row:
+            L.append(f"{name:<9} compiled C {row['compiled_c_us']:.2f} µs, Python {row['compiled_python_us']:.2f} µs "
+                     f"(error {row['compiled_max_error']:.1e}); Pinocchio Python {row['pinocchio_python_us']:.2f} µs "
+                     f"(error {row['pinocchio_max_error']:.1e}) "
+                     f"{_mark(row['compiled_python_us'] < row['pinocchio_python_us'])}")
+    L.append("")
+    L.append(f"2. per call, µs (median)          {'C loop':>7} {'ctypes':>7} {'API':>6} {'external':>9} {'VM':>7}")
     for name, rows in r["per_call"].items():
         for fname, row in rows.items():
-            c = row.get("c_loop_us", float("nan"))
-            lines.append(f"{name:<8} {fname:<31} {c:>6.2f} {row['python_ctypes_us']:>6.2f} "
-                         f"{row['python_api_us']:>5.1f} {row['casadi_external_numpy_us']:>8.1f} "
-                         f"{row['casadi_vm_us']:>6.1f} {row['python_ctypes_us'] / c:>8.1f}x"
-                         + ("" if row.get("c_matches_python", True) else "  C/PYTHON MISMATCH"))
-    return "\n".join(lines)
+            L.append(f"{name:<8} {fname:<32.32} {row['c_loop_us']:>7.2f} {row['python_ctypes_us']:>7.2f} "
+                     f"{row['python_api_us']:>6.1f} {row['casadi_external_numpy_us']:>9.1f} {row['casadi_vm_us']:>7.1f}"
+                     + ("" if row["c_matches_python"] else "  C/PYTHON MISMATCH"))
+    L.append("")
+    L.append("3. whole runs (simulation alone)")
+    for case, row in r["runs"].items():
+        L.append(f"{case:<14} {row['status']:<8} {row['simulated_s']:7.2f} s simulated in {row['wall_s']:.3f} s: "
+                 f"{row['realtime_factor']:.0f}x real time ({_mark(row['realtime_factor'] >= T['realtime_factor'])} "
+                 f">= {T['realtime_factor']:.0f}x); start-up {row['setup_s']:.3f} s")
+    L.append("")
+    c = r["codegen"]
+    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling {c['compile_wall_s']:.1f} s = "
+             f"{r['codegen_seconds']:.1f} s ({_mark(r['codegen_seconds'] <= T['codegen_seconds'])} <= "
+             f"{T['codegen_seconds']:.0f} s); benchmark derivatives library: {r['derivatives_library_build_s']:.1f} s")
+    L.append(f"{'model':<10} {'derive s':>9} {'SX+CSE s':>9} {'write s':>8} {'compile s':>10} {'C kB':>7} "
+             f"{'deriv. C kB':>12}")
+    for name, m in c["models"].items():
+        L.append(f"{name:<10} {m['derivation_s']:>9.2f} {m['export_s']:>9.2f} {m['write_s']:>8.2f} "
+                 f"{m['compile_s']:>10.2f} {m['c_bytes'] / 1e3:>7.0f} {m['derivatives_c_bytes'] / 1e3:>12.0f}")
+    L.append(f"planar chain 3..{max(int(k) for k in c['chain'])} links: derivation time ~ n^{c['chain_exponent']:.2f}")
+    return "\n".join(L)
+

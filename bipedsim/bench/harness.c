@@ -1,10 +1,13 @@
 /* Time one generated CasADi function in a C loop.
  *
- *   harness LIB SYMBOL REPS < inputs
+ *   harness LIB SYMBOL REPS [forward|central K STEP] < inputs
  *
  * LIB is the compiled model, SYMBOL the function; the input values (all inputs,
- * concatenated, dense) are read from standard input.  Prints the median time per
- * call in nanoseconds over 9 batches of REPS calls, then the first output's values.
+ * concatenated, dense) are read from standard input.  Prints the median time in
+ * nanoseconds over 9 batches of REPS, then values.  Plain: one call, and the first
+ * output.  forward/central: one finite-difference Jacobian of the first output with
+ * respect to every entry of the first K inputs (n+1 or 2n calls), step STEP, and that
+ * Jacobian (column-major).
  */
 #include <dlfcn.h>
 #include <stdio.h>
@@ -40,8 +43,35 @@ static int cmp(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
+/* One finite-difference Jacobian of output 0 with respect to the first k inputs. */
+static void fd_jacobian(eval_t eval, double **x, casadi_int *nx, casadi_int k, int central, double step,
+                        const double **arg, double **res, casadi_int *iw, double *w, casadi_int n0,
+                        double *base, double *jac) {
+    if (!central) { eval(arg, res, iw, w, 0); memcpy(base, res[0], n0 * sizeof(double)); }
+    casadi_int col = 0;
+    for (casadi_int i = 0; i < k; i++)
+        for (casadi_int j = 0; j < nx[i]; j++, col++) {
+            double keep = x[i][j];
+            x[i][j] = keep + step;
+            eval(arg, res, iw, w, 0);
+            double *J = jac + col * n0;
+            memcpy(J, res[0], n0 * sizeof(double));
+            if (central) {
+                x[i][j] = keep - step;
+                eval(arg, res, iw, w, 0);
+                for (casadi_int r = 0; r < n0; r++) J[r] = (J[r] - res[0][r]) / (2 * step);
+            } else {
+                for (casadi_int r = 0; r < n0; r++) J[r] = (J[r] - base[r]) / step;
+            }
+            x[i][j] = keep;
+        }
+}
+
 int main(int argc, char **argv) {
-    if (argc != 4) { fprintf(stderr, "usage: harness LIB SYMBOL REPS < inputs\n"); return 2; }
+    if (argc != 4 && argc != 7) {
+        fprintf(stderr, "usage: harness LIB SYMBOL REPS [forward|central K STEP] < inputs\n");
+        return 2;
+    }
     void *lib = dlopen(argv[1], RTLD_NOW);
     if (!lib) { fprintf(stderr, "harness: %s\n", dlerror()); return 2; }
     const char *f = argv[2];
@@ -55,26 +85,37 @@ int main(int argc, char **argv) {
     double **res = calloc(sz_res, sizeof *res);
     casadi_int *iw = calloc(sz_iw + 1, sizeof *iw);
     double *w = calloc(sz_w + 1, sizeof *w);
+    double **x = calloc(n_in + 1, sizeof *x);
+    casadi_int *nx = calloc(n_in + 1, sizeof *nx);
     for (casadi_int i = 0; i < n_in; i++) {
-        casadi_int n = nnz(sp_in(i));
-        double *x = calloc(n + 1, sizeof *x);
+        casadi_int n = nx[i] = nnz(sp_in(i));
+        x[i] = calloc(n + 1, sizeof **x);
         for (casadi_int k = 0; k < n; k++)
-            if (scanf("%lf", &x[k]) != 1) { fprintf(stderr, "harness: too few input values\n"); return 2; }
-        arg[i] = x;
+            if (scanf("%lf", &x[i][k]) != 1) { fprintf(stderr, "harness: too few input values\n"); return 2; }
+        arg[i] = x[i];
     }
     for (casadi_int i = 0; i < n_out; i++) res[i] = calloc(nnz(sp_out(i)) + 1, sizeof(double));
+    casadi_int n0 = nnz(sp_out(0));
+    int fd = argc == 7, central = fd && strcmp(argv[4], "central") == 0;
+    casadi_int k = fd ? atol(argv[5]) : 0, ncol = 0;
+    for (casadi_int i = 0; i < k && i < n_in; i++) ncol += nx[i];
+    double step = fd ? atof(argv[6]) : 0, *base = calloc(n0 + 1, sizeof(double));
+    double *jac = calloc(n0 * ncol + 1, sizeof(double));
     volatile double sink = 0;
-    for (long r = 0; r < reps; r++) { eval(arg, res, iw, w, 0); sink += res[0][0]; }  /* warm-up */
     double t[9];
-    for (int b = 0; b < 9; b++) {
+    for (int b = -1; b < 9; b++) {  /* b = -1: warm-up */
         double t0 = now();
-        for (long r = 0; r < reps; r++) { eval(arg, res, iw, w, 0); sink += res[0][0]; }
-        t[b] = (now() - t0) / reps * 1e9;
+        for (long r = 0; r < reps; r++) {
+            if (fd) fd_jacobian(eval, x, nx, k, central, step, arg, res, iw, w, n0, base, jac);
+            else eval(arg, res, iw, w, 0);
+            sink += res[0][0];
+        }
+        if (b >= 0) t[b] = (now() - t0) / reps * 1e9;
     }
     qsort(t, 9, sizeof t[0], cmp);
     printf("%.3f\n", t[4]);
-    casadi_int n0 = nnz(sp_out(0));
-    for (casadi_int k = 0; k < n0; k++) printf("%.17g ", res[0][k]);
+    casadi_int nv = fd ? n0 * ncol : n0;
+    for (casadi_int j = 0; j < nv; j++) printf("%.17g ", fd ? jac[j] : res[0][j]);
     printf("\n");
     return sink == 12345.678 ? 1 : 0;
 }

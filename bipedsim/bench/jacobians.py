@@ -1,0 +1,208 @@
+"""Compiled symbolic derivatives against numeric ones: time per Jacobian and error.
+
+For the closed-loop state derivative of each olensek8 phase (ss_left, ds_left at a
+settled case3 state):
+    compiled AD Jacobian   C loop, Python (ctypes), CasADi's virtual machine
+    finite differences     forward and central over the compiled right-hand side, in C
+                           and from Python
+and the decoupling matrix L_g L_f h with L_f^2 h: compiled, finite differences of the
+compiled L_f h, and FROST's way (compiled dh/dq and drift, numeric f and g from the
+compiled M, C qd + G and contact Jacobians, numpy solves).  For the unconstrained
+dynamics, Pinocchio's computeABADerivatives is the external reference.  Errors are
+max|J - J_ref| / max|J_ref| against an extended-precision reference (precision.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..backend import DERIVATIVES, load_functions, shared_library
+from ..generated import model_entry
+from .precision import reference_jacobian, reference_value
+from .timing import c_loop_ns, median_time
+
+FD_STEPS = {"forward": 1.5e-8, "central": 6e-6}  # ~sqrt(eps) and ~cbrt(eps), for O(1) states
+PHASES = ("ss_left", "ds_left")
+
+
+def rel_err(a, ref) -> float:
+    return float(np.max(np.abs(np.asarray(a) - ref)) / max(np.max(np.abs(ref)), 1e-300))
+
+
+def settled_states(walk_steps: int = 12) -> dict:
+    """{phase: (x, t, c)} at the middle of a settled case3 phase."""
+    from ..cases import settings_table
+    from ..olensek.walker import OlensekWalker
+
+    settings, params = settings_table("case3").resolve("case3", {})
+    w = OlensekWalker("case3", settings, params)
+    res = w.run(steps=walk_steps)
+    out = {}
+    runs, start = [], 0
+    for i in range(1, len(res.t) + 1):
+        if i == len(res.t) or res.phase[i] != res.phase[i - 1]:
+            runs.append((start, i))
+            start = i
+    for (a, b), (name, c) in zip(runs, w.instances):
+        if name in PHASES:
+            mid = (a + b) // 2
+            out[name] = (res.x[mid].copy(), float(res.t[mid]), c.copy())
+    return out
+
+
+def _fd_python(f, inputs, n_wrt, step, central):
+    """Finite-difference Jacobian of output 0 over the first n_wrt inputs, by ctypes calls."""
+    base = np.ravel(f(*inputs)[0], order="F").copy()
+    cols = []
+    for i in range(n_wrt):
+        for j in range(len(inputs[i])):
+            x = [np.array(a, dtype=float, copy=True) for a in inputs]
+            keep = x[i][j]
+            x[i][j] = keep + step
+            fp = np.ravel(f(*x)[0], order="F").copy()
+            if central:
+                x[i][j] = keep - step
+                fm = np.ravel(f(*x)[0], order="F").copy()
+                cols.append((fp - fm) / (2 * step))
+            else:
+                cols.append((fp - base) / step)
+    return np.column_stack(cols)
+
+
+def closed_loop(model, exe, quick: bool) -> dict:
+    """Jacobians of the closed-loop state derivative, per phase."""
+    name = model.name
+    _, deriv = load_functions(name, "compiled", DERIVATIVES)
+    _, vm = load_functions(name, "casadi", DERIVATIVES)
+    _, vm_main = load_functions(name, "casadi")
+    lib, dlib = shared_library(name), shared_library(name, library=DERIVATIVES)
+    entry = model_entry(name)["functions"]
+    reps = 200 if quick else 2000
+    out = {}
+    for phase, (x, t, c) in settled_states().items():
+        n = model.n
+        inputs = [x[:n], x[n:], np.array([t]), model.p, c]
+        rhs, jac = model.functions[f"{phase}_closed_loop"], deriv[f"{phase}_jacobian"]
+        ref = reference_jacobian(vm_main[f"{phase}_closed_loop"]._f, inputs)
+        J_ad = jac(*inputs)[0].copy()
+        row = {
+            "rhs_c_us": c_loop_ns(exe, lib, entry[f"{phase}_closed_loop"]["symbol"], inputs, reps * 10)[0] / 1e3,
+            "rhs_python_us": median_time(rhs.call, reps * 5) * 1e6,
+            "jacobian_c_us": c_loop_ns(exe, dlib, entry[f"{phase}_jacobian"]["symbol"], inputs, reps)[0] / 1e3,
+            "jacobian_python_us": median_time(jac.call, reps) * 1e6,
+            "jacobian_vm_us": median_time(lambda: vm[f"{phase}_jacobian"](*inputs), max(reps // 20, 10)) * 1e6,
+            "jacobian_max_error": rel_err(J_ad, ref),
+        }
+        for kind, step in FD_STEPS.items():
+            central = kind == "central"
+            ns, values = c_loop_ns(exe, lib, entry[f"{phase}_closed_loop"]["symbol"], inputs, reps // 2,
+                                   fd=(kind, 2, step))
+            J_c = values.reshape(2 * n, 2 * n, order="F")
+            row[f"jacobian_fd_{kind}_c_us"] = ns / 1e3
+            row[f"jacobian_fd_{kind}_max_error"] = rel_err(J_c, ref)
+            row[f"jacobian_fd_{kind}_python_us"] = median_time(
+                lambda: _fd_python(rhs, inputs, 2, step, central), max(reps // 50, 5)) * 1e6
+        out[phase] = row
+        out[phase]["fd_error_by_step"] = fd_error_sweep(rhs, inputs, ref)
+    return out
+
+
+def fd_error_sweep(rhs, inputs, ref) -> dict:
+    """Error of forward and central differences for steps 1e-2 ... 1e-12."""
+    steps = [10.0 ** -k for k in range(2, 13)]
+    return {kind: {f"{h:.0e}": rel_err(_fd_python(rhs, inputs, 2, h, kind == "central"), ref) for h in steps}
+            for kind in FD_STEPS}
+
+
+def _numeric_f_g(model, phase, q, qd):
+    """f, g of q_dd = f + g u under the phase's contacts, from compiled M, h, B, J (numpy)."""
+    M, h, B = model.mass_matrix(q), model.bias_forces(q, qd), model.input_matrix(q)
+    rows = model.constraint_sets["left_stance" if phase.startswith("ss") else "double_support"]
+    J = np.array([model.point_jacobian(p, q)["xz".index(a)] for p, a in rows])
+    jd = np.array([model.point_jacobian_dot_qd(p, q, qd)["xz".index(a)] for p, a in rows])
+    Minv = np.linalg.solve(M, np.column_stack([-h, B, J.T]))
+    a_h, a_B, a_J = Minv[:, 0], Minv[:, 1:1 + model.m], Minv[:, 1 + model.m:]
+    S = J @ a_J
+    lam_h = np.linalg.solve(S, -(jd + J @ a_h))
+    lam_B = np.linalg.solve(S, -(J @ a_B))
+    return a_h + a_J @ lam_h, a_B + a_J @ lam_B
+
+
+def lie_derivatives(model, quick: bool) -> dict:
+    """L_g L_f h and L_f^2 h: compiled vs finite differences vs FROST's composition."""
+    _, deriv = load_functions(model.name, "compiled", DERIVATIVES)
+    _, vm = load_functions(model.name, "casadi", DERIVATIVES)
+    reps = 200 if quick else 2000
+    out = {}
+    for phase, (x, t, c) in settled_states().items():
+        n = model.n
+        q, qd = x[:n], x[n:]
+        inputs = [q, qd, np.array([t]), model.p, c]
+        lie, terms = deriv[f"{phase}_lie"], deriv[f"{phase}_output_terms"]
+        ref_Lf2h = reference_value(vm[f"{phase}_lie"]._f, inputs, 2)
+        ref_LgLfh = reference_value(vm[f"{phase}_lie"]._f, inputs, 3).reshape(lie.outputs[3].shape, order="F")
+        _, _, Lf2h, LgLfh = (o.copy() for o in lie(*inputs))
+
+        def frost():
+            _, H, _, drift = terms(*inputs)
+            f, g = _numeric_f_g(model, phase, q, qd)
+            return H @ g, H @ f + drift[:, 0]
+
+        def finite_differences():  # of the compiled L_f h = y_dot(q, qd, t)
+            step = 6e-6
+            dLfh = _fd_python(lambda *a: [lie(*a)[1]], inputs, 3, step, True)  # wrt q, qd, t
+            H = dLfh[:, n:2 * n]
+            f, g = _numeric_f_g(model, phase, q, qd)
+            return H @ g, dLfh[:, :n] @ qd + H @ f + dLfh[:, 2 * n]
+
+        row = {"compiled_python_us": median_time(lie.call, reps) * 1e6,
+               "compiled_LgLfh_error": rel_err(LgLfh, ref_LgLfh), "compiled_Lf2h_error": rel_err(Lf2h[:, 0], ref_Lf2h)}
+        for key, method in (("frost", frost), ("fd", finite_differences)):
+            A, b = method()
+            row[f"{key}_python_us"] = median_time(method, max(reps // 20, 10)) * 1e6
+            row[f"{key}_LgLfh_error"] = rel_err(A, ref_LgLfh)
+            row[f"{key}_Lf2h_error"] = rel_err(b, ref_Lf2h)
+        out[phase] = row
+    return out
+
+
+def pinocchio_aba(model, exe, quick: bool) -> dict | None:
+    """The unconstrained dynamics' Jacobian: compiled AD vs Pinocchio's computeABADerivatives."""
+    try:
+        import pinocchio as pin
+    except ImportError:
+        return None
+    from .pinocchio_models import BUILDERS
+
+    ref_model = BUILDERS[model.name](dict(model.params), model.coordinates)
+    _, deriv = load_functions(model.name, "compiled", DERIVATIVES)
+    _, vm_main = load_functions(model.name, "casadi")
+    rng = np.random.default_rng(3)
+    n = model.n
+    q = np.zeros(n)
+    c = {k: i for i, k in enumerate(model.coordinates)}
+    q += rng.uniform(-0.5, 0.5, n)
+    q[[c[k] for k in model.coordinates if k in ("zH", "y")]] = 1.0
+    qd, u = rng.normal(0, 1, n), rng.normal(0, 10, model.m)
+    inputs = [q, qd, u, model.p]
+    ref = reference_jacobian(vm_main["forward_dynamics"]._f, inputs)
+    jac = deriv["forward_dynamics_jacobian"]
+    T = ref_model.T
+    Tinv = np.linalg.inv(T)
+    tau_pin = Tinv.T @ (model.input_matrix(q) @ u)
+    pm, pd = ref_model.model, ref_model.data
+
+    def aba():
+        pin.computeABADerivatives(pm, pd, T @ q, T @ qd, tau_pin)
+        return np.hstack([Tinv @ pd.ddq_dq @ T, Tinv @ pd.ddq_dv @ T])
+
+    reps = 200 if quick else 2000
+    entry = model_entry(model.name)["functions"]["forward_dynamics_jacobian"]
+    return {
+        "compiled_c_us": c_loop_ns(exe, shared_library(model.name, library=DERIVATIVES), entry["symbol"], inputs,
+                                   reps * 5)[0] / 1e3,
+        "compiled_python_us": median_time(jac.call, reps) * 1e6,
+        "compiled_max_error": rel_err(jac(*inputs)[0], ref),
+        "pinocchio_python_us": median_time(aba, reps) * 1e6,
+        "pinocchio_max_error": rel_err(aba(), ref),
+    }
