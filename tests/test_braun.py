@@ -283,12 +283,86 @@ def test_nominal_walks_ten_seconds_and_reports_its_reading():
     np.testing.assert_allclose(r.forces[:, 3], lam[:, 1] + lam[:, 3])
 
 
-@pytest.mark.xfail(reason="measured 0.75 m/s over 10 s (paper 0.88): the speed gap is open, docs/modelling.md",
-                   strict=False)
+@pytest.mark.xfail(reason="measured 0.793 m/s over 10 s (paper 0.88, -9.9%): no reading tried closes the speed "
+                   "gap, docs/modelling.md", strict=True)
 def test_nominal_mean_speed_within_five_percent_of_the_paper():
     s, mp = _resolve("braun-nominal")
     r = run("braun-nominal", s, mp, steps=None, duration=10.0)
     assert abs(r.extra["mean_speed"] / 0.88 - 1) < 0.05
+
+
+@pytest.mark.parametrize("case,speed", [("braun-nominal", 0.793), ("braun-fast", 0.844), ("braun-slow", 0.695)])
+def test_each_gait_walks_thirty_seconds_on_a_period_one_cycle(case, speed):
+    """From rest to 30 s with no stall: speed over the first 10 s as measured (paper 0.88,
+    0.96, 0.60), upper body settled (per-step means within 1 deg of the last) after <= 6
+    steps, and the heel-strike state repeats (period 1) in the last steps (measured 2e-5 to
+    4e-3 in rad/s, largest for nominal, still contracting)."""
+    s, mp = _resolve(case)
+    r = run(case, s, mp, steps=None, duration=30.0)
+    assert r.status == "walking", r.reason
+    i10 = np.searchsorted(r.t, 10.0)
+    assert abs((r.x[i10, 0] - r.x[0, 0]) / r.t[i10] - speed) < 0.01
+    th = r.extra["upper_body_angle_deg"]
+    assert th["settled_after_steps"] is not None and th["settled_after_steps"] <= 6
+    strikes = [np.array(k["state"]) for k in r.extra["strikes"]]
+    assert np.abs(strikes[-1] - strikes[-3]).max() < 1e-2  # same leg two steps apart
+    assert 0.14 < r.extra["cost_of_transport"] < 0.2  # positive work (paper: 0.2)
+    assert all(st.step_length > 0.4 for st in r.steps)
+
+
+def test_foot_mass_centre_reading_decides_longevity():
+    """With the foot mass centre at the ankle (foot_com_reading=model) the nominal gait stalls
+    in a standing deadlock (measured at 11.8 s); at the foot's centroid (default) it walks."""
+    s, mp = _resolve("braun-nominal", foot_com_reading="model")
+    r = run("braun-nominal", s, mp, steps=None, duration=16.0)
+    assert r.status == "fell" and "standing deadlock" in r.reason
+    s, mp = _resolve("braun-nominal")
+    model = run("braun-nominal", s, mp, steps=1, duration=None).params
+    assert model["foot_com_along"] == pytest.approx((0.2052 - 0.0684) / 3)
+    assert model["foot_com_normal"] == pytest.approx(-2 * 0.0702 / 3)
+
+
+ROBUSTNESS = {  # what the paper claims; measured on the default reading (docs/modelling.md)
+    "push +200 N": dict(push_force=200, push_start=5.0),
+    "push -200 N": dict(push_force=-200, push_start=5.0),
+    "push +200 N late": dict(push_force=200, push_start=5.3),
+    "push -200 N late": dict(push_force=-200, push_start=5.3),
+    "slope -5": dict(slope_deg=-5), "mass +10%": dict(mass_scale=1.1), "mass -10%": dict(mass_scale=0.9),
+    "length +10%": dict(length_scale=1.1), "length -10%": dict(length_scale=0.9),
+}
+
+
+@pytest.mark.parametrize("case", ["braun-nominal", "braun-fast", "braun-slow"])
+@pytest.mark.parametrize("what", ROBUSTNESS)
+def test_keeps_walking_ten_seconds_after_a_disturbance(case, what):
+    over = ROBUSTNESS[what]
+    s, mp = _resolve(case, **{k: str(v) for k, v in over.items()})
+    end = (over["push_start"] + 0.2 if "push_start" in over else 0.0) + 10.0
+    r = run(case, s, mp, steps=None, duration=end)
+    assert r.status == "walking", r.reason
+    assert r.steps[-1].t_end > end - 1.5  # still stepping at the end
+
+
+@pytest.mark.parametrize("case,walks", [("braun-nominal", False), ("braun-fast", False), ("braun-slow", True)])
+def test_uphill_five_degrees_from_rest(case, walks):
+    """+5 deg: only the slow gait walks 10 s from rest (nominal falls at 3.9 s, fast at 4.5 s;
+    nominal walks +3 deg).  Reported as measured, docs/modelling.md."""
+    s, mp = _resolve(case, slope_deg="5")
+    r = run(case, s, mp, steps=None, duration=10.0)
+    assert (r.status == "walking") == walks, r.reason
+
+
+def test_live_steps_equal_the_final_ones_and_partial_steps_are_left_out():
+    """on_step is called as each heel strike ends a step, with the record the finished run
+    gives; the partial step at the end is not a step (reported apart)."""
+    s, mp = _resolve("braun-fast")
+    live = []
+    r = run("braun-fast", s, mp, steps=None, duration=4.0, on_step=live.append)
+    assert live == r.steps and len(live) >= 4
+    assert [st.t_end for st in r.steps[:-1]] == [k["t"] for k in r.extra["strikes"]]
+    assert r.steps[-1].t_end < 4.0 and all(st.step_length > 0 for st in r.steps)
+    part = r.extra["partial_step"]
+    assert part["t_start"] == r.steps[-1].t_end and part["t_end"] == 4.0
 
 
 def test_same_inputs_give_the_same_numbers():

@@ -47,7 +47,7 @@ def _dt_weights(t):
     return w
 
 
-def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, on_step, paper_speed):
+def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, paper_speed):
     n = walk.n
     model = walk.model
     t, x = res.t, res.x
@@ -78,9 +78,6 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     cot = w_pos / (weight * distance) if distance > 0 else float("inf")
     cot_abs = w_abs / (weight * distance) if distance > 0 else float("inf")
     steps = step_records(walk, res, lam, active)
-    for s in steps:
-        if on_step is not None:
-            on_step(s)
     theta = x[:, 2] + walk.alpha  # upper-body angle to the inertial horizontal
     extra = {
         "contact_release": walk.settings["contact_release"],
@@ -106,6 +103,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "transitions": walk.transitions,
         "upper_body_angle_deg": theta_stats(t, theta, steps),
         "engine_stats": res.stats,
+        "partial_step": partial_step(walk, res, steps),
         "cadence_steps_per_min": (60.0 * (len(steps) - 1) / (steps[-1].t_end - steps[1].t_start)
                                   if len(steps) > 2 else None),
     }
@@ -157,9 +155,11 @@ def theta_stats(t, theta, steps):
 
 
 def step_records(walk, res, lam, active) -> list[StepRecord]:
-    """Steps from heel strike to the next heel strike (step 0 from t = 0)."""
-    n = walk.n
-    t, x = res.t, res.x
+    """Steps from heel strike to the next heel strike (step 0 from t = 0).
+
+    Only complete steps: the partial one a duration-limited run (or a fall) ends in is
+    left out (see partial_step)."""
+    t = res.t
     strikes = [(0.0, _stance_at_start(walk, res), 0)]
     for ev in res.events:
         if ev.next_phase is None or ev.next_phase == ev.phase:
@@ -169,29 +169,104 @@ def step_records(walk, res, lam, active) -> list[StepRecord]:
             if b.state(side) == 1 and a.state(side) != 1:
                 idx = int(np.searchsorted(t, ev.t, side="right") - 1)
                 strikes.append((ev.t, side, idx))
-    strikes.append((float(t[-1]), None, len(t) - 1))
     out = []
     for k in range(len(strikes) - 1):
-        t0, leg, i0 = strikes[k]
-        t1, leg_next, i1 = strikes[k + 1]
-        if t1 <= t0:
-            continue
-        sel = (t >= t0) & (t <= t1)
-        speed = float((x[i1, 0] - x[i0, 0]) / (t1 - t0))
-        both = active[:, 0:2].any(axis=1) & active[:, 2:4].any(axis=1)
-        ds = float(np.sum(np.diff(t[sel]) * both[sel][:-1])) if sel.sum() > 1 else 0.0
-        zf = np.array([lam[:, 1], lam[:, 3], lam[:, 5], lam[:, 7]]).T
-        act = active[:, :4]
-        vals = zf[sel][act[sel]]
-        step_length = 0.0
-        if leg_next is not None:
-            r = walk.model.point_positions(x[i1, :n])
-            other = SIDES[1 - SIDES.index(leg_next)]
-            step_length = float(r[f"{leg_next}_heel"][0] - r[f"{other}_heel"][0])
-        out.append(StepRecord(k=k, leg=leg or "-", t_start=float(t0), t_end=float(t1), speed=speed,
-                              step_length=step_length, double_support=ds,
-                              min_normal_force=float(vals.min()) if vals.size else 0.0))
+        (t0, leg, i0), (t1, leg_next, i1) = strikes[k], strikes[k + 1]
+        if t1 > t0:
+            out.append(one_step(walk, k, t, res.x, lam, active, t0, t1, i0, i1, leg, leg_next))
     return out
+
+
+def partial_step(walk, res, steps) -> dict | None:
+    """The step the run ended in (from the last heel strike to the end), if it lasted."""
+    t0 = steps[-1].t_end if steps else 0.0
+    if res.t[-1] <= t0:
+        return None
+    i0 = int(np.searchsorted(res.t, t0, side="right") - 1)
+    return {"t_start": float(t0), "t_end": float(res.t[-1]),
+            "speed": float((res.x[-1, 0] - res.x[i0, 0]) / (res.t[-1] - t0))}
+
+
+def one_step(walk, k, t, x, lam, active, t0, t1, i0, i1, leg, leg_next) -> StepRecord:
+    """The record of step k, from the heel strike at (t0, sample i0) to the one at (t1, i1)."""
+    n = walk.n
+    sel = (t >= t0) & (t <= t1)
+    speed = float((x[i1, 0] - x[i0, 0]) / (t1 - t0))
+    both = active[:, 0:2].any(axis=1) & active[:, 2:4].any(axis=1)
+    ds = float(np.sum(np.diff(t[sel]) * both[sel][:-1])) if sel.sum() > 1 else 0.0
+    zf = np.array([lam[:, 1], lam[:, 3], lam[:, 5], lam[:, 7]]).T
+    vals = zf[sel][active[:, :4][sel]]
+    r = walk.model.point_positions(x[i1, :n])
+    other = SIDES[1 - SIDES.index(leg_next)]
+    step_length = float(r[f"{leg_next}_heel"][0] - r[f"{other}_heel"][0])
+    return StepRecord(k=k, leg=leg or "-", t_start=float(t0), t_end=float(t1), speed=speed,
+                      step_length=step_length, double_support=ds,
+                      min_normal_force=float(vals.min()) if vals.size else 0.0)
+
+
+class LiveSteps:
+    """Step records as the run goes: each one passed to on_step when its heel strike ends it.
+
+    It sees every state the engine passes to the phases' `project` hook (which returns it
+    unchanged): accepted step ends, then, in a step that crosses a guard, the trial points
+    of the event location.  At the event these are replaced by the located state and the
+    state after the reset, as the engine records them, so a live record equals the one
+    step_records makes from the whole run (tests/test_braun.py)."""
+
+    def __init__(self, walk, on_step, t0: float, x0: np.ndarray, phase0: str, leg0: str):
+        self.walk, self.on_step = walk, on_step
+        self.t, self.x, self.phase = [t0], [x0.copy()], [phase0]
+        self.k = 0
+        self.start = (t0, leg0)
+        self.t_event = t0  # the time of the last event (samples are increasing after it)
+
+    def sample(self, x, t):
+        self.t.append(t)
+        self.x.append(x.copy())
+        self.phase.append(self.phase[-1])
+        return x
+
+    def event(self, ev, strike_leg: str | None):
+        # The step that crossed: its end (the latest sample) and the trial points of the
+        # engine's event location after it are replaced by the located state.
+        p = int(np.argmax(self.t))
+        if self.t[p] > self.t_event:
+            del self.t[p:], self.x[p:], self.phase[p:]
+        self.t_event = ev.t
+        self.t.append(ev.t), self.x.append(ev.x_minus.copy()), self.phase.append(ev.phase)
+        if ev.next_phase != ev.phase:
+            self.t.append(ev.t), self.x.append(ev.x_plus.copy()), self.phase.append(ev.next_phase)
+        if strike_leg is None:
+            return
+        (t0, leg), t1 = self.start, ev.t
+        if t1 > t0:
+            t = np.array(self.t)
+            j0 = int(np.searchsorted(t, t0, side="left"))  # every sample at t >= t0, as step_records
+            t = t[j0:]
+            x = np.array(self.x[j0:])
+            lam, active = _outputs(self.walk, x, self.phase[j0:])
+            i0 = int(np.searchsorted(t, t0, side="right") - 1)
+            self.on_step(one_step(self.walk, self.k, t, x, lam, active, t0, t1, i0, len(t) - 1, leg, strike_leg))
+            self.k += 1
+            del self.t[:j0], self.x[:j0], self.phase[:j0]
+        self.start = (t1, strike_leg)
+
+
+def _outputs(walk, x, phases):
+    """Real lambda and the active masks at the samples x (one row each) in their phases."""
+    n = walk.n
+    f = walk.model.functions["gauss_dynamics"]
+    lam = np.zeros((len(x), 10))
+    active = np.zeros((len(x), len(ITEMS)), dtype=bool)
+    cache = {}
+    for i, name in enumerate(phases):
+        if name not in cache:
+            mode = walk.modes[name]
+            cache[name] = (walk.control_vector(mode), row_mask(mode.items), np.array([k in mode.items for k in ITEMS]))
+        c, m, act = cache[name]
+        lam[i] = f(x[i, :n], x[i, n:], walk.model.p, c, m)[2][:, 0]
+        active[i] = act
+    return lam, active
 
 
 def _stance_at_start(walk, res) -> str:

@@ -55,9 +55,17 @@ SETTINGS = [
             "|".join(RELEASE_READINGS), CONTACT),
     Setting("inactive_check", "real", "-", "under contact_release=desired, which motion must not accelerate an "
             "inactive touching item into its gap: the real one or the Q_d-driven one", "real|desired", CONTACT),
+    Setting("knee_lock_states", "1", "-", "leg states in which the knee at its stop is a bilateral lock under "
+            "the locked readings (desired, physical_locked)", "1|1,4|1,2|1,2,4", CONTACT),
+    Setting("heel_strike_from", "3", "-", "a heel touching down returns the leg to state 1 from states 3 and 4 "
+            "(Fig. 3: '3') or also from state 2 ('2': a heel re-touch after heel-off)", "3|2", CONTACT),
     Setting("gap_allowance", 1e-6, "m|rad", "an inactive item released at zero gap may sink this far before "
             "it counts as an impact", "positive", CONTACT),
     Setting("gap_tol", 2e-6, "m|rad", "an item within this gap counts as touching at an event", "positive", CONTACT),
+    Setting("foot_com_reading", "centroid", "-", "where the foot's mass centre is (Table I leaves it open): "
+            "'centroid' (default: of the triangle heel-toe-ankle, 4.6 cm ahead of and 4.7 cm below the ankle) or "
+            "'model' (the braun7 model's foot_com, at the ankle); an explicit --set foot_com_along/_normal wins",
+            "centroid|model", "model"),
     Setting("push_force", 0.0, "N", "horizontal push at the upper body's mass centre (+ forward)", "real", DIST),
     Setting("push_start", 5.0, "s", "push start time", "nonnegative", DIST),
     Setting("push_duration", 0.2, "s", "push duration", "nonnegative", DIST),

@@ -65,6 +65,7 @@ class BraunSystem:
         self.reading = settings["contact_release"]
         self.use_desired = 1.0 if self.reading == "desired" else 0.0
         self.locked_knee = self.reading in ("desired", "physical_locked")
+        self.lock_states = tuple(int(k) for k in str(settings["knee_lock_states"]).split(","))
         self.gap_tol = float(settings["gap_tol"])
         self.n = model.n
         self.inconsistent_events = 0
@@ -83,7 +84,7 @@ class BraunSystem:
 
     def locked(self, states: tuple[int, int]) -> set[str]:
         """Items that may not release: the stance knee in state 1 under the locked readings."""
-        return {f"{side}_knee" for side, k in zip(SIDES, states) if self.locked_knee and k == 1}
+        return {f"{side}_knee" for side, k in zip(SIDES, states) if self.locked_knee and k in self.lock_states}
 
     # --- evaluations ----------------------------------------------------------------
     def dynamics(self, q, qd, c, items) -> dict:

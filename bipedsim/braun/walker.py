@@ -55,10 +55,13 @@ class Mode:
         return self.states[SIDES.index(side)]
 
 
-def leg_transition(state: int, side: str, before, after) -> int:
-    """Fig. 3 for one leg from the change of its items (before -> after)."""
+def leg_transition(state: int, side: str, before, after, strike_from=(3, 4)) -> int:
+    """Fig. 3 for one leg from the change of its items (before -> after).
+
+    strike_from: the states a heel strike returns to state 1 from (Fig. 3: 3 and 4; the
+    reading heel_strike_from=2 also counts a heel re-touch in state 2)."""
     toe, heel, knee = f"{side}_toe", f"{side}_heel", f"{side}_knee"
-    if heel in after and heel not in before and state in (3, 4):
+    if heel in after and heel not in before and state in strike_from:
         return 1  # heel strike
     if state == 1 and heel not in after and heel in before:
         state = 2  # heel-off
@@ -69,14 +72,19 @@ def leg_transition(state: int, side: str, before, after) -> int:
     return state
 
 
-def transition(states, before, after) -> tuple[int, int]:
-    return tuple(leg_transition(s, side, before, after) for s, side in zip(states, SIDES))
+def transition(states, before, after, strike_from=(3, 4)) -> tuple[int, int]:
+    return tuple(leg_transition(s, side, before, after, strike_from) for s, side in zip(states, SIDES))
 
 
 def model_parameters(settings: dict, model_params: dict) -> dict:
     """--set model parameters, then mass_scale, length_scale and slope_deg applied."""
     base = load_model("braun7")
-    values = dict(base.params) | dict(model_params)
+    values = dict(base.params)
+    if settings["foot_com_reading"] == "centroid":
+        # the centroid of the foot's triangle heel-toe-ankle, from the ankle (docs/modelling.md)
+        values["foot_com_along"] = (values["foot_toe"] - values["foot_heel"]) / 3.0
+        values["foot_com_normal"] = -2.0 * values["ankle_height"] / 3.0
+    values |= dict(model_params)
     ms, ls = float(settings["mass_scale"]), float(settings["length_scale"])
     for k in SEGMENT_MASSES:
         values[k] *= ms
@@ -161,6 +169,11 @@ class BraunWalk:
         self.alpha = math.radians(float(settings["slope_deg"]))
         self.modes: dict[str, Mode] = {}
         self.transitions: list[dict] = []
+        self.observer = None  # Phase.project: sees each accepted state, returns it unchanged
+        self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
+
+    def transition(self, states, before, after) -> tuple[int, int]:
+        return transition(states, before, after, self.strike_from)
 
     # --- modes ------------------------------------------------------------------------
     def control_vector(self, mode: Mode) -> np.ndarray:
@@ -192,22 +205,22 @@ class BraunWalk:
         def guards(x, t):
             return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
 
-        return Phase(name, step, guards, GUARD_SPECS)
+        return Phase(name, step, guards, GUARD_SPECS, self.observer)
 
     # --- events -----------------------------------------------------------------------
     def settle(self, q, qd, mode: Mode, items, t: float, cause: str) -> Mode:
         """The consistent set and the leg states after a change to `items`."""
-        states = transition(mode.states, mode.items, items)
+        states = self.transition(mode.states, mode.items, items)
 
         def states_for(sub):
-            return transition(states, items, sub)
+            return self.transition(states, items, sub)
 
         def control(sub):
             st = states_for(sub)
             return self.control_vector(Mode(frozenset(sub), st, mode.push))
 
         chosen, viol = self.system.active_set(q, qd, frozenset(items), states_for, control)
-        new = Mode(frozenset(chosen), transition(states, items, chosen), mode.push)
+        new = Mode(frozenset(chosen), self.transition(states, items, chosen), mode.push)
         self.transitions.append({"t": t, "cause": cause, "from": mode.name, "to": new.name,
                                  "violation": float(viol)})
         return new
@@ -226,7 +239,7 @@ class BraunWalk:
             items = mode.items - {guard}
             info["release"] = guard
         else:  # impact
-            states_after = transition(mode.states, mode.items, mode.items | {guard})
+            states_after = self.transition(mode.states, mode.items, mode.items | {guard})
             lock = self.system.locked(states_after)
             qd, items, imp = self.system.impact(q, qd, mode.items, [guard], lock)
             info.update(imp)
@@ -263,16 +276,27 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     phases = _Modes(walk.phase, walk.modes)
     walk.register(mode0)
     heel_strikes: list[float] = []
+    live = None
+    if on_step is not None:
+        from .analysis import LiveSteps
+
+        live = LiveSteps(walk, on_step, 0.0, np.concatenate([q0, qd0]), mode0.name,
+                         "right" if states0[0] == 1 else "left")
+        walk.observer = live.sample
 
     def on_event(ev):
-        if ev.next_phase is None or ev.next_phase == ev.phase:
-            return
-        a, b = walk.modes[ev.phase], walk.modes[ev.next_phase]
-        for side in SIDES:
-            if b.state(side) == 1 and a.state(side) != 1:
-                heel_strikes.append(ev.t)
-                if steps is not None and len(heel_strikes) >= steps:
-                    raise Stop("walking", f"completed {steps} steps at t={ev.t:.3f} s")
+        strike = None
+        if ev.next_phase is not None and ev.next_phase != ev.phase:
+            a, b = walk.modes[ev.phase], walk.modes[ev.next_phase]
+            for side in SIDES:
+                if b.state(side) == 1 and a.state(side) != 1:
+                    strike = side
+        if live is not None:
+            live.event(ev, strike)
+        if strike is not None:
+            heel_strikes.append(ev.t)
+            if steps is not None and len(heel_strikes) >= steps:
+                raise Stop("walking", f"completed {steps} steps at t={ev.t:.3f} s")
 
     setup = time.perf_counter() - t_setup
     t0 = time.perf_counter()
@@ -294,5 +318,4 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
                   f"for {res.t[-1] - last:.1f} s > stall_time={stall:g} s (standing deadlock)")
     from .analysis import summarize
 
-    return summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, on_step,
-                     PAPER_SPEED.get(case))
+    return summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, PAPER_SPEED.get(case))
