@@ -9,6 +9,7 @@ Exit codes: 0 walking, 3 fell (or a numerical failure), 2 bad input.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from .generated import StaleModelError, model_names
@@ -92,15 +93,20 @@ def _trends(args) -> int:
 
 
 def _build(args) -> int:
+    from concurrent.futures import ThreadPoolExecutor
+
     from .backend import compiler, shared_library
     from .generated import check_current
 
     if compiler() is None:
         print("bipedsim: no C compiler found; the runtime will use CasADi's serialized functions", file=sys.stderr)
         return 0
-    for name in model_names():
+    names = model_names()
+    for name in names:
         check_current(name)
-        print(f"{name}: {shared_library(name)}")
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # one compiler per core
+        for name, lib in zip(names, pool.map(shared_library, names)):
+            print(f"{name}: {lib}")
     return 0
 
 

@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -49,13 +50,19 @@ def codegen_costs(tmp: Path, chain_max: int) -> dict:
                    env=env)
     codegen_wall = time.perf_counter() - t0
     per_model = json.loads((ROOT / "build" / "codegen_timings.json").read_text())
-    compile_wall = 0.0
-    for name, entry in per_model.items():
+
+    def compile_one(name):
         t0 = time.perf_counter()
         subprocess.run([compiler(), *CFLAGS, "-o", str(tmp / f"{name}.so"), str(out / f"{name}.c"), "-lm"],
                        check=True)
-        entry["compile_s"] = time.perf_counter() - t0
-        compile_wall += entry["compile_s"]
+        return time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # as `make build` does
+        seconds = dict(zip(per_model, pool.map(compile_one, per_model)))
+    compile_wall = time.perf_counter() - t0
+    for name, entry in per_model.items():
+        entry["compile_s"] = seconds[name]
         deriv = out / f"{name}_derivatives.c"
         entry["derivatives_c_bytes"] = deriv.stat().st_size if deriv.exists() else 0
     chain = json.loads(subprocess.run([sys.executable, "-m", "codegen.chain", "3", str(chain_max)], cwd=ROOT,
@@ -278,7 +285,8 @@ def render(r: dict) -> str:
                  f">= {T['realtime_factor']:.0f}x); start-up {row['setup_s']:.3f} s")
     L.append("")
     c = r["codegen"]
-    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling {c['compile_wall_s']:.1f} s = "
+    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling (in parallel) "
+             f"{c['compile_wall_s']:.1f} s = "
              f"{r['codegen_seconds']:.1f} s ({_mark(r['codegen_seconds'] <= T['codegen_seconds'])} <= "
              f"{T['codegen_seconds']:.0f} s); benchmark derivatives library: {r['derivatives_library_build_s']:.1f} s")
     L.append(f"{'model':<10} {'derive s':>9} {'SX+CSE s':>9} {'write s':>8} {'compile s':>10} {'C kB':>7} "

@@ -282,6 +282,8 @@ class OlensekWalker:
         status, reason = res.status, res.reason
         if status == "completed":
             status, reason = "walking", f"{duration} s"
+        elif status == "error" and "non-finite" in reason:  # the engine's word for a blown-up state
+            status = "fell"
         elif status not in ("walking", "fell"):
             status = "error"
         torques, forces, cond, toes = self._loads(res)
