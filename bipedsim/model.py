@@ -16,9 +16,7 @@ import numpy as np
 
 from .backend import load_functions
 from .generated import check_current, model_entry, model_names
-
-_DOMAIN_TEXT = {"positive": "> 0", "nonnegative": ">= 0", "real": "finite"}
-
+from .settings import check_number
 
 @dataclass(frozen=True)
 class ParameterInfo:
@@ -30,15 +28,7 @@ class ParameterInfo:
     group: tuple[str, int] | None = None
 
     def check(self, value) -> float:
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"parameter {self.name} must be a number ({self.unit}), got {value!r}") from None
-        ok = np.isfinite(v) and {"positive": v > 0, "nonnegative": v >= 0, "real": True}[self.domain]
-        if not ok:
-            raise ValueError(f"parameter {self.name} = {value!r} is not physical: it must be "
-                             f"{_DOMAIN_TEXT[self.domain]} ({self.unit}, {self.description})")
-        return v
+        return check_number(f"parameter {self.name}", value, self.domain, self.unit, self.description, physical=True)
 
 
 class Model:

@@ -11,6 +11,22 @@ import math
 from dataclasses import dataclass
 
 
+DOMAIN_TEXT = {"positive": "> 0", "nonnegative": ">= 0", "real": "finite"}
+
+
+def check_number(name: str, value, domain: str, unit: str, description: str, physical: bool = False) -> float:
+    """float(value) if it lies in `domain` ("positive", "nonnegative", "real"), else a ValueError
+    that names it, the value and what is allowed."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number ({unit}), got {value!r}") from None
+    if not (math.isfinite(v) and {"positive": v > 0, "nonnegative": v >= 0, "real": True}[domain]):
+        verdict = "is not physical: it must be" if physical else "must be"
+        raise ValueError(f"{name} = {value!r} {verdict} {DOMAIN_TEXT[domain]} ({unit}: {description})")
+    return v
+
+
 @dataclass(frozen=True)
 class Setting:
     name: str
@@ -26,15 +42,7 @@ class Setting:
             if value not in choices:
                 raise ValueError(f"{self.name} = {value!r} is not one of {', '.join(choices)}")
             return value
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{self.name} must be a number ({self.unit}), got {value!r}") from None
-        ok = math.isfinite(v) and {"positive": v > 0, "nonnegative": v >= 0, "real": True}[self.domain]
-        if not ok:
-            need = {"positive": "> 0", "nonnegative": ">= 0", "real": "finite"}[self.domain]
-            raise ValueError(f"{self.name} = {value!r} must be {need} ({self.unit}: {self.description})")
-        return v
+        return check_number(self.name, value, self.domain, self.unit, self.description)
 
 
 class SettingsTable:
