@@ -103,6 +103,19 @@ def test_contacts_hold_to_1e9(case3, model):
     assert worst < 1e-9, worst
 
 
+def test_feet_keep_the_toe_ahead_of_the_ankle(case3):
+    """The outputs can also be met with an inverted foot; the walk must stay on the human branch."""
+    c = {k: i for i, k in enumerate(case3.coordinates)}
+    for foot in ("qL1", "qR1"):
+        angle = case3.q[:, c[foot]]
+        assert np.all((-np.pi < angle) & (angle < 0)), foot
+
+
+def test_an_inverted_initial_foot_is_refused():
+    out = _cli("run", "case3", "--quiet", "--set", "init_front_foot=0.5")
+    assert out.returncode == 2 and "inverted foot" in out.stderr
+
+
 def test_normal_forces_and_heel(case3):
     contact = case3.extra["in_contact"]
     assert np.all(case3.forces[:, 1][contact[:, 0]] > -1e-5)

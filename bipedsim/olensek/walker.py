@@ -135,6 +135,9 @@ def initial_state(model, s: dict) -> np.ndarray:
     q[c["xH"]], q[c["zH"]] = hip
     q[c["qT"]], q[c["qP"]] = s["init_torso"], s["init_pelvis"]
     for tag, toe, foot in (("L", front_toe, s["init_front_foot"]), ("R", rear_toe, s["init_rear_foot"])):
+        if not -math.pi < foot < 0:  # the toe->ankle vector must point back: toe ahead of the ankle
+            raise ValueError(f"initial state: foot angle {foot:.3f} rad puts the toe behind the ankle (inverted "
+                             f"foot); use a value in (-pi, 0), -pi/2 being flat")
         ankle = toe + l1 * np.array([math.sin(foot), math.cos(foot)])
         d = hip - ankle
         D = float(np.hypot(*d))
