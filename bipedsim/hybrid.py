@@ -169,12 +169,15 @@ def simulate(phases: Mapping[str, Phase],
              rtol: float = 1e-8, atol=1e-10, h0: float = 1e-3, h_max: float = math.inf,
              h_min: float = 1e-12, event_tol: float = 1e-10, guard_tol: float = 1e-9,
              max_events: int | None = None, max_steps: int = 1_000_000,
-             on_event: Callable[[Event], None] | None = None) -> Result:
+             on_event: Callable[[Event], None] | None = None,
+             on_sample: Callable[[str, float, np.ndarray], None] | None = None) -> Result:
     """Integrate the hybrid system from (t0, x0) in `phase` until t_end or a stop.
 
     reset(guard_name, phase_name, t, x_minus) -> (next_phase, x_plus, info) is called at
     each terminal crossing (it may be None if no guard is terminal) and may raise Stop.
-    on_event(event) is called after each event and may raise Stop.  atol may be a vector.
+    on_event(event) is called after each event and may raise Stop.  on_sample(phase, t, x)
+    sees every state as it is recorded (accepted step ends, the located pre-event state,
+    the state after a reset) and may raise Stop.  atol may be a vector.
     A failed run returns with status "error" and everything integrated so far; only
     invalid arguments (unknown phase names, wrong shapes) raise ValueError.
     """
@@ -193,7 +196,7 @@ def simulate(phases: Mapping[str, Phase],
     if np.shape(atol) not in ((), x.shape) or not np.all(np.greater(atol, 0)) or not rtol >= 0:
         raise ValueError(f"need rtol >= 0 and atol > 0, a number or a vector of {x.size} values "
                          f"(got rtol={rtol!r}, atol={atol!r})")
-    sim = _Simulation(phases, reset, on_event, t_end=float(t_end), rtol=rtol, atol=atol, h_max=h_max,
+    sim = _Simulation(phases, reset, on_event, on_sample, t_end=float(t_end), rtol=rtol, atol=atol, h_max=h_max,
                       h_min=h_min, event_tol=event_tol, guard_tol=guard_tol, max_events=max_events,
                       max_steps=max_steps)
     return sim.run(phase, x, float(t0), min(h0, h_max))
@@ -269,9 +272,9 @@ class _Arming:
 class _Simulation:
     """State of one simulate() call: options, the recorded trajectory, events and counters."""
 
-    def __init__(self, phases, reset, on_event, *, t_end, rtol, atol, h_max, h_min, event_tol, guard_tol,
-                 max_events, max_steps):
-        self.phases, self.reset, self.on_event = phases, reset, on_event
+    def __init__(self, phases, reset, on_event, on_sample, *, t_end, rtol, atol, h_max, h_min, event_tol,
+                 guard_tol, max_events, max_steps):
+        self.phases, self.reset, self.on_event, self.on_sample = phases, reset, on_event, on_sample
         self.t_end, self.rtol, self.atol, self.h_max, self.h_min = t_end, rtol, atol, h_max, h_min
         self.event_tol, self.guard_tol = event_tol, guard_tol
         self.max_events, self.max_steps = max_events, max_steps
@@ -302,7 +305,7 @@ class _Simulation:
         ph = self.phases[name]
         step, project = ph.step, ph.project
         t_end, h_max, h_min, rtol, atol = self.t_end, self.h_max, self.h_min, self.rtol, self.atol
-        record_t, record_x = self._t.append, self._x.append
+        record = self._record
         g = self._guards(ph, x, t, check_shape=True)
         arm = _Arming(ph.guard_specs, g, self.guard_tol)
         w1, w2 = np.empty_like(x), np.empty_like(x)
@@ -339,14 +342,12 @@ class _Simulation:
                 tau, x_new, g_new = self._locate(ph, arm, x, t, g, h, x_new, g_new)
                 if tau < h:
                     t_new = t + tau
-                record_t(t_new)
-                record_x(x_new)
+                record(name, t_new, x_new)
                 fired = self._crossings(ph, arm, t_new, x_new, g_new)
                 if fired is not None:
                     return t_new, x_new, h_next, fired, g_new
             else:
-                record_t(t_new)
-                record_x(x_new)
+                record(name, t_new, x_new)
             t, x, g, h = t_new, x_new, g_new, h_next
         return t, x, h, None, g
 
@@ -446,10 +447,15 @@ class _Simulation:
         if self.max_events is not None and len(self.events) >= self.max_events:
             raise Stop("max_events", f"reached max_events={self.max_events} at t={event.t:.10g}")
 
-    def _start_phase(self, name: str, t: float, x: np.ndarray):
-        self._segments.append((len(self._t), name))
+    def _record(self, name: str, t: float, x: np.ndarray) -> None:
         self._t.append(t)
         self._x.append(x)
+        if self.on_sample is not None:
+            self.on_sample(name, t, x)
+
+    def _start_phase(self, name: str, t: float, x: np.ndarray):
+        self._segments.append((len(self._t), name))
+        self._record(name, t, x)
 
     def _result(self, status: str, reason: str, info: dict | None = None) -> Result:
         starts, names = zip(*self._segments)

@@ -316,3 +316,17 @@ def test_reset_to_an_unknown_phase_names_it():
 def test_bad_guard_direction_is_rejected():
     with pytest.raises(ValueError, match="direction"):
         Guard("g", direction=2)
+
+
+def test_on_sample_sees_every_recorded_state():
+    """The observer gets exactly the recorded trajectory, phase by phase, as it is made."""
+    flight = Phase("flight", dopri5_step(lambda t, x: np.array([x[1], -9.81])),
+                   guards=lambda x, t: x[:1].copy(), guard_specs=(Guard("ground"),))
+    seen = []
+    res = simulate({"flight": flight}, lambda g, p, t, x: ("flight", np.array([0.0, -0.8 * x[1]]), {}),
+                   "flight", [1.0, 0.0], 0.0, 2.0, h_max=0.05,
+                   on_sample=lambda phase, t, x: seen.append((phase, t, x.copy())))
+    assert len(seen) == len(res.t)
+    np.testing.assert_array_equal([t for _, t, _ in seen], res.t)
+    np.testing.assert_array_equal(np.array([x for _, _, x in seen]), res.x)
+    assert all(p == "flight" for p, _, _ in seen)
