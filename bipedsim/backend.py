@@ -53,10 +53,15 @@ def _file_key(library: str, kind: str) -> str:
 
 def shared_library(name: str, cc: str | None = None, library: str = MAIN) -> Path:
     """Compile generated/<name>.c (or <name>_derivatives.c) once; return the library's path."""
+    return compile_source(generated_dir() / model_entry(name)["files"][_file_key(library, "c_source")]["path"], cc)
+
+
+def compile_source(src: Path, cc: str | None = None) -> Path:
+    """Compile one C file into a shared library under build/lib/ (once: keyed by source,
+    flags and compiler) and return its path."""
     cc = cc or compiler()
     if cc is None:
         raise BuildError("no C compiler found (set CC)")
-    src = generated_dir() / model_entry(name)["files"][_file_key(library, "c_source")]["path"]
     key = hashlib.sha256(src.read_bytes() + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()
     lib = build_dir() / "lib" / f"{src.stem}-{key[:16]}.so"
     if lib.exists():

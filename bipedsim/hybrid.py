@@ -105,6 +105,10 @@ class Phase:
     guards(x, t) -> 1-D array of the guard values, in the order of guard_specs.
     Both must return fresh arrays (the engine keeps them) and leave x unchanged.
     project(x, t) -> x on the phase's constraint manifold, applied after every step.
+    loop: optionally the same steps and guards as one compiled inner loop
+    (bipedsim.steploop.StepLoop): accepted steps then run in C until a guard crosses,
+    with the same step-size control, error norm and arming; locating the crossing and
+    the reset stay here.
     """
 
     name: str
@@ -112,6 +116,7 @@ class Phase:
     guards: Callable[[np.ndarray, float], np.ndarray]
     guard_specs: tuple[Guard, ...]
     project: Callable[[np.ndarray, float], np.ndarray] | None = None
+    loop: object | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -303,6 +308,8 @@ class _Simulation:
         crossed at (t, x), or None at t_end; g the guard values there.
         """
         ph = self.phases[name]
+        if ph.loop is not None and ph.project is None:
+            return self._run_phase_in_c(name, ph, x, t, h)
         step, project = ph.step, ph.project
         t_end, h_max, h_min, rtol, atol = self.t_end, self.h_max, self.h_min, self.rtol, self.atol
         record = self._record
@@ -350,6 +357,49 @@ class _Simulation:
                 record(name, t_new, x_new)
             t, x, g, h = t_new, x_new, g_new, h_next
         return t, x, h, None, g
+
+    def _run_phase_in_c(self, name: str, ph: Phase, x: np.ndarray, t: float, h: float):
+        """_run_phase with the accepted steps taken by ph.loop in C (same results)."""
+        g = self._guards(ph, x, t, check_shape=True)
+        arm = _Arming(ph.guard_specs, g, self.guard_tol)
+        atol = np.broadcast_to(np.asarray(self.atol, dtype=float), x.shape)
+        fac_max = _FAC_MAX
+        while True:
+            code, st, ts, xs = ph.loop.advance(
+                x, t, h, fac_max, g, arm.ref, arm._dirs, t_end=self.t_end, h_max=self.h_max, h_min=self.h_min, rtol=self.rtol,
+                atol=atol, guard_tol=self.guard_tol, max_steps=self.max_steps - self.n_steps)
+            self.n_steps += st.n_steps
+            self.n_rejected += st.n_rejected
+            self.n_step_calls += st.n_step_calls
+            self.n_guard_evals += st.n_guard_evals
+            if self.on_sample is None:
+                self._t.extend(ts.tolist())
+                self._x.extend(xs)
+            else:
+                for t_k, x_k in zip(ts, xs):
+                    self._record(name, float(t_k), x_k)
+            t, h, fac_max = st.t, st.h, st.fac_max
+            x, g = ph.loop.x.copy(), ph.loop.g.copy()
+            arm.live = (arm.ref != 0) & (arm._dirs != arm.ref)
+            if code == "done":
+                return t, x, h, None, g
+            if code == "full":
+                continue
+            if code == "crossed":
+                x_prev, g_prev = ph.loop.x_prev.copy(), ph.loop.g_prev.copy()
+                tau, x, g = self._locate(ph, arm, x_prev, st.t_prev, g_prev, st.h_step, x, g)
+                t = st.t_prev + tau if tau < st.h_step else t
+                self._record(name, t, x)
+                fired = self._crossings(ph, arm, t, x, g)
+                if fired is not None:
+                    return t, x, h, fired, g
+                continue
+            if code == "max_steps":
+                raise Stop("max_steps", f"reached max_steps={self.max_steps} at t={t:.10g} in phase {name!r}")
+            if code == "too_small":
+                raise Stop("error", f"step size {h:.3g} below h_min={self.h_min:g} in phase {name!r} at t={t:.10g}")
+            what = "guard value" if code == "guard_nonfinite" else "state"
+            raise Stop("error", f"non-finite {what} in phase {name!r} in the step from t={t:.10g} (h={h:.3g})")
 
     def _guards(self, ph: Phase, x: np.ndarray, t: float, check_shape: bool = False) -> np.ndarray:
         """Guard values at (t, x); Stop("error") if one is not finite."""

@@ -153,15 +153,17 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
     # The step and the guards call the closed loop as a subfunction (MX), not inline copies.
     X, T, Hs_, P, Cc = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h"), cs.MX.sym("p", p.shape[0]), \
         cs.MX.sym("c", c.shape[0])
-    x_new, err = dopri5_step(lambda xx, tt: closed(xx[:n], xx[n:], tt, P, Cc)[0], X, T, Hs_)
-    fs.add(f"{phase.name}_step", [("x", X), ("t", T), ("h", Hs_), ("p", P), ("c", Cc)],
-           [("x_new", x_new), ("err", err)], f"one Dormand-Prince 5(4) step of {phase.name}")
     lam_in, cond_in = cs.SX.sym("lam", lam.shape[0]), cs.SX.sym("cond")
     for i in range(lam.shape[0]):
         tr.bind(force_symbol(i), lam_in[i])
     tr.bind(CONDITION, cond_in)
     g_sx = cs.Function(f"{phase.name}_guard_values", [q, qd, t, p, c, lam_in, cond_in],
                        [cs.vertcat(*[sx(e) for _, e in phase.guards])], FUNCTION_OPTIONS)
+    x_new, err, last = dopri5_step(lambda xx, tt: closed(xx[:n], xx[n:], tt, P, Cc), X, T, Hs_, with_outputs=True)
+    g_new = g_sx(x_new[:n], x_new[n:], T + Hs_, P, Cc, last[2], last[5])  # guards at y5, from the last stage
+    fs.add(f"{phase.name}_step", [("x", X), ("t", T), ("h", Hs_), ("p", P), ("c", Cc)],
+           [("x_new", x_new), ("err", err), ("g_new", g_new)],
+           f"one Dormand-Prince 5(4) step of {phase.name}, with the guard values at its end")
     out = closed(X[:n], X[n:], T, P, Cc)
     fs.add(f"{phase.name}_guards", [("x", X), ("t", T), ("p", P), ("c", Cc)],
            [("g", g_sx(X[:n], X[n:], T, P, Cc, out[2], out[5]))], f"guard values of {phase.name}")

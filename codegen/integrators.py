@@ -33,14 +33,23 @@ def _combine(weights, k):
     return out
 
 
-def dopri5_step(rhs, x, t, h):
+def dopri5_step(rhs, x, t, h, with_outputs: bool = False):
     """(y5, y5 - y4) of one step of x' = rhs(x, t) from (t, x) with step h (SX or MX).
 
-    With MX and rhs a Function call, the generated step calls the right-hand side seven
-    times instead of inlining seven copies of it.
+    rhs returns the state derivative, or a list whose first entry it is.  The last stage
+    is evaluated at y5 (first same as last): with_outputs also returns that stage's list,
+    so that what the right-hand side computes there (contact forces, ...) comes with the
+    step.  With MX and rhs a Function call, the generated step calls the right-hand side
+    seven times instead of inlining seven copies of it.
     """
-    k = [rhs(x, t)]
+    def derivative(outs):
+        return outs[0] if isinstance(outs, (list, tuple)) else outs
+
+    outs = rhs(x, t)
+    k = [derivative(outs)]
     for i in range(1, 7):
         xi = x + h * _combine(A[i], k)
-        k.append(rhs(xi, t + float(C[i]) * h))
-    return xi, h * _combine(E, k)
+        outs = rhs(xi, t + float(C[i]) * h)
+        k.append(derivative(outs))
+    err = h * _combine(E, k)
+    return (xi, err, outs) if with_outputs else (xi, err)

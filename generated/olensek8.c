@@ -14846,11 +14846,97 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_left_closed_loop_work_bytes(casadi_int *sz_
   return 0;
 }
 
-/* olensek8_ss_left_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20]) */
+/* ss_left_guard_values:(i0[10],i1[10],i2,i3[23],i4[47],i5[2],i6)->(o0[12]) */
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13;
+  a00=arg[0]? arg[0][9] : 0;
+  a01=arg[3]? arg[3][1] : 0;
+  a02=arg[0]? arg[0][3] : 0;
+  a02=cos(a02);
+  a02=(a01*a02);
+  a02=(a00-a02);
+  a03=arg[3]? arg[3][5] : 0;
+  a04=arg[0]? arg[0][4] : 0;
+  a05=cos(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a06=arg[3]? arg[3][9] : 0;
+  a07=arg[0]? arg[0][5] : 0;
+  a08=cos(a07);
+  a08=(a06*a08);
+  a02=(a02-a08);
+  if (res[0]!=0) res[0][0]=a02;
+  a02=arg[5]? arg[5][1] : 0;
+  if (res[0]!=0) res[0][1]=a02;
+  a02=arg[4]? arg[4][12] : 0;
+  a09=arg[4]? arg[4][3] : 0;
+  a02=(a02-a09);
+  a09=arg[0]? arg[0][0] : 0;
+  a10=sin(a09);
+  a10=(a01*a10);
+  a11=arg[0]? arg[0][1] : 0;
+  a12=sin(a11);
+  a12=(a03*a12);
+  a10=(a10+a12);
+  a12=arg[0]? arg[0][2] : 0;
+  a13=sin(a12);
+  a13=(a06*a13);
+  a10=(a10+a13);
+  a09=cos(a09);
+  a01=(a01*a09);
+  a09=cos(a11);
+  a03=(a03*a09);
+  a01=(a01+a03);
+  a09=cos(a12);
+  a06=(a06*a09);
+  a01=(a01+a06);
+  a10=atan2(a10,a01);
+  a02=(a02+a10);
+  if (res[0]!=0) res[0][2]=a02;
+  a02=arg[4]? arg[4][11] : 0;
+  a02=(a00-a02);
+  if (res[0]!=0) res[0][3]=a02;
+  a03=(a00-a03);
+  a03=(a03-a06);
+  if (res[0]!=0) res[0][4]=a03;
+  a06=(a00-a06);
+  if (res[0]!=0) res[0][5]=a06;
+  a06=arg[4]? arg[4][13] : 0;
+  a11=(a11-a06);
+  a11=(a11-a12);
+  if (res[0]!=0) res[0][6]=a11;
+  a05=(a00-a05);
+  a05=(a05-a08);
+  if (res[0]!=0) res[0][7]=a05;
+  a08=(a00-a08);
+  if (res[0]!=0) res[0][8]=a08;
+  a04=(a04-a06);
+  a04=(a04-a07);
+  if (res[0]!=0) res[0][9]=a04;
+  a04=arg[3]? arg[3][14] : 0;
+  a07=arg[0]? arg[0][6] : 0;
+  a07=cos(a07);
+  a04=(a04*a07);
+  a00=(a00+a04);
+  a04=arg[3]? arg[3][18] : 0;
+  a07=arg[0]? arg[0][7] : 0;
+  a07=cos(a07);
+  a04=(a04*a07);
+  a00=(a00+a04);
+  if (res[0]!=0) res[0][10]=a00;
+  a00=arg[6]? arg[6][0] : 0;
+  a04=arg[4]? arg[4][46] : 0;
+  a00=(a00-a04);
+  if (res[0]!=0) res[0][11]=a00;
+  return 0;
+}
+
+/* olensek8_ss_left_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20],g_new[12]) */
 static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+2, *rr, *w00=w+336, w01, w02, *w03=w+356, *w04=w+366, w05, *w08=w+376, *w09=w+396, w10, *w11=w+416;
-  casadi_real w12, *w13=w+436, *w14=w+456, *w15=w+476, *w16=w+496;
+  casadi_real **res1=res+3, *rr, *w00=w+336, w01, w02, *w03=w+356, *w04=w+366, w05, *w08=w+376, *w09=w+396, w10, *w11=w+416;
+  casadi_real w12, *w13=w+436, *w14=w+456, *w15=w+476, *w16=w+496, *w17=w+516, *w18=w+518;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   w01 = arg[2] ? arg[2][0] : 0;
@@ -15044,15 +15130,25 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[4]=wr07;
   res1[0]=w00;
   res1[1]=0;
-  res1[2]=0;
+  res1[2]=w17;
   res1[3]=0;
   res1[4]=0;
-  res1[5]=0;
+  res1[5]=(&w10);
   if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
+  arg1[0]=w03;
+  arg1[1]=w04;
+  arg1[2]=(&w05);
+  arg1[3]=wr06;
+  arg1[4]=wr07;
+  arg1[5]=w17;
+  arg1[6]=(&w10);
+  res1[0]=w18;
+  if (casadi_f18(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 12, res[2]);
   return 0;
 }
 
@@ -15075,7 +15171,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ss_left_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_n_out(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_n_out(void) { return 3;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ss_left_step_default_in(casadi_int i) {
   switch (i) {
@@ -15098,6 +15194,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ss_left_step_name_out(casadi_int i) {
   switch (i) {
     case 0: return "x_new";
     case 1: return "err";
+    case 2: return "g_new";
     default: return 0;
   }
 }
@@ -15117,114 +15214,29 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_step_sparsity_out(casadi
   switch (i) {
     case 0: return casadi_s11;
     case 1: return casadi_s11;
+    case 2: return casadi_s12;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10;
-  if (sz_res) *sz_res = 8;
+  if (sz_arg) *sz_arg = 12;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 516;
+  if (sz_w) *sz_w = 530;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 516*sizeof(casadi_real);
-  return 0;
-}
-
-/* ss_left_guard_values:(i0[10],i1[10],i2,i3[23],i4[47],i5[2],i6)->(o0[12]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13;
-  a00=arg[0]? arg[0][9] : 0;
-  a01=arg[3]? arg[3][1] : 0;
-  a02=arg[0]? arg[0][3] : 0;
-  a02=cos(a02);
-  a02=(a01*a02);
-  a02=(a00-a02);
-  a03=arg[3]? arg[3][5] : 0;
-  a04=arg[0]? arg[0][4] : 0;
-  a05=cos(a04);
-  a05=(a03*a05);
-  a02=(a02-a05);
-  a06=arg[3]? arg[3][9] : 0;
-  a07=arg[0]? arg[0][5] : 0;
-  a08=cos(a07);
-  a08=(a06*a08);
-  a02=(a02-a08);
-  if (res[0]!=0) res[0][0]=a02;
-  a02=arg[5]? arg[5][1] : 0;
-  if (res[0]!=0) res[0][1]=a02;
-  a02=arg[4]? arg[4][12] : 0;
-  a09=arg[4]? arg[4][3] : 0;
-  a02=(a02-a09);
-  a09=arg[0]? arg[0][0] : 0;
-  a10=sin(a09);
-  a10=(a01*a10);
-  a11=arg[0]? arg[0][1] : 0;
-  a12=sin(a11);
-  a12=(a03*a12);
-  a10=(a10+a12);
-  a12=arg[0]? arg[0][2] : 0;
-  a13=sin(a12);
-  a13=(a06*a13);
-  a10=(a10+a13);
-  a09=cos(a09);
-  a01=(a01*a09);
-  a09=cos(a11);
-  a03=(a03*a09);
-  a01=(a01+a03);
-  a09=cos(a12);
-  a06=(a06*a09);
-  a01=(a01+a06);
-  a10=atan2(a10,a01);
-  a02=(a02+a10);
-  if (res[0]!=0) res[0][2]=a02;
-  a02=arg[4]? arg[4][11] : 0;
-  a02=(a00-a02);
-  if (res[0]!=0) res[0][3]=a02;
-  a03=(a00-a03);
-  a03=(a03-a06);
-  if (res[0]!=0) res[0][4]=a03;
-  a06=(a00-a06);
-  if (res[0]!=0) res[0][5]=a06;
-  a06=arg[4]? arg[4][13] : 0;
-  a11=(a11-a06);
-  a11=(a11-a12);
-  if (res[0]!=0) res[0][6]=a11;
-  a05=(a00-a05);
-  a05=(a05-a08);
-  if (res[0]!=0) res[0][7]=a05;
-  a08=(a00-a08);
-  if (res[0]!=0) res[0][8]=a08;
-  a04=(a04-a06);
-  a04=(a04-a07);
-  if (res[0]!=0) res[0][9]=a04;
-  a04=arg[3]? arg[3][14] : 0;
-  a07=arg[0]? arg[0][6] : 0;
-  a07=cos(a07);
-  a04=(a04*a07);
-  a00=(a00+a04);
-  a04=arg[3]? arg[3][18] : 0;
-  a07=arg[0]? arg[0][7] : 0;
-  a07=cos(a07);
-  a04=(a04*a07);
-  a00=(a00+a04);
-  if (res[0]!=0) res[0][10]=a00;
-  a00=arg[6]? arg[6][0] : 0;
-  a04=arg[4]? arg[4][46] : 0;
-  a00=(a00-a04);
-  if (res[0]!=0) res[0][11]=a00;
+  if (sz_w) *sz_w = 530*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ss_left_guards:(x[20],t,p[23],c[47])->(g[12]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+336, w7, *w8=w+338;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -15253,13 +15265,13 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w6;
   arg1[6]=(&w7);
   res1[0]=w8;
-  if (casadi_f19(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f18(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w8, 12, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_guards_checkout(void) {
@@ -20279,11 +20291,97 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_right_closed_loop_work_bytes(casadi_int *sz
   return 0;
 }
 
-/* olensek8_ss_right_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20]) */
+/* ss_right_guard_values:(i0[10],i1[10],i2,i3[23],i4[47],i5[2],i6)->(o0[12]) */
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13;
+  a00=arg[0]? arg[0][9] : 0;
+  a01=arg[3]? arg[3][1] : 0;
+  a02=arg[0]? arg[0][0] : 0;
+  a02=cos(a02);
+  a02=(a01*a02);
+  a02=(a00-a02);
+  a03=arg[3]? arg[3][5] : 0;
+  a04=arg[0]? arg[0][1] : 0;
+  a05=cos(a04);
+  a05=(a03*a05);
+  a02=(a02-a05);
+  a06=arg[3]? arg[3][9] : 0;
+  a07=arg[0]? arg[0][2] : 0;
+  a08=cos(a07);
+  a08=(a06*a08);
+  a02=(a02-a08);
+  if (res[0]!=0) res[0][0]=a02;
+  a02=arg[5]? arg[5][1] : 0;
+  if (res[0]!=0) res[0][1]=a02;
+  a02=arg[4]? arg[4][12] : 0;
+  a09=arg[4]? arg[4][3] : 0;
+  a02=(a02-a09);
+  a09=arg[0]? arg[0][3] : 0;
+  a10=sin(a09);
+  a10=(a01*a10);
+  a11=arg[0]? arg[0][4] : 0;
+  a12=sin(a11);
+  a12=(a03*a12);
+  a10=(a10+a12);
+  a12=arg[0]? arg[0][5] : 0;
+  a13=sin(a12);
+  a13=(a06*a13);
+  a10=(a10+a13);
+  a09=cos(a09);
+  a01=(a01*a09);
+  a09=cos(a11);
+  a03=(a03*a09);
+  a01=(a01+a03);
+  a09=cos(a12);
+  a06=(a06*a09);
+  a01=(a01+a06);
+  a10=atan2(a10,a01);
+  a02=(a02+a10);
+  if (res[0]!=0) res[0][2]=a02;
+  a02=arg[4]? arg[4][11] : 0;
+  a02=(a00-a02);
+  if (res[0]!=0) res[0][3]=a02;
+  a05=(a00-a05);
+  a05=(a05-a08);
+  if (res[0]!=0) res[0][4]=a05;
+  a08=(a00-a08);
+  if (res[0]!=0) res[0][5]=a08;
+  a08=arg[4]? arg[4][13] : 0;
+  a04=(a04-a08);
+  a04=(a04-a07);
+  if (res[0]!=0) res[0][6]=a04;
+  a03=(a00-a03);
+  a03=(a03-a06);
+  if (res[0]!=0) res[0][7]=a03;
+  a06=(a00-a06);
+  if (res[0]!=0) res[0][8]=a06;
+  a11=(a11-a08);
+  a11=(a11-a12);
+  if (res[0]!=0) res[0][9]=a11;
+  a11=arg[3]? arg[3][14] : 0;
+  a12=arg[0]? arg[0][6] : 0;
+  a12=cos(a12);
+  a11=(a11*a12);
+  a00=(a00+a11);
+  a11=arg[3]? arg[3][18] : 0;
+  a12=arg[0]? arg[0][7] : 0;
+  a12=cos(a12);
+  a11=(a11*a12);
+  a00=(a00+a11);
+  if (res[0]!=0) res[0][10]=a00;
+  a00=arg[6]? arg[6][0] : 0;
+  a11=arg[4]? arg[4][46] : 0;
+  a00=(a00-a11);
+  if (res[0]!=0) res[0][11]=a00;
+  return 0;
+}
+
+/* olensek8_ss_right_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20],g_new[12]) */
 static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+2, *rr, *w00=w+407, w01, w02, *w03=w+427, *w04=w+437, w05, *w08=w+447, *w09=w+467, w10, *w11=w+487;
-  casadi_real w12, *w13=w+507, *w14=w+527, *w15=w+547, *w16=w+567;
+  casadi_real **res1=res+3, *rr, *w00=w+407, w01, w02, *w03=w+427, *w04=w+437, w05, *w08=w+447, *w09=w+467, w10, *w11=w+487;
+  casadi_real w12, *w13=w+507, *w14=w+527, *w15=w+547, *w16=w+567, *w17=w+587, *w18=w+589;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   w01 = arg[2] ? arg[2][0] : 0;
@@ -20477,15 +20575,25 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[4]=wr07;
   res1[0]=w00;
   res1[1]=0;
-  res1[2]=0;
+  res1[2]=w17;
   res1[3]=0;
   res1[4]=0;
-  res1[5]=0;
+  res1[5]=(&w10);
   if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
+  arg1[0]=w03;
+  arg1[1]=w04;
+  arg1[2]=(&w05);
+  arg1[3]=wr06;
+  arg1[4]=wr07;
+  arg1[5]=w17;
+  arg1[6]=(&w10);
+  res1[0]=w18;
+  if (casadi_f23(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 12, res[2]);
   return 0;
 }
 
@@ -20508,7 +20616,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ss_right_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_n_out(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_n_out(void) { return 3;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ss_right_step_default_in(casadi_int i) {
   switch (i) {
@@ -20531,6 +20639,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ss_right_step_name_out(casadi_int i) {
   switch (i) {
     case 0: return "x_new";
     case 1: return "err";
+    case 2: return "g_new";
     default: return 0;
   }
 }
@@ -20550,114 +20659,29 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_right_step_sparsity_out(casad
   switch (i) {
     case 0: return casadi_s11;
     case 1: return casadi_s11;
+    case 2: return casadi_s12;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10;
-  if (sz_res) *sz_res = 8;
+  if (sz_arg) *sz_arg = 12;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 587;
+  if (sz_w) *sz_w = 601;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 587*sizeof(casadi_real);
-  return 0;
-}
-
-/* ss_right_guard_values:(i0[10],i1[10],i2,i3[23],i4[47],i5[2],i6)->(o0[12]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13;
-  a00=arg[0]? arg[0][9] : 0;
-  a01=arg[3]? arg[3][1] : 0;
-  a02=arg[0]? arg[0][0] : 0;
-  a02=cos(a02);
-  a02=(a01*a02);
-  a02=(a00-a02);
-  a03=arg[3]? arg[3][5] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=cos(a04);
-  a05=(a03*a05);
-  a02=(a02-a05);
-  a06=arg[3]? arg[3][9] : 0;
-  a07=arg[0]? arg[0][2] : 0;
-  a08=cos(a07);
-  a08=(a06*a08);
-  a02=(a02-a08);
-  if (res[0]!=0) res[0][0]=a02;
-  a02=arg[5]? arg[5][1] : 0;
-  if (res[0]!=0) res[0][1]=a02;
-  a02=arg[4]? arg[4][12] : 0;
-  a09=arg[4]? arg[4][3] : 0;
-  a02=(a02-a09);
-  a09=arg[0]? arg[0][3] : 0;
-  a10=sin(a09);
-  a10=(a01*a10);
-  a11=arg[0]? arg[0][4] : 0;
-  a12=sin(a11);
-  a12=(a03*a12);
-  a10=(a10+a12);
-  a12=arg[0]? arg[0][5] : 0;
-  a13=sin(a12);
-  a13=(a06*a13);
-  a10=(a10+a13);
-  a09=cos(a09);
-  a01=(a01*a09);
-  a09=cos(a11);
-  a03=(a03*a09);
-  a01=(a01+a03);
-  a09=cos(a12);
-  a06=(a06*a09);
-  a01=(a01+a06);
-  a10=atan2(a10,a01);
-  a02=(a02+a10);
-  if (res[0]!=0) res[0][2]=a02;
-  a02=arg[4]? arg[4][11] : 0;
-  a02=(a00-a02);
-  if (res[0]!=0) res[0][3]=a02;
-  a05=(a00-a05);
-  a05=(a05-a08);
-  if (res[0]!=0) res[0][4]=a05;
-  a08=(a00-a08);
-  if (res[0]!=0) res[0][5]=a08;
-  a08=arg[4]? arg[4][13] : 0;
-  a04=(a04-a08);
-  a04=(a04-a07);
-  if (res[0]!=0) res[0][6]=a04;
-  a03=(a00-a03);
-  a03=(a03-a06);
-  if (res[0]!=0) res[0][7]=a03;
-  a06=(a00-a06);
-  if (res[0]!=0) res[0][8]=a06;
-  a11=(a11-a08);
-  a11=(a11-a12);
-  if (res[0]!=0) res[0][9]=a11;
-  a11=arg[3]? arg[3][14] : 0;
-  a12=arg[0]? arg[0][6] : 0;
-  a12=cos(a12);
-  a11=(a11*a12);
-  a00=(a00+a11);
-  a11=arg[3]? arg[3][18] : 0;
-  a12=arg[0]? arg[0][7] : 0;
-  a12=cos(a12);
-  a11=(a11*a12);
-  a00=(a00+a11);
-  if (res[0]!=0) res[0][10]=a00;
-  a00=arg[6]? arg[6][0] : 0;
-  a11=arg[4]? arg[4][46] : 0;
-  a00=(a00-a11);
-  if (res[0]!=0) res[0][11]=a00;
+  if (sz_w) *sz_w = 601*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ss_right_guards:(x[20],t,p[23],c[47])->(g[12]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+407, w7, *w8=w+409;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -20686,13 +20710,13 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w6;
   arg1[6]=(&w7);
   res1[0]=w8;
-  if (casadi_f24(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f23(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w8, 12, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_guards_checkout(void) {
@@ -25887,11 +25911,71 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_left_closed_loop_work_bytes(casadi_int *sz_
   return 0;
 }
 
-/* olensek8_ds_left_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20]) */
+/* ds_left_guard_values:(i0[10],i1[10],i2,i3[23],i4[31],i5[4],i6)->(o0[11]) */
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[5]? arg[5][1] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[5]? arg[5][3] : 0;
+  if (res[0]!=0) res[0][1]=a0;
+  a0=arg[0]? arg[0][9] : 0;
+  a1=arg[4]? arg[4][3] : 0;
+  a1=(a0-a1);
+  if (res[0]!=0) res[0][2]=a1;
+  a1=arg[3]? arg[3][5] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a3=cos(a2);
+  a3=(a1*a3);
+  a3=(a0-a3);
+  a4=arg[3]? arg[3][9] : 0;
+  a5=arg[0]? arg[0][2] : 0;
+  a6=cos(a5);
+  a6=(a4*a6);
+  a3=(a3-a6);
+  if (res[0]!=0) res[0][3]=a3;
+  a6=(a0-a6);
+  if (res[0]!=0) res[0][4]=a6;
+  a6=arg[4]? arg[4][4] : 0;
+  a2=(a2-a6);
+  a2=(a2-a5);
+  if (res[0]!=0) res[0][5]=a2;
+  a2=arg[0]? arg[0][4] : 0;
+  a5=cos(a2);
+  a1=(a1*a5);
+  a1=(a0-a1);
+  a5=arg[0]? arg[0][5] : 0;
+  a3=cos(a5);
+  a4=(a4*a3);
+  a1=(a1-a4);
+  if (res[0]!=0) res[0][6]=a1;
+  a4=(a0-a4);
+  if (res[0]!=0) res[0][7]=a4;
+  a2=(a2-a6);
+  a2=(a2-a5);
+  if (res[0]!=0) res[0][8]=a2;
+  a2=arg[3]? arg[3][14] : 0;
+  a5=arg[0]? arg[0][6] : 0;
+  a5=cos(a5);
+  a2=(a2*a5);
+  a0=(a0+a2);
+  a2=arg[3]? arg[3][18] : 0;
+  a5=arg[0]? arg[0][7] : 0;
+  a5=cos(a5);
+  a2=(a2*a5);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][9]=a0;
+  a0=arg[6]? arg[6][0] : 0;
+  a2=arg[4]? arg[4][30] : 0;
+  a0=(a0-a2);
+  if (res[0]!=0) res[0][10]=a0;
+  return 0;
+}
+
+/* olensek8_ds_left_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20],g_new[11]) */
 static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+2, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
-  casadi_real w12, *w13=w+430, *w14=w+450, *w15=w+470, *w16=w+490;
+  casadi_real **res1=res+3, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
+  casadi_real w12, *w13=w+430, *w14=w+450, *w15=w+470, *w16=w+490, *w17=w+510, *w18=w+514;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   w01 = arg[2] ? arg[2][0] : 0;
@@ -26085,15 +26169,25 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[4]=wr07;
   res1[0]=w00;
   res1[1]=0;
-  res1[2]=0;
+  res1[2]=w17;
   res1[3]=0;
   res1[4]=0;
-  res1[5]=0;
+  res1[5]=(&w10);
   if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
+  arg1[0]=w03;
+  arg1[1]=w04;
+  arg1[2]=(&w05);
+  arg1[3]=wr06;
+  arg1[4]=wr07;
+  arg1[5]=w17;
+  arg1[6]=(&w10);
+  res1[0]=w18;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 11, res[2]);
   return 0;
 }
 
@@ -26116,7 +26210,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ds_left_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_n_out(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_n_out(void) { return 3;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ds_left_step_default_in(casadi_int i) {
   switch (i) {
@@ -26139,6 +26233,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ds_left_step_name_out(casadi_int i) {
   switch (i) {
     case 0: return "x_new";
     case 1: return "err";
+    case 2: return "g_new";
     default: return 0;
   }
 }
@@ -26158,88 +26253,29 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_left_step_sparsity_out(casadi
   switch (i) {
     case 0: return casadi_s11;
     case 1: return casadi_s11;
+    case 2: return casadi_s16;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10;
-  if (sz_res) *sz_res = 8;
+  if (sz_arg) *sz_arg = 12;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 510;
+  if (sz_w) *sz_w = 525;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 510*sizeof(casadi_real);
-  return 0;
-}
-
-/* ds_left_guard_values:(i0[10],i1[10],i2,i3[23],i4[31],i5[4],i6)->(o0[11]) */
-static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6;
-  a0=arg[5]? arg[5][1] : 0;
-  if (res[0]!=0) res[0][0]=a0;
-  a0=arg[5]? arg[5][3] : 0;
-  if (res[0]!=0) res[0][1]=a0;
-  a0=arg[0]? arg[0][9] : 0;
-  a1=arg[4]? arg[4][3] : 0;
-  a1=(a0-a1);
-  if (res[0]!=0) res[0][2]=a1;
-  a1=arg[3]? arg[3][5] : 0;
-  a2=arg[0]? arg[0][1] : 0;
-  a3=cos(a2);
-  a3=(a1*a3);
-  a3=(a0-a3);
-  a4=arg[3]? arg[3][9] : 0;
-  a5=arg[0]? arg[0][2] : 0;
-  a6=cos(a5);
-  a6=(a4*a6);
-  a3=(a3-a6);
-  if (res[0]!=0) res[0][3]=a3;
-  a6=(a0-a6);
-  if (res[0]!=0) res[0][4]=a6;
-  a6=arg[4]? arg[4][4] : 0;
-  a2=(a2-a6);
-  a2=(a2-a5);
-  if (res[0]!=0) res[0][5]=a2;
-  a2=arg[0]? arg[0][4] : 0;
-  a5=cos(a2);
-  a1=(a1*a5);
-  a1=(a0-a1);
-  a5=arg[0]? arg[0][5] : 0;
-  a3=cos(a5);
-  a4=(a4*a3);
-  a1=(a1-a4);
-  if (res[0]!=0) res[0][6]=a1;
-  a4=(a0-a4);
-  if (res[0]!=0) res[0][7]=a4;
-  a2=(a2-a6);
-  a2=(a2-a5);
-  if (res[0]!=0) res[0][8]=a2;
-  a2=arg[3]? arg[3][14] : 0;
-  a5=arg[0]? arg[0][6] : 0;
-  a5=cos(a5);
-  a2=(a2*a5);
-  a0=(a0+a2);
-  a2=arg[3]? arg[3][18] : 0;
-  a5=arg[0]? arg[0][7] : 0;
-  a5=cos(a5);
-  a2=(a2*a5);
-  a0=(a0+a2);
-  if (res[0]!=0) res[0][9]=a0;
-  a0=arg[6]? arg[6][0] : 0;
-  a2=arg[4]? arg[4][30] : 0;
-  a0=(a0-a2);
-  if (res[0]!=0) res[0][10]=a0;
+  if (sz_w) *sz_w = 525*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ds_left_guards:(x[20],t,p[23],c[31])->(g[11]) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+330, w7, *w8=w+334;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -26268,13 +26304,13 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w6;
   arg1[6]=(&w7);
   res1[0]=w8;
-  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w8, 11, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f28(arg, res, iw, w, mem);
+  return casadi_f29(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_guards_checkout(void) {
@@ -31469,11 +31505,71 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_right_closed_loop_work_bytes(casadi_int *sz
   return 0;
 }
 
-/* olensek8_ds_right_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20]) */
+/* ds_right_guard_values:(i0[10],i1[10],i2,i3[23],i4[31],i5[4],i6)->(o0[11]) */
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[5]? arg[5][3] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[5]? arg[5][1] : 0;
+  if (res[0]!=0) res[0][1]=a0;
+  a0=arg[0]? arg[0][9] : 0;
+  a1=arg[4]? arg[4][3] : 0;
+  a1=(a0-a1);
+  if (res[0]!=0) res[0][2]=a1;
+  a1=arg[3]? arg[3][5] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a3=cos(a2);
+  a3=(a1*a3);
+  a3=(a0-a3);
+  a4=arg[3]? arg[3][9] : 0;
+  a5=arg[0]? arg[0][2] : 0;
+  a6=cos(a5);
+  a6=(a4*a6);
+  a3=(a3-a6);
+  if (res[0]!=0) res[0][3]=a3;
+  a6=(a0-a6);
+  if (res[0]!=0) res[0][4]=a6;
+  a6=arg[4]? arg[4][4] : 0;
+  a2=(a2-a6);
+  a2=(a2-a5);
+  if (res[0]!=0) res[0][5]=a2;
+  a2=arg[0]? arg[0][4] : 0;
+  a5=cos(a2);
+  a1=(a1*a5);
+  a1=(a0-a1);
+  a5=arg[0]? arg[0][5] : 0;
+  a3=cos(a5);
+  a4=(a4*a3);
+  a1=(a1-a4);
+  if (res[0]!=0) res[0][6]=a1;
+  a4=(a0-a4);
+  if (res[0]!=0) res[0][7]=a4;
+  a2=(a2-a6);
+  a2=(a2-a5);
+  if (res[0]!=0) res[0][8]=a2;
+  a2=arg[3]? arg[3][14] : 0;
+  a5=arg[0]? arg[0][6] : 0;
+  a5=cos(a5);
+  a2=(a2*a5);
+  a0=(a0+a2);
+  a2=arg[3]? arg[3][18] : 0;
+  a5=arg[0]? arg[0][7] : 0;
+  a5=cos(a5);
+  a2=(a2*a5);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][9]=a0;
+  a0=arg[6]? arg[6][0] : 0;
+  a2=arg[4]? arg[4][30] : 0;
+  a0=(a0-a2);
+  if (res[0]!=0) res[0][10]=a0;
+  return 0;
+}
+
+/* olensek8_ds_right_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20],g_new[11]) */
 static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+2, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
-  casadi_real w12, *w13=w+430, *w14=w+450, *w15=w+470, *w16=w+490;
+  casadi_real **res1=res+3, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
+  casadi_real w12, *w13=w+430, *w14=w+450, *w15=w+470, *w16=w+490, *w17=w+510, *w18=w+514;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   w01 = arg[2] ? arg[2][0] : 0;
@@ -31667,15 +31763,25 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[4]=wr07;
   res1[0]=w00;
   res1[1]=0;
-  res1[2]=0;
+  res1[2]=w17;
   res1[3]=0;
   res1[4]=0;
-  res1[5]=0;
+  res1[5]=(&w10);
   if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
+  arg1[0]=w03;
+  arg1[1]=w04;
+  arg1[2]=(&w05);
+  arg1[3]=wr06;
+  arg1[4]=wr07;
+  arg1[5]=w17;
+  arg1[6]=(&w10);
+  res1[0]=w18;
+  if (casadi_f33(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 11, res[2]);
   return 0;
 }
 
@@ -31698,7 +31804,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ds_right_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_n_out(void) { return 2;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_n_out(void) { return 3;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ds_right_step_default_in(casadi_int i) {
   switch (i) {
@@ -31721,6 +31827,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ds_right_step_name_out(casadi_int i) {
   switch (i) {
     case 0: return "x_new";
     case 1: return "err";
+    case 2: return "g_new";
     default: return 0;
   }
 }
@@ -31740,88 +31847,29 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_right_step_sparsity_out(casad
   switch (i) {
     case 0: return casadi_s11;
     case 1: return casadi_s11;
+    case 2: return casadi_s16;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10;
-  if (sz_res) *sz_res = 8;
+  if (sz_arg) *sz_arg = 12;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 510;
+  if (sz_w) *sz_w = 525;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 10*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 510*sizeof(casadi_real);
-  return 0;
-}
-
-/* ds_right_guard_values:(i0[10],i1[10],i2,i3[23],i4[31],i5[4],i6)->(o0[11]) */
-static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6;
-  a0=arg[5]? arg[5][3] : 0;
-  if (res[0]!=0) res[0][0]=a0;
-  a0=arg[5]? arg[5][1] : 0;
-  if (res[0]!=0) res[0][1]=a0;
-  a0=arg[0]? arg[0][9] : 0;
-  a1=arg[4]? arg[4][3] : 0;
-  a1=(a0-a1);
-  if (res[0]!=0) res[0][2]=a1;
-  a1=arg[3]? arg[3][5] : 0;
-  a2=arg[0]? arg[0][1] : 0;
-  a3=cos(a2);
-  a3=(a1*a3);
-  a3=(a0-a3);
-  a4=arg[3]? arg[3][9] : 0;
-  a5=arg[0]? arg[0][2] : 0;
-  a6=cos(a5);
-  a6=(a4*a6);
-  a3=(a3-a6);
-  if (res[0]!=0) res[0][3]=a3;
-  a6=(a0-a6);
-  if (res[0]!=0) res[0][4]=a6;
-  a6=arg[4]? arg[4][4] : 0;
-  a2=(a2-a6);
-  a2=(a2-a5);
-  if (res[0]!=0) res[0][5]=a2;
-  a2=arg[0]? arg[0][4] : 0;
-  a5=cos(a2);
-  a1=(a1*a5);
-  a1=(a0-a1);
-  a5=arg[0]? arg[0][5] : 0;
-  a3=cos(a5);
-  a4=(a4*a3);
-  a1=(a1-a4);
-  if (res[0]!=0) res[0][6]=a1;
-  a4=(a0-a4);
-  if (res[0]!=0) res[0][7]=a4;
-  a2=(a2-a6);
-  a2=(a2-a5);
-  if (res[0]!=0) res[0][8]=a2;
-  a2=arg[3]? arg[3][14] : 0;
-  a5=arg[0]? arg[0][6] : 0;
-  a5=cos(a5);
-  a2=(a2*a5);
-  a0=(a0+a2);
-  a2=arg[3]? arg[3][18] : 0;
-  a5=arg[0]? arg[0][7] : 0;
-  a5=cos(a5);
-  a2=(a2*a5);
-  a0=(a0+a2);
-  if (res[0]!=0) res[0][9]=a0;
-  a0=arg[6]? arg[6][0] : 0;
-  a2=arg[4]? arg[4][30] : 0;
-  a0=(a0-a2);
-  if (res[0]!=0) res[0][10]=a0;
+  if (sz_w) *sz_w = 525*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ds_right_guards:(x[20],t,p[23],c[31])->(g[11]) */
-static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+330, w7, *w8=w+334;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -31850,13 +31898,13 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w6;
   arg1[6]=(&w7);
   res1[0]=w8;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f33(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w8, 11, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f33(arg, res, iw, w, mem);
+  return casadi_f34(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_guards_checkout(void) {

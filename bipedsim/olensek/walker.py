@@ -20,7 +20,9 @@ import numpy as np
 
 from ..contact import energy_loss, impact_map
 from ..hybrid import Guard, Phase, Result, Stop, simulate
+from ..backend import CompiledFunction
 from ..model import load_model
+from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult
 from . import references
 from .between_step import PushOffAdaptation, gait_speed
@@ -71,7 +73,8 @@ class CompiledPhase:
         self.c = np.zeros(len(self.params))
         self.margin = np.array([0.0 if g in TRANSITIONS else FALL_MARGIN for g in self.guard_names])
         self.force_guards = [i for i, g in enumerate(self.guard_names) if g in NORMAL_FORCES]
-        self.min_normal_force = math.inf  # over every guard evaluation since the last reset
+        self._min_normal_force = math.inf  # over the guard evaluations here since reset_watch()
+        self.loop: StepLoop | None = None
 
     def set_controller(self, c: np.ndarray) -> None:
         self.c = np.array(c, dtype=float)
@@ -83,7 +86,7 @@ class CompiledPhase:
         f.inputs[0][:] = x
         f.inputs[1][0] = t
         f.inputs[2][0] = h
-        x_new, err = f.call()
+        x_new, err, _ = f.call()
         return x_new[:, 0].copy(), err[:, 0].copy()
 
     def guards(self, x, t):
@@ -92,8 +95,18 @@ class CompiledPhase:
         f.inputs[1][0] = t
         g = f.call()[0][:, 0]
         if self.force_guards:
-            self.min_normal_force = min(self.min_normal_force, g[self.force_guards].min())
+            self._min_normal_force = min(self._min_normal_force, g[self.force_guards].min())
         return g + self.margin
+
+    def reset_watch(self) -> None:
+        self._min_normal_force = math.inf
+        if self.loop is not None:
+            self.loop.watch_min = math.inf
+
+    @property
+    def min_normal_force(self) -> float:
+        """The stance toe's smallest normal force seen since reset_watch() (here or in the C loop)."""
+        return min(self._min_normal_force, self.loop.watch_min if self.loop is not None else math.inf)
 
     def violated(self, x, t) -> list[str]:
         """The fall guards already past their limit in state x (checked at phase entry)."""
@@ -114,8 +127,13 @@ class CompiledPhase:
         m, mdot = f.call()
         return dict(zip(self.monitor_names, m[:, 0])), dict(zip(self.monitor_names, mdot[:, 0]))
 
-    def engine_phase(self) -> Phase:
-        return Phase(self.name, self.step, self.guards, tuple(Guard(g, -1, True) for g in self.guard_names))
+    def engine_phase(self, in_c: bool = True) -> Phase:
+        loop = None
+        if in_c and isinstance(self._step, CompiledFunction):
+            loop = StepLoop(self._step, self.margin, self.force_guards[0] if self.force_guards else -1)
+            self.loop = loop
+        return Phase(self.name, self.step, self.guards, tuple(Guard(g, -1, True) for g in self.guard_names),
+                     loop=loop)
 
 
 def initial_state(model, s: dict) -> np.ndarray:
@@ -192,7 +210,7 @@ class OlensekWalker:
 
     def _enter_single_support(self, stance: str, t: float, x: np.ndarray) -> str:
         ph = self.phases[f"ss_{stance}"]
-        ph.min_normal_force = math.inf
+        ph.reset_watch()
         m, mdot = ph.monitors(x)
         try:
             c = references.single_support(ph.params, m, mdot, t, self.s, self.adaptation.Ldot)

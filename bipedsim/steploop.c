@@ -1,0 +1,119 @@
+/* The hybrid engine's inner loop in C: error-controlled steps of one phase until a guard
+ * crosses, t_end, a full sample buffer or a failure, with no Python in between.
+ *
+ * It calls the generated CasADi step function through its C API: step(x, t, h, ...) ->
+ * (x_new, err, g_new), one whole Dormand-Prince 5(4) step with the guard values at its
+ * end (from its last stage).  Step-size
+ * control, the error norm and the guards' arming are exactly those of bipedsim/hybrid.py
+ * (_run_phase, _error_norm, _Arming), so both paths give the same trajectory; the engine
+ * locates the crossing and applies the reset in Python.
+ */
+#include <math.h>
+#include <string.h>
+
+typedef long long int ci;
+typedef int (*eval_t)(const double **, double **, ci *, double *, int);
+
+typedef struct {  /* one generated function and its preallocated buffers */
+    eval_t f;
+    double **arg;  /* arg[0] = x, arg[1] = t (, arg[2] = h); the rest set once by the caller */
+    double **res;
+    ci *iw;
+    double *w;
+} fn_t;
+
+typedef struct {
+    int nx, ng;
+    double t_end, h_max, h_min, rtol, guard_tol;
+    const double *atol;    /* nx */
+    const double *dirs;    /* ng: -1, 0, +1 */
+    const double *margin;  /* ng: added to every guard value */
+    ci max_steps;
+    int watch;             /* a guard whose smallest accepted value (less margin) is kept, or -1 */
+} options_t;
+
+typedef struct {  /* in/out */
+    double *x, t, h, fac_max;
+    double *g, *ref;                       /* guard values at (t, x); arming references */
+    double *x_prev, t_prev, *g_prev, h_step;  /* the step that crossed, when code 1 */
+    ci n_steps, n_rejected, n_step_calls, n_guard_evals;
+    double watch_min;
+} state_t;
+
+enum { DONE = 0, CROSSED = 1, FULL = 2, MAX_STEPS = 3, NONFINITE = -1, TOO_SMALL = -2, GUARD_NONFINITE = -3 };
+
+/* 1 if a live guard crossed at g; else the references move to g (as _Arming.check). */
+static int crossed(const options_t *o, double *ref, const double *g) {
+    double rel_min = INFINITY;
+    for (int i = 0; i < o->ng; i++) rel_min = fmin(rel_min, ref[i] * g[i]);
+    if (o->ng == 0 || rel_min > o->guard_tol) return 0;
+    for (int i = 0; i < o->ng; i++)
+        if (ref[i] != 0 && o->dirs[i] != ref[i] && ref[i] * g[i] <= 0) return 1;
+    for (int i = 0; i < o->ng; i++)
+        if (fabs(g[i]) > o->guard_tol) ref[i] = g[i] > 0 ? 1.0 : -1.0;
+    return 0;
+}
+
+int bipedsim_advance(const fn_t *S, const options_t *o, state_t *st,
+                     double *sample_t, double *sample_x, int capacity, int *n_samples) {
+    const int nx = o->nx;
+    *n_samples = 0;
+    while (st->t < o->t_end) {
+        if (st->n_steps >= o->max_steps) return MAX_STEPS;
+        double h = fmin(st->h, o->h_max);
+        int last = st->t + h >= o->t_end;
+        if (last) h = o->t_end - st->t;
+        memcpy(S->arg[0], st->x, nx * sizeof(double));
+        S->arg[1][0] = st->t;
+        S->arg[2][0] = h;
+        S->f((const double **)S->arg, S->res, S->iw, S->w, 0);
+        st->n_step_calls++;
+        const double *xn = S->res[0], *err = S->res[1];
+        double sum = 0, xx = 0;
+        for (int i = 0; i < nx; i++) {  /* Hairer's scaled RMS norm */
+            double scale = o->atol[i] + o->rtol * fmax(fabs(st->x[i]), fabs(xn[i]));
+            double e = err[i] / scale;
+            sum += e * e;
+            xx += xn[i] * xn[i];
+        }
+        double norm = sqrt(sum / nx);
+        if (!isfinite(norm) || !isfinite(xx)) { st->h = h; return NONFINITE; }
+        double fac = 0.9 * pow(fmax(norm, 1e-10), -0.2);
+        if (norm > 1.0) {
+            st->n_rejected++;
+            st->h = h * fmax(0.2, fac);
+            st->fac_max = 1.0;
+            if (st->h < o->h_min) return TOO_SMALL;
+            continue;
+        }
+        st->n_steps++;
+        double h_next = h * fmin(st->fac_max, fmax(0.2, fac));
+        st->fac_max = 5.0;
+        double t_new = last ? o->t_end : st->t + h;
+        double g_new[o->ng > 0 ? o->ng : 1];
+        for (int i = 0; i < o->ng; i++) g_new[i] = S->res[2][i] + o->margin[i];
+        st->n_guard_evals++;
+        for (int i = 0; i < o->ng; i++)
+            if (!isfinite(g_new[i])) return GUARD_NONFINITE;
+        if (o->watch >= 0) st->watch_min = fmin(st->watch_min, g_new[o->watch] - o->margin[o->watch]);
+        if (crossed(o, st->ref, g_new)) {
+            memcpy(st->x_prev, st->x, nx * sizeof(double));
+            memcpy(st->g_prev, st->g, o->ng * sizeof(double));
+            st->t_prev = st->t;
+            st->h_step = h;
+            memcpy(st->x, xn, nx * sizeof(double));
+            memcpy(st->g, g_new, o->ng * sizeof(double));
+            st->t = t_new;
+            st->h = h_next;
+            return CROSSED;
+        }
+        memcpy(st->x, xn, nx * sizeof(double));
+        memcpy(st->g, g_new, o->ng * sizeof(double));
+        st->t = t_new;
+        st->h = h_next;
+        sample_t[*n_samples] = t_new;
+        memcpy(sample_x + (ci)(*n_samples) * nx, xn, nx * sizeof(double));
+        if (++*n_samples == capacity) return FULL;
+    }
+    return DONE;
+}

@@ -1,0 +1,102 @@
+"""The engine's inner loop in C (steploop.c) for phases whose step and guards are compiled.
+
+`StepLoop(step, margin)` wraps a compiled step function step(x, t, h, ...) ->
+(x_new, err, g_new) (its input buffers other than x, t, h must already hold p and c);
+`advance(...)` runs accepted steps in C until a guard crosses or the phase time runs
+out, and hands back the samples.  bipedsim.hybrid.simulate uses it when a Phase carries one (Phase.loop).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+
+from .backend import compile_source
+
+SOURCE = Path(__file__).with_name("steploop.c")
+CAPACITY = 4096  # samples per call; a fuller buffer only costs one more call
+_dp = ctypes.POINTER(ctypes.c_double)
+CODES = {0: "done", 1: "crossed", 2: "full", 3: "max_steps", -1: "nonfinite", -2: "too_small", -3: "guard_nonfinite"}
+
+
+class _Fn(ctypes.Structure):
+    _fields_ = [("f", ctypes.c_void_p), ("arg", ctypes.POINTER(_dp)), ("res", ctypes.POINTER(_dp)),
+                ("iw", ctypes.POINTER(ctypes.c_longlong)), ("w", _dp)]
+
+
+class _Options(ctypes.Structure):
+    _fields_ = [("nx", ctypes.c_int), ("ng", ctypes.c_int), ("t_end", ctypes.c_double),
+                ("h_max", ctypes.c_double), ("h_min", ctypes.c_double), ("rtol", ctypes.c_double),
+                ("guard_tol", ctypes.c_double), ("atol", _dp), ("dirs", _dp), ("margin", _dp),
+                ("max_steps", ctypes.c_longlong), ("watch", ctypes.c_int)]
+
+
+class _State(ctypes.Structure):
+    _fields_ = [("x", _dp), ("t", ctypes.c_double), ("h", ctypes.c_double), ("fac_max", ctypes.c_double),
+                ("g", _dp), ("ref", _dp), ("x_prev", _dp), ("t_prev", ctypes.c_double), ("g_prev", _dp),
+                ("h_step", ctypes.c_double), ("n_steps", ctypes.c_longlong), ("n_rejected", ctypes.c_longlong),
+                ("n_step_calls", ctypes.c_longlong), ("n_guard_evals", ctypes.c_longlong),
+                ("watch_min", ctypes.c_double)]
+
+
+_lib = None
+
+
+def _library():
+    global _lib
+    if _lib is None:
+        _lib = ctypes.CDLL(str(compile_source(SOURCE)))
+        _lib.bipedsim_advance.restype = ctypes.c_int
+    return _lib
+
+
+def _fn(cf) -> _Fn:
+    return _Fn(ctypes.cast(cf._f, ctypes.c_void_p).value, ctypes.cast(cf._arg, ctypes.POINTER(_dp)),
+               ctypes.cast(cf._res, ctypes.POINTER(_dp)), ctypes.cast(cf._iw, ctypes.POINTER(ctypes.c_longlong)),
+               ctypes.cast(cf._w, _dp))
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(_dp)
+
+
+class StepLoop:
+    """watch: index of a guard whose smallest accepted value (less margin) is kept in watch_min."""
+
+    def __init__(self, step, margin, watch: int = -1):
+        self.step_fn = _fn(step)
+        self._keep = step
+        self.nx = step.inputs[0].size
+        self.margin = np.asarray(margin, dtype=float)
+        self.ng = self.margin.size
+        self.x, self.x_prev = np.zeros(self.nx), np.zeros(self.nx)
+        self.g, self.g_prev = np.zeros(self.ng), np.zeros(self.ng)
+        self.samples_t, self.samples_x = np.zeros(CAPACITY), np.zeros((CAPACITY, self.nx))
+        self.atol = np.zeros(self.nx)
+        self.n = ctypes.c_int(0)
+        self.watch = watch
+        self.watch_min = np.inf
+
+    def advance(self, x, t, h, fac_max, g, ref: np.ndarray, dirs: np.ndarray, *, t_end, h_max, h_min, rtol, atol,
+                guard_tol, max_steps):
+        """Run steps from (t, x); ref is the arming reference array, updated in place; dirs the
+        guards' directions.
+
+        Returns (code, state, samples_t, samples_x): state has t, h, fac_max, x, g, the
+        crossing step's x_prev, t_prev, g_prev, h_step, and the step counts of this call.
+        """
+        self.x[:] = x
+        self.g[:] = g
+        self.atol[:] = atol
+        dirs = np.ascontiguousarray(dirs, dtype=float)
+        opts = _Options(self.nx, self.ng, t_end, h_max, h_min, rtol, guard_tol, _ptr(self.atol), _ptr(dirs),
+                        _ptr(self.margin), max_steps, self.watch)
+        st = _State(_ptr(self.x), t, h, fac_max, _ptr(self.g), _ptr(ref), _ptr(self.x_prev), 0.0, _ptr(self.g_prev),
+                    0.0, 0, 0, 0, 0, self.watch_min)
+        code = _library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(opts), ctypes.byref(st), _ptr(self.samples_t),
+                                           _ptr(self.samples_x), CAPACITY, ctypes.byref(self.n))
+        k = self.n.value
+        self.watch_min = st.watch_min
+        return CODES[code], st, self.samples_t[:k].copy(), self.samples_x[:k].copy()
