@@ -1,9 +1,10 @@
 /* The hybrid engine's inner loop in C: error-controlled steps of one phase until a guard
  * crosses, t_end, a full sample buffer or a failure, with no Python in between.
  *
- * It calls the generated CasADi step function through its C API: step(x, t, h, ...) ->
- * (x_new, err, g_new), one whole Dormand-Prince 5(4) step with the guard values at its
- * end (from its last stage).  Step-size
+ * It calls the generated CasADi step functions through their C API: step(x, t, h, ...)
+ * -> (x_new, err, g_new, k_last), one whole Dormand-Prince 5(4) step with the guard
+ * values and the state derivative at its end (its last stage), and step_fsal, the same
+ * given that derivative at its start (first same as last: six stages instead of seven).  Step-size
  * control, the error norm and the guards' arming are exactly those of bipedsim/hybrid.py
  * (_run_phase, _error_norm, _Arming), so both paths give the same trajectory; the engine
  * locates the crossing and applies the reset in Python.
@@ -54,21 +55,23 @@ static int crossed(const options_t *o, double *ref, const double *g) {
     return 0;
 }
 
-int bipedsim_advance(const fn_t *S, const options_t *o, state_t *st,
+int bipedsim_advance(const fn_t *S, const fn_t *F, const options_t *o, state_t *st,
                      double *sample_t, double *sample_x, int capacity, int *n_samples) {
     const int nx = o->nx;
+    int have_k = 0;  /* F->arg[5] holds the derivative at (t, x) */
     *n_samples = 0;
     while (st->t < o->t_end) {
         if (st->n_steps >= o->max_steps) return MAX_STEPS;
         double h = fmin(st->h, o->h_max);
         int last = st->t + h >= o->t_end;
         if (last) h = o->t_end - st->t;
-        memcpy(S->arg[0], st->x, nx * sizeof(double));
-        S->arg[1][0] = st->t;
-        S->arg[2][0] = h;
-        S->f((const double **)S->arg, S->res, S->iw, S->w, 0);
+        const fn_t *call = have_k ? F : S;
+        memcpy(call->arg[0], st->x, nx * sizeof(double));
+        call->arg[1][0] = st->t;
+        call->arg[2][0] = h;
+        call->f((const double **)call->arg, call->res, call->iw, call->w, 0);
         st->n_step_calls++;
-        const double *xn = S->res[0], *err = S->res[1];
+        const double *xn = call->res[0], *err = call->res[1];
         double sum = 0, xx = 0;
         for (int i = 0; i < nx; i++) {  /* Hairer's scaled RMS norm */
             double scale = o->atol[i] + o->rtol * fmax(fabs(st->x[i]), fabs(xn[i]));
@@ -91,7 +94,7 @@ int bipedsim_advance(const fn_t *S, const options_t *o, state_t *st,
         st->fac_max = 5.0;
         double t_new = last ? o->t_end : st->t + h;
         double g_new[o->ng > 0 ? o->ng : 1];
-        for (int i = 0; i < o->ng; i++) g_new[i] = S->res[2][i] + o->margin[i];
+        for (int i = 0; i < o->ng; i++) g_new[i] = call->res[2][i] + o->margin[i];
         st->n_guard_evals++;
         for (int i = 0; i < o->ng; i++)
             if (!isfinite(g_new[i])) return GUARD_NONFINITE;
@@ -107,6 +110,8 @@ int bipedsim_advance(const fn_t *S, const options_t *o, state_t *st,
             st->h = h_next;
             return CROSSED;
         }
+        memcpy(F->arg[5], call->res[3], nx * sizeof(double));  /* the next step's first stage */
+        have_k = 1;
         memcpy(st->x, xn, nx * sizeof(double));
         memcpy(st->g, g_new, o->ng * sizeof(double));
         st->t = t_new;

@@ -1,7 +1,8 @@
 """The engine's inner loop in C (steploop.c) for phases whose step and guards are compiled.
 
-`StepLoop(step, margin)` wraps a compiled step function step(x, t, h, ...) ->
-(x_new, err, g_new) (its input buffers other than x, t, h must already hold p and c);
+`StepLoop(step, step_fsal, margin)` wraps the compiled step functions step(x, t, h, ...)
+-> (x_new, err, g_new, k_last) and step_fsal(x, t, h, ..., k1) -> the same (their input
+buffers other than x, t, h, k1 must already hold p and c);
 `advance(...)` runs accepted steps in C until a guard crosses or the phase time runs
 out, and hands back the samples.  bipedsim.hybrid.simulate uses it when a Phase carries one (Phase.loop).
 """
@@ -65,9 +66,9 @@ def _ptr(a: np.ndarray):
 class StepLoop:
     """watch: index of a guard whose smallest accepted value (less margin) is kept in watch_min."""
 
-    def __init__(self, step, margin, watch: int = -1):
-        self.step_fn = _fn(step)
-        self._keep = step
+    def __init__(self, step, step_fsal, margin, watch: int = -1):
+        self.step_fn, self.fsal_fn = _fn(step), _fn(step_fsal)
+        self._keep = (step, step_fsal)
         self.nx = step.inputs[0].size
         self.margin = np.asarray(margin, dtype=float)
         self.ng = self.margin.size
@@ -95,7 +96,7 @@ class StepLoop:
                         _ptr(self.margin), max_steps, self.watch)
         st = _State(_ptr(self.x), t, h, fac_max, _ptr(self.g), _ptr(ref), _ptr(self.x_prev), 0.0, _ptr(self.g_prev),
                     0.0, 0, 0, 0, 0, self.watch_min)
-        code = _library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(opts), ctypes.byref(st), _ptr(self.samples_t),
+        code = _library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts), ctypes.byref(st), _ptr(self.samples_t),
                                            _ptr(self.samples_x), CAPACITY, ctypes.byref(self.n))
         k = self.n.value
         self.watch_min = st.watch_min

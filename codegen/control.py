@@ -159,11 +159,18 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
     tr.bind(CONDITION, cond_in)
     g_sx = cs.Function(f"{phase.name}_guard_values", [q, qd, t, p, c, lam_in, cond_in],
                        [cs.vertcat(*[sx(e) for _, e in phase.guards])], FUNCTION_OPTIONS)
-    x_new, err, last = dopri5_step(lambda xx, tt: closed(xx[:n], xx[n:], tt, P, Cc), X, T, Hs_, with_outputs=True)
+    rhs = lambda xx, tt: closed(xx[:n], xx[n:], tt, P, Cc)  # noqa: E731
+    x_new, err, last = dopri5_step(rhs, X, T, Hs_, with_outputs=True)
     g_new = g_sx(x_new[:n], x_new[n:], T + Hs_, P, Cc, last[2], last[5])  # guards at y5, from the last stage
     fs.add(f"{phase.name}_step", [("x", X), ("t", T), ("h", Hs_), ("p", P), ("c", Cc)],
-           [("x_new", x_new), ("err", err), ("g_new", g_new)],
-           f"one Dormand-Prince 5(4) step of {phase.name}, with the guard values at its end")
+           [("x_new", x_new), ("err", err), ("g_new", g_new), ("k_last", last[0])],
+           f"one Dormand-Prince 5(4) step of {phase.name}, with the guard values and derivative at its end")
+    K1 = cs.MX.sym("k1", 2 * n)
+    x_new, err, last = dopri5_step(rhs, X, T, Hs_, with_outputs=True, k1=K1)
+    g_new = g_sx(x_new[:n], x_new[n:], T + Hs_, P, Cc, last[2], last[5])
+    fs.add(f"{phase.name}_step_fsal", [("x", X), ("t", T), ("h", Hs_), ("p", P), ("c", Cc), ("k1", K1)],
+           [("x_new", x_new), ("err", err), ("g_new", g_new), ("k_last", last[0])],
+           f"the same step, given the derivative at its start (the last stage of the step before)")
     out = closed(X[:n], X[n:], T, P, Cc)
     fs.add(f"{phase.name}_guards", [("x", X), ("t", T), ("p", P), ("c", Cc)],
            [("g", g_sx(X[:n], X[n:], T, P, Cc, out[2], out[5]))], f"guard values of {phase.name}")

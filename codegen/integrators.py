@@ -33,20 +33,20 @@ def _combine(weights, k):
     return out
 
 
-def dopri5_step(rhs, x, t, h, with_outputs: bool = False):
+def dopri5_step(rhs, x, t, h, with_outputs: bool = False, k1=None):
     """(y5, y5 - y4) of one step of x' = rhs(x, t) from (t, x) with step h (SX or MX).
 
     rhs returns the state derivative, or a list whose first entry it is.  The last stage
     is evaluated at y5 (first same as last): with_outputs also returns that stage's list,
     so that what the right-hand side computes there (contact forces, ...) comes with the
-    step.  With MX and rhs a Function call, the generated step calls the right-hand side
-    seven times instead of inlining seven copies of it.
+    step, and k1, when given, is the derivative at (t, x) from the previous step's last
+    stage (six evaluations instead of seven).  With MX and rhs a Function call, the
+    generated step calls the right-hand side instead of inlining copies of it.
     """
     def derivative(outs):
         return outs[0] if isinstance(outs, (list, tuple)) else outs
 
-    outs = rhs(x, t)
-    k = [derivative(outs)]
+    k = [derivative(rhs(x, t)) if k1 is None else k1]
     for i in range(1, 7):
         xi = x + h * _combine(A[i], k)
         outs = rhs(xi, t + float(C[i]) * h)

@@ -60,6 +60,10 @@ extern "C" {
 #define casadi_f33 CASADI_PREFIX(f33)
 #define casadi_f34 CASADI_PREFIX(f34)
 #define casadi_f35 CASADI_PREFIX(f35)
+#define casadi_f36 CASADI_PREFIX(f36)
+#define casadi_f37 CASADI_PREFIX(f37)
+#define casadi_f38 CASADI_PREFIX(f38)
+#define casadi_f39 CASADI_PREFIX(f39)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
@@ -14932,10 +14936,10 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* olensek8_ss_left_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20],g_new[12]) */
+/* olensek8_ss_left_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20],g_new[12],k_last[20]) */
 static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+3, *rr, *w00=w+336, w01, w02, *w03=w+356, *w04=w+366, w05, *w08=w+376, *w09=w+396, w10, *w11=w+416;
+  casadi_real **res1=res+4, *rr, *w00=w+336, w01, w02, *w03=w+356, *w04=w+366, w05, *w08=w+376, *w09=w+396, w10, *w11=w+416;
   casadi_real w12, *w13=w+436, *w14=w+456, *w15=w+476, *w16=w+496, *w17=w+516, *w18=w+518;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
@@ -15135,8 +15139,8 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[4]=0;
   res1[5]=(&w10);
   if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
-  for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
-  for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
   arg1[0]=w03;
@@ -15149,6 +15153,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[0]=w18;
   if (casadi_f18(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w18, 12, res[2]);
+  casadi_copy(w00, 20, res[3]);
   return 0;
 }
 
@@ -15171,7 +15176,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ss_left_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_n_out(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_n_out(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ss_left_step_default_in(casadi_int i) {
   switch (i) {
@@ -15195,6 +15200,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ss_left_step_name_out(casadi_int i) {
     case 0: return "x_new";
     case 1: return "err";
     case 2: return "g_new";
+    case 3: return "k_last";
     default: return 0;
   }
 }
@@ -15215,13 +15221,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_step_sparsity_out(casadi
     case 0: return casadi_s11;
     case 1: return casadi_s11;
     case 2: return casadi_s12;
+    case 3: return casadi_s11;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12;
-  if (sz_res) *sz_res = 9;
+  if (sz_res) *sz_res = 10;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 530;
   return 0;
@@ -15229,14 +15236,309 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_work(casadi_int *sz_arg, casadi_i
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 530*sizeof(casadi_real);
+  return 0;
+}
+
+/* olensek8_ss_left_step_fsal:(x[20],t,h,p[23],c[47],k1[20])->(x_new[20],err[20],g_new[12],k_last[20]) */
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+4, *rr, *w00=w+336, w01, w02, *w03=w+356, *w04=w+376, w05, *w06=w+396, w07, *w08=w+416, *w09=w+436;
+  casadi_real *w10=w+446, w11, *w14=w+456, *w15=w+476, *w16=w+496, *w17=w+516, *w18=w+518;
+  const casadi_real **arg1=arg+6, *cr, *cs, *wr00, *wr03, *wr12, *wr13;
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  w01 = arg[2] ? arg[2][0] : 0;
+  w02 = 9.1145833333333329e-02;
+  wr03 = arg[5] ? arg[5] : casadi_zeros;
+  for (i=0, rr=w04, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = 4.4923629829290207e-01;
+  w05 = 7.4999999999999997e-02;
+  for (i=0, rr=w06, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = 2.2500000000000001e-01;
+  w07 = 2.0000000000000001e-01;
+  for (i=0, rr=w08, cs=wr03; i<20; ++i) (*rr++)  = (w07*(*cs++));
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w08, cr=wr00, cs=w08; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w08+0; cs!=w08+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w08+10; cs!=w08+20; cs+=1) *rr++ = *cs;
+  w11 = arg[1] ? arg[1][0] : 0;
+  w07 *= w01;
+  w07  = (w11+w07);
+  wr12 = arg[3] ? arg[3] : casadi_zeros;
+  wr13 = arg[4] ? arg[4] : casadi_zeros;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w07);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w08;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w06+0; cs!=w06+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w06+10; cs!=w06+20; cs+=1) *rr++ = *cs;
+  w05 = 2.9999999999999999e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w06;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 6.5104166666666663e-01;
+  w05 = 9.7777777777777775e-01;
+  for (i=0, rr=w14, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -3.7333333333333334e+00;
+  for (i=0, rr=w15, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 3.5555555555555554e+00;
+  for (i=0, rr=w15, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w14, cr=wr00, cs=w14; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w14+0; cs!=w14+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w14+10; cs!=w14+20; cs+=1) *rr++ = *cs;
+  w05 = 8.0000000000000004e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w14;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w15, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -3.2237617924528300e-01;
+  w05 = 2.9525986892242035e+00;
+  for (i=0, rr=w15, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.1595793324188385e+01;
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 9.8228928516994358e+00;
+  for (i=0, rr=w16, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.9080932784636487e-01;
+  for (i=0, rr=w16, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w15, cr=wr00, cs=w15; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w15+0; cs!=w15+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w15+10; cs!=w15+20; cs+=1) *rr++ = *cs;
+  w05 = 8.8888888888888884e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w15;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 1.3095238095238096e-01;
+  w05 = 2.8462752525252526e+00;
+  for (i=0, rr=w16, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.0757575757575758e+01;
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 8.9064227177434727e+00;
+  for (i=0, rr=w08, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 2.7840909090909088e-01;
+  for (i=0, rr=w08, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.7353130360205830e-01;
+  for (i=0, rr=w08, cs=w15; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w16, cr=wr00, cs=w16; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w16+0; cs!=w16+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w16+10; cs!=w16+20; cs+=1) *rr++ = *cs;
+  w11 += w01;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w16;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w04, cs=w04; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w00, cr=wr00, cs=w04; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  casadi_copy(w00, 20, res[0]);
+  w02 = 1.2326388888888888e-03;
+  for (i=0, rr=w03, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = -4.2527702905061394e-03;
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w06; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 3.6979166666666667e-02;
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -5.0863797169811320e-02;
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 4.1904761904761903e-02;
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -2.5000000000000001e-02;
+  for (rr=w09, cs=w00+0; cs!=w00+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w00+10; cs!=w00+20; cs+=1) *rr++ = *cs;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w00;
+  res1[1]=0;
+  res1[2]=w17;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=(&w05);
+  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w03, cs=w03; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  casadi_copy(w03, 20, res[1]);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  arg1[5]=w17;
+  arg1[6]=(&w05);
+  res1[0]=w18;
+  if (casadi_f18(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 12, res[2]);
+  casadi_copy(w00, 20, res[3]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_fsal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f19(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_fsal_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ss_left_step_fsal_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ss_left_step_fsal_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ss_left_step_fsal_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_fsal_n_in(void) { return 6;}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_left_step_fsal_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real olensek8_ss_left_step_fsal_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ss_left_step_fsal_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "t";
+    case 2: return "h";
+    case 3: return "p";
+    case 4: return "c";
+    case 5: return "k1";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ss_left_step_fsal_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_new";
+    case 1: return "err";
+    case 2: return "g_new";
+    case 3: return "k_last";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_step_fsal_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s1;
+    case 4: return casadi_s10;
+    case 5: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_step_fsal_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
+    case 2: return casadi_s12;
+    case 3: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_fsal_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13;
+  if (sz_res) *sz_res = 10;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 530;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_left_step_fsal_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 530*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ss_left_guards:(x[20],t,p[23],c[47])->(g[12]) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+336, w7, *w8=w+338;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -15271,7 +15573,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_guards_checkout(void) {
@@ -15348,7 +15650,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_left_guards_work_bytes(casadi_int *sz_arg, 
 }
 
 /* olensek8_ss_left_monitors:(q[10],qd[10],p[23])->(m[13],mdot[13]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -15615,7 +15917,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_monitors(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f21(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_monitors_checkout(void) {
@@ -15692,7 +15994,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_left_monitors_work_bytes(casadi_int *sz_arg
 }
 
 /* olensek8_ss_right_closed_loop:(q[10],qd[10],t,p[23],c[47])->(xdot[20],u[7],lam[2],y[7],dy[7],cond) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -20203,7 +20505,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_closed_loop(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f22(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_closed_loop_checkout(void) {
@@ -20292,7 +20594,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_right_closed_loop_work_bytes(casadi_int *sz
 }
 
 /* ss_right_guard_values:(i0[10],i1[10],i2,i3[23],i4[47],i5[2],i6)->(o0[12]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[0]? arg[0][9] : 0;
@@ -20377,10 +20679,10 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* olensek8_ss_right_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20],g_new[12]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* olensek8_ss_right_step:(x[20],t,h,p[23],c[47])->(x_new[20],err[20],g_new[12],k_last[20]) */
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+3, *rr, *w00=w+407, w01, w02, *w03=w+427, *w04=w+437, w05, *w08=w+447, *w09=w+467, w10, *w11=w+487;
+  casadi_real **res1=res+4, *rr, *w00=w+407, w01, w02, *w03=w+427, *w04=w+437, w05, *w08=w+447, *w09=w+467, w10, *w11=w+487;
   casadi_real w12, *w13=w+507, *w14=w+527, *w15=w+547, *w16=w+567, *w17=w+587, *w18=w+589;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
@@ -20402,7 +20704,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w09, cs=w08; i<20; ++i) (*rr++)  = (w02*(*cs++));
   w02 = 4.4923629829290207e-01;
   w10 = 7.4999999999999997e-02;
@@ -20427,7 +20729,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w14, cs=w13; i<20; ++i) (*rr++)  = (w10*(*cs++));
   for (i=0, rr=w11, cs=w14; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w11, cs=w11; i<20; ++i) (*rr++)  = (w01*(*cs++));
@@ -20448,7 +20750,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w14, cs=w11; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w14; i<20; ++i) (*rr++) += (*cs++);
   w02 = 6.5104166666666663e-01;
@@ -20478,7 +20780,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w15, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w15; i<20; ++i) (*rr++) += (*cs++);
   w02 = -3.2237617924528300e-01;
@@ -20511,7 +20813,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w16, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w16; i<20; ++i) (*rr++) += (*cs++);
   w02 = 1.3095238095238096e-01;
@@ -20545,7 +20847,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w13, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w13; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w09, cs=w09; i<20; ++i) (*rr++)  = (w01*(*cs++));
@@ -20579,9 +20881,9 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=(&w10);
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
-  for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
-  for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
   arg1[0]=w03;
@@ -20592,13 +20894,14 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w17;
   arg1[6]=(&w10);
   res1[0]=w18;
-  if (casadi_f23(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f24(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w18, 12, res[2]);
+  casadi_copy(w00, 20, res[3]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_checkout(void) {
@@ -20616,7 +20919,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ss_right_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_n_out(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_n_out(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ss_right_step_default_in(casadi_int i) {
   switch (i) {
@@ -20640,6 +20943,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ss_right_step_name_out(casadi_int i) {
     case 0: return "x_new";
     case 1: return "err";
     case 2: return "g_new";
+    case 3: return "k_last";
     default: return 0;
   }
 }
@@ -20660,13 +20964,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_right_step_sparsity_out(casad
     case 0: return casadi_s11;
     case 1: return casadi_s11;
     case 2: return casadi_s12;
+    case 3: return casadi_s11;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12;
-  if (sz_res) *sz_res = 9;
+  if (sz_res) *sz_res = 10;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 601;
   return 0;
@@ -20674,14 +20979,309 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_work(casadi_int *sz_arg, casadi_
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 601*sizeof(casadi_real);
+  return 0;
+}
+
+/* olensek8_ss_right_step_fsal:(x[20],t,h,p[23],c[47],k1[20])->(x_new[20],err[20],g_new[12],k_last[20]) */
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+4, *rr, *w00=w+407, w01, w02, *w03=w+427, *w04=w+447, w05, *w06=w+467, w07, *w08=w+487, *w09=w+507;
+  casadi_real *w10=w+517, w11, *w14=w+527, *w15=w+547, *w16=w+567, *w17=w+587, *w18=w+589;
+  const casadi_real **arg1=arg+6, *cr, *cs, *wr00, *wr03, *wr12, *wr13;
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  w01 = arg[2] ? arg[2][0] : 0;
+  w02 = 9.1145833333333329e-02;
+  wr03 = arg[5] ? arg[5] : casadi_zeros;
+  for (i=0, rr=w04, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = 4.4923629829290207e-01;
+  w05 = 7.4999999999999997e-02;
+  for (i=0, rr=w06, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = 2.2500000000000001e-01;
+  w07 = 2.0000000000000001e-01;
+  for (i=0, rr=w08, cs=wr03; i<20; ++i) (*rr++)  = (w07*(*cs++));
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w08, cr=wr00, cs=w08; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w08+0; cs!=w08+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w08+10; cs!=w08+20; cs+=1) *rr++ = *cs;
+  w11 = arg[1] ? arg[1][0] : 0;
+  w07 *= w01;
+  w07  = (w11+w07);
+  wr12 = arg[3] ? arg[3] : casadi_zeros;
+  wr13 = arg[4] ? arg[4] : casadi_zeros;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w07);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w08;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w06+0; cs!=w06+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w06+10; cs!=w06+20; cs+=1) *rr++ = *cs;
+  w05 = 2.9999999999999999e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w06;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 6.5104166666666663e-01;
+  w05 = 9.7777777777777775e-01;
+  for (i=0, rr=w14, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -3.7333333333333334e+00;
+  for (i=0, rr=w15, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 3.5555555555555554e+00;
+  for (i=0, rr=w15, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w14, cr=wr00, cs=w14; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w14+0; cs!=w14+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w14+10; cs!=w14+20; cs+=1) *rr++ = *cs;
+  w05 = 8.0000000000000004e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w14;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w15, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -3.2237617924528300e-01;
+  w05 = 2.9525986892242035e+00;
+  for (i=0, rr=w15, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.1595793324188385e+01;
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 9.8228928516994358e+00;
+  for (i=0, rr=w16, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.9080932784636487e-01;
+  for (i=0, rr=w16, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w15, cr=wr00, cs=w15; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w15+0; cs!=w15+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w15+10; cs!=w15+20; cs+=1) *rr++ = *cs;
+  w05 = 8.8888888888888884e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w15;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 1.3095238095238096e-01;
+  w05 = 2.8462752525252526e+00;
+  for (i=0, rr=w16, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.0757575757575758e+01;
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 8.9064227177434727e+00;
+  for (i=0, rr=w08, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 2.7840909090909088e-01;
+  for (i=0, rr=w08, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.7353130360205830e-01;
+  for (i=0, rr=w08, cs=w15; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w16, cr=wr00, cs=w16; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w16+0; cs!=w16+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w16+10; cs!=w16+20; cs+=1) *rr++ = *cs;
+  w11 += w01;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w16;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w04, cs=w04; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w00, cr=wr00, cs=w04; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  casadi_copy(w00, 20, res[0]);
+  w02 = 1.2326388888888888e-03;
+  for (i=0, rr=w03, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = -4.2527702905061394e-03;
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w06; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 3.6979166666666667e-02;
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -5.0863797169811320e-02;
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 4.1904761904761903e-02;
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -2.5000000000000001e-02;
+  for (rr=w09, cs=w00+0; cs!=w00+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w00+10; cs!=w00+20; cs+=1) *rr++ = *cs;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w00;
+  res1[1]=0;
+  res1[2]=w17;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=(&w05);
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w03, cs=w03; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  casadi_copy(w03, 20, res[1]);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  arg1[5]=w17;
+  arg1[6]=(&w05);
+  res1[0]=w18;
+  if (casadi_f24(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 12, res[2]);
+  casadi_copy(w00, 20, res[3]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_fsal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f25(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_fsal_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ss_right_step_fsal_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ss_right_step_fsal_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ss_right_step_fsal_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_fsal_n_in(void) { return 6;}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ss_right_step_fsal_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real olensek8_ss_right_step_fsal_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ss_right_step_fsal_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "t";
+    case 2: return "h";
+    case 3: return "p";
+    case 4: return "c";
+    case 5: return "k1";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ss_right_step_fsal_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_new";
+    case 1: return "err";
+    case 2: return "g_new";
+    case 3: return "k_last";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_right_step_fsal_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s1;
+    case 4: return casadi_s10;
+    case 5: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_right_step_fsal_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
+    case 2: return casadi_s12;
+    case 3: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_fsal_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13;
+  if (sz_res) *sz_res = 10;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 601;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ss_right_step_fsal_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 601*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ss_right_guards:(x[20],t,p[23],c[47])->(g[12]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+407, w7, *w8=w+409;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -20701,7 +21301,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=(&w7);
-  if (casadi_f21(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f22(arg1, res1, iw, w, 0)) return 1;
   arg1[0]=wr1;
   arg1[1]=wr2;
   arg1[2]=(&w3);
@@ -20710,13 +21310,13 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w6;
   arg1[6]=(&w7);
   res1[0]=w8;
-  if (casadi_f23(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f24(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w8, 12, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f26(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_guards_checkout(void) {
@@ -20793,7 +21393,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_right_guards_work_bytes(casadi_int *sz_arg,
 }
 
 /* olensek8_ss_right_monitors:(q[10],qd[10],p[23])->(m[13],mdot[13]) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -21060,7 +21660,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_monitors(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f25(arg, res, iw, w, mem);
+  return casadi_f27(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_right_monitors_checkout(void) {
@@ -21137,7 +21737,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_right_monitors_work_bytes(casadi_int *sz_ar
 }
 
 /* olensek8_ds_left_closed_loop:(q[10],qd[10],t,p[23],c[31])->(xdot[20],u[7],lam[4],y[5],dy[5],cond) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -25823,7 +26423,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_closed_loop(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f26(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_closed_loop_checkout(void) {
@@ -25912,7 +26512,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_left_closed_loop_work_bytes(casadi_int *sz_
 }
 
 /* ds_left_guard_values:(i0[10],i1[10],i2,i3[23],i4[31],i5[4],i6)->(o0[11]) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[5]? arg[5][1] : 0;
   if (res[0]!=0) res[0][0]=a0;
@@ -25971,10 +26571,10 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* olensek8_ds_left_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20],g_new[11]) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* olensek8_ds_left_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20],g_new[11],k_last[20]) */
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+3, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
+  casadi_real **res1=res+4, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
   casadi_real w12, *w13=w+430, *w14=w+450, *w15=w+470, *w16=w+490, *w17=w+510, *w18=w+514;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
@@ -25996,7 +26596,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w09, cs=w08; i<20; ++i) (*rr++)  = (w02*(*cs++));
   w02 = 4.4923629829290207e-01;
   w10 = 7.4999999999999997e-02;
@@ -26021,7 +26621,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w14, cs=w13; i<20; ++i) (*rr++)  = (w10*(*cs++));
   for (i=0, rr=w11, cs=w14; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w11, cs=w11; i<20; ++i) (*rr++)  = (w01*(*cs++));
@@ -26042,7 +26642,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w14, cs=w11; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w14; i<20; ++i) (*rr++) += (*cs++);
   w02 = 6.5104166666666663e-01;
@@ -26072,7 +26672,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w15, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w15; i<20; ++i) (*rr++) += (*cs++);
   w02 = -3.2237617924528300e-01;
@@ -26105,7 +26705,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w16, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w16; i<20; ++i) (*rr++) += (*cs++);
   w02 = 1.3095238095238096e-01;
@@ -26139,7 +26739,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w13, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w13; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w09, cs=w09; i<20; ++i) (*rr++)  = (w01*(*cs++));
@@ -26173,9 +26773,9 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=(&w10);
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
-  for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
-  for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
   arg1[0]=w03;
@@ -26186,13 +26786,14 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w17;
   arg1[6]=(&w10);
   res1[0]=w18;
-  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w18, 11, res[2]);
+  casadi_copy(w00, 20, res[3]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f27(arg, res, iw, w, mem);
+  return casadi_f29(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_checkout(void) {
@@ -26210,7 +26811,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ds_left_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_n_out(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_n_out(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ds_left_step_default_in(casadi_int i) {
   switch (i) {
@@ -26234,6 +26835,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ds_left_step_name_out(casadi_int i) {
     case 0: return "x_new";
     case 1: return "err";
     case 2: return "g_new";
+    case 3: return "k_last";
     default: return 0;
   }
 }
@@ -26254,13 +26856,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_left_step_sparsity_out(casadi
     case 0: return casadi_s11;
     case 1: return casadi_s11;
     case 2: return casadi_s16;
+    case 3: return casadi_s11;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12;
-  if (sz_res) *sz_res = 9;
+  if (sz_res) *sz_res = 10;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 525;
   return 0;
@@ -26268,14 +26871,309 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_work(casadi_int *sz_arg, casadi_i
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 525*sizeof(casadi_real);
+  return 0;
+}
+
+/* olensek8_ds_left_step_fsal:(x[20],t,h,p[23],c[31],k1[20])->(x_new[20],err[20],g_new[11],k_last[20]) */
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+4, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+370, w05, *w06=w+390, w07, *w08=w+410, *w09=w+430;
+  casadi_real *w10=w+440, w11, *w14=w+450, *w15=w+470, *w16=w+490, *w17=w+510, *w18=w+514;
+  const casadi_real **arg1=arg+6, *cr, *cs, *wr00, *wr03, *wr12, *wr13;
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  w01 = arg[2] ? arg[2][0] : 0;
+  w02 = 9.1145833333333329e-02;
+  wr03 = arg[5] ? arg[5] : casadi_zeros;
+  for (i=0, rr=w04, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = 4.4923629829290207e-01;
+  w05 = 7.4999999999999997e-02;
+  for (i=0, rr=w06, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = 2.2500000000000001e-01;
+  w07 = 2.0000000000000001e-01;
+  for (i=0, rr=w08, cs=wr03; i<20; ++i) (*rr++)  = (w07*(*cs++));
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w08, cr=wr00, cs=w08; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w08+0; cs!=w08+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w08+10; cs!=w08+20; cs+=1) *rr++ = *cs;
+  w11 = arg[1] ? arg[1][0] : 0;
+  w07 *= w01;
+  w07  = (w11+w07);
+  wr12 = arg[3] ? arg[3] : casadi_zeros;
+  wr13 = arg[4] ? arg[4] : casadi_zeros;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w07);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w08;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w06+0; cs!=w06+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w06+10; cs!=w06+20; cs+=1) *rr++ = *cs;
+  w05 = 2.9999999999999999e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w06;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 6.5104166666666663e-01;
+  w05 = 9.7777777777777775e-01;
+  for (i=0, rr=w14, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -3.7333333333333334e+00;
+  for (i=0, rr=w15, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 3.5555555555555554e+00;
+  for (i=0, rr=w15, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w14, cr=wr00, cs=w14; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w14+0; cs!=w14+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w14+10; cs!=w14+20; cs+=1) *rr++ = *cs;
+  w05 = 8.0000000000000004e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w14;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w15, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -3.2237617924528300e-01;
+  w05 = 2.9525986892242035e+00;
+  for (i=0, rr=w15, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.1595793324188385e+01;
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 9.8228928516994358e+00;
+  for (i=0, rr=w16, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.9080932784636487e-01;
+  for (i=0, rr=w16, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w15, cr=wr00, cs=w15; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w15+0; cs!=w15+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w15+10; cs!=w15+20; cs+=1) *rr++ = *cs;
+  w05 = 8.8888888888888884e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w15;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 1.3095238095238096e-01;
+  w05 = 2.8462752525252526e+00;
+  for (i=0, rr=w16, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.0757575757575758e+01;
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 8.9064227177434727e+00;
+  for (i=0, rr=w08, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 2.7840909090909088e-01;
+  for (i=0, rr=w08, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.7353130360205830e-01;
+  for (i=0, rr=w08, cs=w15; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w16, cr=wr00, cs=w16; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w16+0; cs!=w16+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w16+10; cs!=w16+20; cs+=1) *rr++ = *cs;
+  w11 += w01;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w16;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w04, cs=w04; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w00, cr=wr00, cs=w04; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  casadi_copy(w00, 20, res[0]);
+  w02 = 1.2326388888888888e-03;
+  for (i=0, rr=w03, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = -4.2527702905061394e-03;
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w06; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 3.6979166666666667e-02;
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -5.0863797169811320e-02;
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 4.1904761904761903e-02;
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -2.5000000000000001e-02;
+  for (rr=w09, cs=w00+0; cs!=w00+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w00+10; cs!=w00+20; cs+=1) *rr++ = *cs;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w00;
+  res1[1]=0;
+  res1[2]=w17;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=(&w05);
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w03, cs=w03; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  casadi_copy(w03, 20, res[1]);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  arg1[5]=w17;
+  arg1[6]=(&w05);
+  res1[0]=w18;
+  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 11, res[2]);
+  casadi_copy(w00, 20, res[3]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_fsal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f31(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_fsal_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ds_left_step_fsal_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ds_left_step_fsal_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ds_left_step_fsal_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_fsal_n_in(void) { return 6;}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_left_step_fsal_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real olensek8_ds_left_step_fsal_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ds_left_step_fsal_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "t";
+    case 2: return "h";
+    case 3: return "p";
+    case 4: return "c";
+    case 5: return "k1";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ds_left_step_fsal_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_new";
+    case 1: return "err";
+    case 2: return "g_new";
+    case 3: return "k_last";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_left_step_fsal_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s1;
+    case 4: return casadi_s14;
+    case 5: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_left_step_fsal_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
+    case 2: return casadi_s16;
+    case 3: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_fsal_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13;
+  if (sz_res) *sz_res = 10;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 525;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_left_step_fsal_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 525*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ds_left_guards:(x[20],t,p[23],c[31])->(g[11]) */
-static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+330, w7, *w8=w+334;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -26295,7 +27193,7 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=(&w7);
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
   arg1[0]=wr1;
   arg1[1]=wr2;
   arg1[2]=(&w3);
@@ -26304,13 +27202,13 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w6;
   arg1[6]=(&w7);
   res1[0]=w8;
-  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w8, 11, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f29(arg, res, iw, w, mem);
+  return casadi_f32(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_guards_checkout(void) {
@@ -26387,7 +27285,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_left_guards_work_bytes(casadi_int *sz_arg, 
 }
 
 /* olensek8_ds_left_monitors:(q[10],qd[10],p[23])->(m[13],mdot[13]) */
-static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -26654,7 +27552,7 @@ static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_monitors(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f30(arg, res, iw, w, mem);
+  return casadi_f33(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_monitors_checkout(void) {
@@ -26731,7 +27629,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_left_monitors_work_bytes(casadi_int *sz_arg
 }
 
 /* olensek8_ds_right_closed_loop:(q[10],qd[10],t,p[23],c[31])->(xdot[20],u[7],lam[4],y[5],dy[5],cond) */
-static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -31417,7 +32315,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_closed_loop(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f31(arg, res, iw, w, mem);
+  return casadi_f34(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_closed_loop_checkout(void) {
@@ -31506,7 +32404,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_right_closed_loop_work_bytes(casadi_int *sz
 }
 
 /* ds_right_guard_values:(i0[10],i1[10],i2,i3[23],i4[31],i5[4],i6)->(o0[11]) */
-static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[5]? arg[5][3] : 0;
   if (res[0]!=0) res[0][0]=a0;
@@ -31565,10 +32463,10 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* olensek8_ds_right_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20],g_new[11]) */
-static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* olensek8_ds_right_step:(x[20],t,h,p[23],c[31])->(x_new[20],err[20],g_new[11],k_last[20]) */
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
-  casadi_real **res1=res+3, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
+  casadi_real **res1=res+4, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+360, w05, *w08=w+370, *w09=w+390, w10, *w11=w+410;
   casadi_real w12, *w13=w+430, *w14=w+450, *w15=w+470, *w16=w+490, *w17=w+510, *w18=w+514;
   const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr03, *wr04, *wr06, *wr07;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
@@ -31590,7 +32488,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w09, cs=w08; i<20; ++i) (*rr++)  = (w02*(*cs++));
   w02 = 4.4923629829290207e-01;
   w10 = 7.4999999999999997e-02;
@@ -31615,7 +32513,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w14, cs=w13; i<20; ++i) (*rr++)  = (w10*(*cs++));
   for (i=0, rr=w11, cs=w14; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w11, cs=w11; i<20; ++i) (*rr++)  = (w01*(*cs++));
@@ -31636,7 +32534,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w14, cs=w11; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w14; i<20; ++i) (*rr++) += (*cs++);
   w02 = 6.5104166666666663e-01;
@@ -31666,7 +32564,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w15, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w15; i<20; ++i) (*rr++) += (*cs++);
   w02 = -3.2237617924528300e-01;
@@ -31699,7 +32597,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w16, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w16; i<20; ++i) (*rr++) += (*cs++);
   w02 = 1.3095238095238096e-01;
@@ -31733,7 +32631,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=0;
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
   for (i=0, rr=w13, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
   for (i=0, rr=w09, cs=w13; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w09, cs=w09; i<20; ++i) (*rr++)  = (w01*(*cs++));
@@ -31767,9 +32665,9 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=(&w10);
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
-  for (i=0, rr=w00, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
-  for (i=0, rr=w08, cs=w00; i<20; ++i) (*rr++) += (*cs++);
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++) += (*cs++);
   for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
   casadi_copy(w08, 20, res[1]);
   arg1[0]=w03;
@@ -31780,13 +32678,14 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w17;
   arg1[6]=(&w10);
   res1[0]=w18;
-  if (casadi_f33(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f36(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w18, 11, res[2]);
+  casadi_copy(w00, 20, res[3]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f32(arg, res, iw, w, mem);
+  return casadi_f35(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_checkout(void) {
@@ -31804,7 +32703,7 @@ CASADI_SYMBOL_EXPORT void olensek8_ds_right_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_n_in(void) { return 5;}
 
-CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_n_out(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_n_out(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_real olensek8_ds_right_step_default_in(casadi_int i) {
   switch (i) {
@@ -31828,6 +32727,7 @@ CASADI_SYMBOL_EXPORT const char* olensek8_ds_right_step_name_out(casadi_int i) {
     case 0: return "x_new";
     case 1: return "err";
     case 2: return "g_new";
+    case 3: return "k_last";
     default: return 0;
   }
 }
@@ -31848,13 +32748,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_right_step_sparsity_out(casad
     case 0: return casadi_s11;
     case 1: return casadi_s11;
     case 2: return casadi_s16;
+    case 3: return casadi_s11;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12;
-  if (sz_res) *sz_res = 9;
+  if (sz_res) *sz_res = 10;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 525;
   return 0;
@@ -31862,14 +32763,309 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_work(casadi_int *sz_arg, casadi_
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 525*sizeof(casadi_real);
+  return 0;
+}
+
+/* olensek8_ds_right_step_fsal:(x[20],t,h,p[23],c[31],k1[20])->(x_new[20],err[20],g_new[11],k_last[20]) */
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+4, *rr, *w00=w+330, w01, w02, *w03=w+350, *w04=w+370, w05, *w06=w+390, w07, *w08=w+410, *w09=w+430;
+  casadi_real *w10=w+440, w11, *w14=w+450, *w15=w+470, *w16=w+490, *w17=w+510, *w18=w+514;
+  const casadi_real **arg1=arg+6, *cr, *cs, *wr00, *wr03, *wr12, *wr13;
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  w01 = arg[2] ? arg[2][0] : 0;
+  w02 = 9.1145833333333329e-02;
+  wr03 = arg[5] ? arg[5] : casadi_zeros;
+  for (i=0, rr=w04, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = 4.4923629829290207e-01;
+  w05 = 7.4999999999999997e-02;
+  for (i=0, rr=w06, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = 2.2500000000000001e-01;
+  w07 = 2.0000000000000001e-01;
+  for (i=0, rr=w08, cs=wr03; i<20; ++i) (*rr++)  = (w07*(*cs++));
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w08, cr=wr00, cs=w08; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w08+0; cs!=w08+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w08+10; cs!=w08+20; cs+=1) *rr++ = *cs;
+  w11 = arg[1] ? arg[1][0] : 0;
+  w07 *= w01;
+  w07  = (w11+w07);
+  wr12 = arg[3] ? arg[3] : casadi_zeros;
+  wr13 = arg[4] ? arg[4] : casadi_zeros;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w07);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w08;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w06+0; cs!=w06+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w06+10; cs!=w06+20; cs+=1) *rr++ = *cs;
+  w05 = 2.9999999999999999e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w06;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w14, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 6.5104166666666663e-01;
+  w05 = 9.7777777777777775e-01;
+  for (i=0, rr=w14, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -3.7333333333333334e+00;
+  for (i=0, rr=w15, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 3.5555555555555554e+00;
+  for (i=0, rr=w15, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w14, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w14, cr=wr00, cs=w14; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w14+0; cs!=w14+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w14+10; cs!=w14+20; cs+=1) *rr++ = *cs;
+  w05 = 8.0000000000000004e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w14;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w15, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -3.2237617924528300e-01;
+  w05 = 2.9525986892242035e+00;
+  for (i=0, rr=w15, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.1595793324188385e+01;
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 9.8228928516994358e+00;
+  for (i=0, rr=w16, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.9080932784636487e-01;
+  for (i=0, rr=w16, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w15, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w15, cr=wr00, cs=w15; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w15+0; cs!=w15+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w15+10; cs!=w15+20; cs+=1) *rr++ = *cs;
+  w05 = 8.8888888888888884e-01;
+  w05 *= w01;
+  w05  = (w11+w05);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w05);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w15;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 1.3095238095238096e-01;
+  w05 = 2.8462752525252526e+00;
+  for (i=0, rr=w16, cs=wr03; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.0757575757575758e+01;
+  for (i=0, rr=w08, cs=w08; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 8.9064227177434727e+00;
+  for (i=0, rr=w08, cs=w06; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = 2.7840909090909088e-01;
+  for (i=0, rr=w08, cs=w14; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  w05 = -2.7353130360205830e-01;
+  for (i=0, rr=w08, cs=w15; i<20; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w16, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w16, cr=wr00, cs=w16; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  for (rr=w09, cs=w16+0; cs!=w16+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w16+10; cs!=w16+20; cs+=1) *rr++ = *cs;
+  w11 += w01;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w16;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=0;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w08, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w08; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w04, cs=w04; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w00, cr=wr00, cs=w04; i<20; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  casadi_copy(w00, 20, res[0]);
+  w02 = 1.2326388888888888e-03;
+  for (i=0, rr=w03, cs=wr03; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = -4.2527702905061394e-03;
+  for (i=0, rr=w06, cs=w06; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w06; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 3.6979166666666667e-02;
+  for (i=0, rr=w14, cs=w14; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w14; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -5.0863797169811320e-02;
+  for (i=0, rr=w15, cs=w15; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w15; i<20; ++i) (*rr++) += (*cs++);
+  w02 = 4.1904761904761903e-02;
+  for (i=0, rr=w16, cs=w16; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  w02 = -2.5000000000000001e-02;
+  for (rr=w09, cs=w00+0; cs!=w00+10; cs+=1) *rr++ = *cs;
+  for (rr=w10, cs=w00+10; cs!=w00+20; cs+=1) *rr++ = *cs;
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  res1[0]=w00;
+  res1[1]=0;
+  res1[2]=w17;
+  res1[3]=0;
+  res1[4]=0;
+  res1[5]=(&w05);
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w16, cs=w00; i<20; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w16; i<20; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w03, cs=w03; i<20; ++i) (*rr++)  = (w01*(*cs++));
+  casadi_copy(w03, 20, res[1]);
+  arg1[0]=w09;
+  arg1[1]=w10;
+  arg1[2]=(&w11);
+  arg1[3]=wr12;
+  arg1[4]=wr13;
+  arg1[5]=w17;
+  arg1[6]=(&w05);
+  res1[0]=w18;
+  if (casadi_f36(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w18, 11, res[2]);
+  casadi_copy(w00, 20, res[3]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_fsal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f37(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_fsal_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ds_right_step_fsal_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ds_right_step_fsal_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_ds_right_step_fsal_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_fsal_n_in(void) { return 6;}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_ds_right_step_fsal_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real olensek8_ds_right_step_fsal_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ds_right_step_fsal_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "t";
+    case 2: return "h";
+    case 3: return "p";
+    case 4: return "c";
+    case 5: return "k1";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_ds_right_step_fsal_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_new";
+    case 1: return "err";
+    case 2: return "g_new";
+    case 3: return "k_last";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_right_step_fsal_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s1;
+    case 4: return casadi_s14;
+    case 5: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_right_step_fsal_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
+    case 2: return casadi_s16;
+    case 3: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_fsal_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13;
+  if (sz_res) *sz_res = 10;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 525;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_ds_right_step_fsal_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 10*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 525*sizeof(casadi_real);
   return 0;
 }
 
 /* olensek8_ds_right_guards:(x[20],t,p[23],c[31])->(g[11]) */
-static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, w3, *w6=w+330, w7, *w8=w+334;
   const casadi_real **arg1=arg+4, *wr0, *wr1, *wr2, *wr4, *wr5;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -31889,7 +33085,7 @@ static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[3]=0;
   res1[4]=0;
   res1[5]=(&w7);
-  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
   arg1[0]=wr1;
   arg1[1]=wr2;
   arg1[2]=(&w3);
@@ -31898,13 +33094,13 @@ static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[5]=w6;
   arg1[6]=(&w7);
   res1[0]=w8;
-  if (casadi_f33(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f36(arg1, res1, iw, w, 0)) return 1;
   casadi_copy(w8, 11, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_guards(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f34(arg, res, iw, w, mem);
+  return casadi_f38(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_guards_checkout(void) {
@@ -31981,7 +33177,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_right_guards_work_bytes(casadi_int *sz_arg,
 }
 
 /* olensek8_ds_right_monitors:(q[10],qd[10],p[23])->(m[13],mdot[13]) */
-static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -32248,7 +33444,7 @@ static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_monitors(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f35(arg, res, iw, w, mem);
+  return casadi_f39(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_right_monitors_checkout(void) {

@@ -65,10 +65,12 @@ class CompiledPhase:
         self.monitor_names = tuple(meta["monitors"])
         fn = model.functions
         self._step, self._guards = fn[f"{name}_step"], fn[f"{name}_guards"]
+        self._step_fsal = fn[f"{name}_step_fsal"]
         self._closed, self._monitors = fn[f"{name}_closed_loop"], fn[f"{name}_monitors"]
         n = model.n
         self.n = n
-        for f, k in ((self._step, 3), (self._guards, 2), (self._closed, 3), (self._monitors, 2)):
+        for f, k in ((self._step, 3), (self._step_fsal, 3), (self._guards, 2), (self._closed, 3),
+                     (self._monitors, 2)):
             f.inputs[k][:] = model.p
         self.c = np.zeros(len(self.params))
         self.margin = np.array([0.0 if g in TRANSITIONS else FALL_MARGIN for g in self.guard_names])
@@ -78,7 +80,7 @@ class CompiledPhase:
 
     def set_controller(self, c: np.ndarray) -> None:
         self.c = np.array(c, dtype=float)
-        for f, k in ((self._step, 4), (self._guards, 3), (self._closed, 4)):
+        for f, k in ((self._step, 4), (self._step_fsal, 4), (self._guards, 3), (self._closed, 4)):
             f.inputs[k][:] = self.c
 
     def step(self, x, t, h):
@@ -86,7 +88,7 @@ class CompiledPhase:
         f.inputs[0][:] = x
         f.inputs[1][0] = t
         f.inputs[2][0] = h
-        x_new, err, _ = f.call()
+        x_new, err, _, _ = f.call()
         return x_new[:, 0].copy(), err[:, 0].copy()
 
     def guards(self, x, t):
@@ -130,7 +132,7 @@ class CompiledPhase:
     def engine_phase(self, in_c: bool = True) -> Phase:
         loop = None
         if in_c and isinstance(self._step, CompiledFunction):
-            loop = StepLoop(self._step, self.margin, self.force_guards[0] if self.force_guards else -1)
+            loop = StepLoop(self._step, self._step_fsal, self.margin, self.force_guards[0] if self.force_guards else -1)
             self.loop = loop
         return Phase(self.name, self.step, self.guards, tuple(Guard(g, -1, True) for g in self.guard_names),
                      loop=loop)
