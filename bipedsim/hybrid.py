@@ -420,7 +420,7 @@ class _Simulation:
         step(x, t, tau) projected, bracketed by phi(0) > 0 >= phi(h); its root is the earliest
         crossing when each guard crosses at most once in the step.  Trial points stay
         event_tol/2 inside the bracket, and a bisection is taken whenever two iterations
-        failed to halve it.  Returns the crossed end of the final bracket, (tau, x(tau), g).
+        narrowed it by less than 10%.  Returns the crossed end of the final bracket, (tau, x(tau), g).
         """
         tol = self.event_tol
         a, fa = 0.0, arm.phi(g0)
@@ -428,7 +428,7 @@ class _Simulation:
         side, widths = 0, (math.inf, math.inf)  # side: which end moved last; widths: the last two
         while b - a > tol:
             width = b - a
-            if width > 0.5 * widths[0]:
+            if width > 0.9 * widths[0]:
                 m = 0.5 * (a + b)
             else:
                 m = min(max(b - fb * width / (fb - fa), a + 0.5 * tol), b - 0.5 * tol)
