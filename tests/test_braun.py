@@ -14,8 +14,8 @@ from bipedsim.contact import energy_loss, impact_map
 from bipedsim.settings import SettingsTable
 
 # Table II, state 1 for the right leg and state 3 for the left (radians), no push
-C_TABLE = np.r_[400, 50, np.radians(85), 750, 300, np.radians(68), 30, 5, 20, 15, 0,
-                70, 1, np.radians(122), 0, 1, 5, 1, np.radians(10), 0.0]
+C_TABLE = np.r_[400, 50, np.radians(85), 750, 300, np.radians(68), 30, 5, 20, 15, 0, 0,
+                70, 1, np.radians(122), 0, 1, 5, 1, np.radians(10), 0, 0.0]
 MODES = {  # rows of eq. (3) held: 0-3 right toe x, z, heel x, z; 4-7 left; 8, 9 knees
     "flight": [], "right_toe": [0, 1], "right_heel": [2, 3], "right_flat": [0, 1, 2, 3],
     "right_flat_knee": [0, 1, 2, 3, 8], "right_toe_left_heel": [0, 1, 6, 7], "both_flat": list(range(8)),
@@ -166,7 +166,7 @@ def test_zero_torque_free_flight_conserves_energy(model):
     """No springs, no constraints: u = 0 and T + V is conserved (1 s, h = 1 ms: measured 3e-12 J)."""
     rng = np.random.default_rng(5)
     q, qd = rng.uniform(-np.pi, np.pi, 9), rng.normal(0, 1, 9)
-    c = np.zeros(20)
+    c = np.zeros(len(C_TABLE))
     assert np.abs(gauss(model, q, qd, [], c)["u"]).max() == 0
     xs = _integrate(model, np.r_[q, qd], c, [], 1.0)
     E = [model.kinetic_energy(x[:9], x[9:]) + model.potential_energy(x[:9]) for x in xs]
@@ -256,12 +256,14 @@ def test_guards_are_gaps_when_inactive_and_forces_when_active(model):
     x = np.r_[q, np.zeros(9)]
     items = {"right_toe", "right_heel", "right_knee"}
     c = system.control_vector((1, 3), 0.0)
-    o = np.array([1.0] * 6 + [0.0, 0.9, 1e9, 1e9, 1e-6])
-    g = model.functions["gauss_guards"](x, 0.0, model.p, c, row_mask(items), o)[0][:, 0]
     d = system.dynamics(q, np.zeros(9), c, items)
-    for i, k in enumerate(ITEMS):
-        expect = d["lam"][ITEM_ROW[k]] if k in items else d["rows"][ITEM_ROW[k]] + 1e-6
-        assert g[i] == pytest.approx(expect, abs=1e-9)
+    thresholds = np.array([0.0, 25.0, 0.0, 0.0, 0.0, 0.0])  # release_force_heel = 25 N on the right heel
+    for thr in (np.zeros(6), thresholds):
+        o = np.array([1.0] * 6 + [0.0, 0.9, 1e9, 1e9, 1e-6, *thr])
+        g = model.functions["gauss_guards"](x, 0.0, model.p, c, row_mask(items), o)[0][:, 0]
+        for i, k in enumerate(ITEMS):
+            expect = d["lam"][ITEM_ROW[k]] - thr[i] if k in items else d["rows"][ITEM_ROW[k]] + 1e-6
+            assert g[i] == pytest.approx(expect, abs=1e-9)
 
 
 def _resolve(case, **over):
@@ -283,8 +285,8 @@ def test_nominal_walks_ten_seconds_and_reports_its_reading():
     np.testing.assert_allclose(r.forces[:, 3], lam[:, 1] + lam[:, 3])
 
 
-@pytest.mark.xfail(reason="measured 0.793 m/s over 10 s (paper 0.88, -9.9%): no reading tried closes the speed "
-                   "gap, docs/modelling.md", strict=True)
+@pytest.mark.xfail(reason="measured 0.793 m/s over 10 s (paper 0.88, -9.9%): none of the readings tried "
+                   "(SPEED_READINGS, docs/modelling.md 'Speed') brings all three gaits within 5%", strict=True)
 def test_nominal_mean_speed_within_five_percent_of_the_paper():
     s, mp = _resolve("braun-nominal")
     r = run("braun-nominal", s, mp, steps=None, duration=10.0)
@@ -350,6 +352,68 @@ def test_uphill_five_degrees_from_rest(case, walks):
     s, mp = _resolve(case, slope_deg="5")
     r = run(case, s, mp, steps=None, duration=10.0)
     assert (r.status == "walking") == walks, r.reason
+
+
+@pytest.mark.parametrize("case,walks", [("braun-nominal", True), ("braun-fast", False)])
+def test_uphill_five_degrees_from_steady_walking(case, walks):
+    """Flat to +5 deg at the first heel strike after 10 s (slope_start=10): nominal walks on
+    (to 40 s measured), fast falls 5.9 s after the change (15.9 s).  Reported as measured."""
+    s, mp = _resolve(case, slope_deg="5", slope_start="10")
+    r = run(case, s, mp, steps=None, duration=21.0)
+    assert (r.status == "walking") == walks, r.reason
+    if walks:
+        assert r.steps[-1].t_end > 19.5
+
+
+def test_slope_change_grows_at_heel_strikes():
+    """slope_start > 0: the ground is flat before the change, then the slope grows by one share
+    per heel strike (slope_steps) to slope_deg."""
+    from bipedsim.braun.walker import BraunWalk, Mode
+
+    s, mp = _resolve("braun-nominal", slope_deg="5", slope_start="10", slope_steps="4")
+    walk = BraunWalk(s, mp)
+    slopes = [np.degrees(walk.slope_of(Mode(frozenset(), (1, 3), 0, k))) for k in range(6)]
+    np.testing.assert_allclose(slopes, [0, 1.25, 2.5, 3.75, 5, 5])
+    i = list(walk.model.parameter_info).index("slope_deg")
+    assert walk.p_of(Mode(frozenset(), (1, 3), 0, 2))[i] == pytest.approx(2.5)
+    s0, _ = _resolve("braun-nominal", slope_deg="5")  # slope_start = 0: the slope from the start
+    assert np.degrees(BraunWalk(s0, mp).slope_of(Mode(frozenset(), (1, 3), 0))) == pytest.approx(5)
+
+
+def test_hip_spring_in_the_upper_body_frame_acts_on_the_hip_joint_angle(model):
+    """hip_rel = 1: turning the upper body and the right thigh together leaves the right hip
+    spring's generalized force unchanged; hip_rel = 0 (the paper's inertial frame) does not."""
+    from bipedsim.braun.system import C_INDEX
+
+    q = np.array([0, 1.24, 1.4, 1.86, 1.86, 0, 1.23, 1.23, 0.0])
+    dq = np.zeros(9)
+    dq[[2, 3]] = 0.1
+    for rel, same in ((1.0, True), (0.0, False)):
+        c = np.zeros(len(C_TABLE))
+        c[C_INDEX["right_k_hip"]], c[C_INDEX["right_theta_l"]] = 750, np.radians(68)
+        c[C_INDEX["right_hip_rel"]] = rel
+        a, b = gauss(model, q, np.zeros(9), [], c)["Qd"], gauss(model, q + dq, np.zeros(9), [], c)["Qd"]
+        assert np.allclose(a, b, atol=1e-9) == same
+
+
+SPEED_READINGS = {  # docs/modelling.md, "Readings tried": 10 s mean speeds N / F / S (None: does not walk 10 s)
+    "R1": ({}, (0.793, 0.844, 0.695)),
+    "heel release at 20 N": (dict(release_force_heel=20), (0.778, 0.823, 0.694)),
+    "b_hip_s1 = 250": (dict(b_hip_s1=250), (0.903, 0.946, 0.806)),
+    "ankle mid-foot a = b = l4/2": (dict(foot_toe=0.1368, foot_heel=0.1368), (0.863, 0.915, 0.762)),
+    "swing hip on the upper body (states 3, 4)": (dict(hip_rel_s3=1, hip_rel_s4=1), (None, None, 0.691)),
+}
+
+
+@pytest.mark.parametrize("reading", SPEED_READINGS)
+def test_speed_readings_as_tabulated(reading):
+    over, speeds = SPEED_READINGS[reading]
+    for case, v in zip(("braun-nominal", "braun-fast", "braun-slow"), speeds):
+        s, mp = _resolve(case, **{k: str(x) for k, x in over.items()})
+        r = run(case, s, mp, steps=None, duration=10.0)
+        assert (r.status == "walking") == (v is not None), (case, r.reason)
+        if v is not None:
+            assert r.extra["mean_speed"] == pytest.approx(v, abs=0.003), case
 
 
 def test_live_steps_equal_the_final_ones_and_partial_steps_are_left_out():

@@ -78,7 +78,8 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     cot = w_pos / (weight * distance) if distance > 0 else float("inf")
     cot_abs = w_abs / (weight * distance) if distance > 0 else float("inf")
     steps = step_records(walk, res, lam, active)
-    theta = x[:, 2] + walk.alpha  # upper-body angle to the inertial horizontal
+    # upper-body angle to the inertial horizontal (the slope of each sample's mode: a slope change)
+    theta = x[:, 2] + np.array([walk.slope_of(walk.modes[name]) for name in res.phase])
     extra = {
         "contact_release": walk.settings["contact_release"],
         "pulling_force_share": share,

@@ -48,6 +48,8 @@ SETTINGS = [
     Setting("b_body", 50.0, "N m s/rad", "upper-body damping b_d1", "real", CTRL),
     Setting("theta_b", 85.0, "deg", "upper-body equilibrium angle (90 = upright)", "real", CTRL),
     *_table_settings(),
+    *[Setting(f"hip_rel_s{k}", 0.0, "-", f"hip spring frame in leg state {k}: 0 inertial (the paper), 1 the upper "
+              "body's (on the hip joint angle, theta_l with the torso upright)", "real", CTRL) for k in STATES],
     Setting("contact_release", DEFAULT_RELEASE, "-",
             "when an active contact or knee stop releases: 'desired' (default: the reading that reproduces "
             "the paper, on the forces of the Q_d-driven motion, stance knee locked in state 1), 'physical' "
@@ -59,6 +61,10 @@ SETTINGS = [
             "the locked readings (desired, physical_locked)", "1|1,4|1,2|1,2,4", CONTACT),
     Setting("heel_strike_from", "3", "-", "a heel touching down returns the leg to state 1 from states 3 and 4 "
             "(Fig. 3: '3') or also from state 2 ('2': a heel re-touch after heel-off)", "3|2", CONTACT),
+    Setting("release_force_heel", 0.0, "N", "an active heel releases when its normal force (real or desired, by "
+            "contact_release) falls to this (0 as printed; > 0 an earlier heel-off, < 0 tolerates a pull)", "real",
+            CONTACT),
+    Setting("release_force_toe", 0.0, "N", "the same for an active toe", "real", CONTACT),
     Setting("gap_allowance", 1e-6, "m|rad", "an inactive item released at zero gap may sink this far before "
             "it counts as an impact", "positive", CONTACT),
     Setting("gap_tol", 2e-6, "m|rad", "an item within this gap counts as touching at an event", "positive", CONTACT),
@@ -70,6 +76,11 @@ SETTINGS = [
     Setting("push_start", 5.0, "s", "push start time", "nonnegative", DIST),
     Setting("push_duration", 0.2, "s", "push duration", "nonnegative", DIST),
     Setting("slope_deg", 0.0, "deg", "ground slope, + uphill", "real", DIST),
+    Setting("slope_start", 0.0, "s", "0: the slope from t = 0 (from rest on it); > 0: flat ground until the first "
+            "heel strike after this time, then the slope grows to slope_deg over slope_steps heel strikes (the state "
+            "kept relative to the ground)", "nonnegative", DIST),
+    Setting("slope_steps", 1, "-", "heel strikes over which a slope change (slope_start > 0) grows in", "positive",
+            DIST),
     Setting("mass_scale", 1.0, "-", "factor on every segment mass (and inertia)", "positive", DIST),
     Setting("length_scale", 1.0, "-", "factor on every length and offset (inertia by its square)", "positive", DIST),
     *[Setting(f"init_{name}", 0.0, unit, f"printed q(0): {name}", "real", INIT)

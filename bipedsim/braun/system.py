@@ -34,7 +34,10 @@ ITEMS = ("right_toe", "right_heel", "left_toe", "left_heel", "right_knee", "left
 ITEM_ROWS = {"right_toe": (0, 1), "right_heel": (2, 3), "left_toe": (4, 5), "left_heel": (6, 7),
              "right_knee": (8,), "left_knee": (9,)}
 ITEM_ROW = {k: v[-1] for k, v in ITEM_ROWS.items()}  # the unilateral row of each item
-LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ankle", "theta_a")
+LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ankle", "theta_a", "hip_rel")
+# index of each controller entry in c (codegen/models/braun7_control.py CONTROL_PARAMS)
+C_INDEX = {name: i for i, name in enumerate(("k_body", "b_body", "theta_b", *(f"{s}_{k}" for s in ("right", "left")
+                                                                            for k in LEG_PARAMS), "push_force"))}
 SIDES = ("right", "left")
 
 
@@ -69,6 +72,9 @@ class BraunSystem:
         self.gap_tol = float(settings["gap_tol"])
         self.n = model.n
         self.inconsistent_events = 0
+        # release thresholds (N): an active toe / heel releases when its force falls to this
+        self.threshold = {k: float(settings[f"release_force_{k.split('_')[1]}"]) if "knee" not in k else 0.0
+                          for k in ITEMS}
 
     # --- controller vector c and guard options o -----------------------------------
     def control_vector(self, states: tuple[int, int], push: float) -> np.ndarray:
@@ -78,7 +84,7 @@ class BraunSystem:
         for k in states:
             for name in LEG_PARAMS:
                 v = s[f"{name}_s{k}"]
-                c.append(math.radians(v) if name.startswith("theta") else v)
+                c.append(math.radians(v) if name.startswith("theta") else float(v))
         c.append(push)
         return np.array(c, dtype=float)
 
@@ -152,7 +158,7 @@ class BraunSystem:
                                  "impact_violation": float(viol)}
 
     # --- consistent active set ------------------------------------------------------
-    def active_set(self, q, qd, items, states_for, control) -> tuple[frozenset, float]:
+    def active_set(self, q, qd, items, states_for, control, released=()) -> tuple[frozenset, float]:
         """The consistent set among the touching items at rest on their constraint.
 
         states_for(items) -> leg states that the set implies (the gains depend on them);
@@ -161,7 +167,9 @@ class BraunSystem:
         inactive touching item accelerates into its gap, both in the real motion (physical
         readings) or both in the Q_d-driven motion (desired reading: then it is that
         motion's contact complementarity problem, which has a solution because Q_d does
-        not depend on the set); locked items are always in.
+        not depend on the set); locked items are always in.  With a nonzero release
+        threshold an active force must be at least the threshold, and an item just released
+        (`released`) is not taken back at once (it returns through its gap guard).
         """
         touch, gaps, vel = self.touching(q, qd)
         tol_v = 1e-6
@@ -172,6 +180,8 @@ class BraunSystem:
         for size in range(len(resting), -1, -1):
             cands += [frozenset(sub) for sub in itertools.combinations(resting, size)]
         cands.sort(key=lambda sub: (len(sub ^ pref), -len(sub)))
+        if any(self.threshold.values()):
+            cands = [sub for sub in cands if not set(released) & sub] or cands
         for subset in cands:
             states = states_for(subset)
             lock = self.locked(states)
@@ -182,7 +192,7 @@ class BraunSystem:
             viol = 0.0
             for k in subset:
                 if k not in lock:
-                    viol += max(0.0, -lam[ITEM_ROW[k]])  # N, or N m at a knee
+                    viol += max(0.0, self.threshold[k] - lam[ITEM_ROW[k]])  # N, or N m at a knee
             acc = d["row_acc_d"] if self.use_desired and self.s["inactive_check"] == "desired" else d["row_acc"]
             for k in resting:
                 if k not in subset:

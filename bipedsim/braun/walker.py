@@ -25,7 +25,7 @@ from ..hybrid import Guard, Phase, Stop, simulate
 from ..model import load_model
 from ..walking import StepRecord, WalkResult
 from .cases import PAPER_SPEED
-from .system import ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
+from .system import C_INDEX, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
 GUARD_NAMES = (*ITEMS, "upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground",
                "upper_body_top_ground", "push_on", "push_off")
@@ -45,11 +45,12 @@ class Mode:
     items: frozenset
     states: tuple[int, int]  # right, left
     push: int  # 0 before, 1 during, 2 after the push
+    slope: int = 0  # slope stage (slope_start > 0: 0 flat, then one more share per heel strike)
 
     @property
     def name(self) -> str:
         bits = "".join("1" if k in self.items else "0" for k in ITEMS)
-        return f"c{bits}-R{self.states[0]}L{self.states[1]}-p{self.push}"
+        return f"c{bits}-R{self.states[0]}L{self.states[1]}-p{self.push}" + (f"-s{self.slope}" if self.slope else "")
 
     def state(self, side: str) -> int:
         return self.states[SIDES.index(side)]
@@ -79,12 +80,13 @@ def transition(states, before, after, strike_from=(3, 4)) -> tuple[int, int]:
 def model_parameters(settings: dict, model_params: dict) -> dict:
     """--set model parameters, then mass_scale, length_scale and slope_deg applied."""
     base = load_model("braun7")
-    values = dict(base.params)
+    values = dict(base.params) | dict(model_params)
     if settings["foot_com_reading"] == "centroid":
-        # the centroid of the foot's triangle heel-toe-ankle, from the ankle (docs/modelling.md)
-        values["foot_com_along"] = (values["foot_toe"] - values["foot_heel"]) / 3.0
-        values["foot_com_normal"] = -2.0 * values["ankle_height"] / 3.0
-    values |= dict(model_params)
+        # the centroid of the foot's triangle heel-toe-ankle, from the ankle (docs/modelling.md),
+        # of the foot geometry in use; an explicit foot_com_along / foot_com_normal wins
+        centroid = {"foot_com_along": (values["foot_toe"] - values["foot_heel"]) / 3.0,
+                    "foot_com_normal": -2.0 * values["ankle_height"] / 3.0}
+        values |= {k: v for k, v in centroid.items() if k not in model_params}
     ms, ls = float(settings["mass_scale"]), float(settings["length_scale"])
     for k in SEGMENT_MASSES:
         values[k] *= ms
@@ -166,7 +168,12 @@ class BraunWalk:
         t_on = float(settings["push_start"])
         self.push_window = (t_on, t_on + float(settings["push_duration"]))
         self.push_force = float(settings["push_force"])
-        self.alpha = math.radians(float(settings["slope_deg"]))
+        self.alpha = math.radians(float(settings["slope_deg"]))  # the final slope
+        # slope_start > 0: flat until the first heel strike after slope_start, then the slope
+        # grows by 1/slope_steps of its value at each heel strike (stage k of slope_steps)
+        self.slope_start = float(settings["slope_start"])
+        self.slope_steps = int(settings["slope_steps"]) if self.slope_start > 0 else 0
+        self.slope_index = list(self.model.parameter_info).index("slope_deg")
         self.modes: dict[str, Mode] = {}
         self.transitions: list[dict] = []
         self.observer = None  # Phase.project: sees each accepted state, returns it unchanged
@@ -176,10 +183,25 @@ class BraunWalk:
         return transition(states, before, after, self.strike_from)
 
     # --- modes ------------------------------------------------------------------------
+    def slope_of(self, mode: Mode) -> float:
+        """The ground slope (rad) in a mode: the final one, or its stage's share."""
+        if not self.slope_steps:
+            return self.alpha
+        return self.alpha * min(mode.slope, self.slope_steps) / self.slope_steps
+
+    def p_of(self, mode: Mode) -> np.ndarray:
+        p = np.array(self.model.p)
+        p[self.slope_index] = math.degrees(self.slope_of(mode))
+        return p
+
     def control_vector(self, mode: Mode) -> np.ndarray:
         c = self.system.control_vector(mode.states, self.push_force if mode.push == 1 else 0.0)
-        # inertial-frame springs (upper body, thighs) in the ground-aligned frame
-        c[[2, 5, 13]] -= self.alpha
+        # inertial-frame springs (upper body, thighs) in the ground-aligned frame; a hip spring
+        # in the upper body's frame (hip_rel = 1) is on a joint angle and does not turn
+        alpha = self.slope_of(mode)
+        c[C_INDEX["theta_b"]] -= alpha
+        for side in SIDES:
+            c[C_INDEX[f"{side}_theta_l"]] -= alpha * (1.0 - c[C_INDEX[f"{side}_hip_rel"]])
         return c
 
     def register(self, mode: Mode) -> str:
@@ -189,14 +211,15 @@ class BraunWalk:
     def phase(self, name: str) -> Phase:
         mode = self.modes[name]
         f_step, f_guard = self.model.functions["gauss_step"], self.model.functions["gauss_guards"]
-        p, c, m = self.model.p, self.control_vector(mode), row_mask(mode.items)
+        p, c, m = self.p_of(mode), self.control_vector(mode), row_mask(mode.items)
         lock = self.system.locked(mode.states)
         big = 1e9
         window = {0: self.push_window, 1: (-big, self.push_window[1]), 2: (-big, -big)}[mode.push]
         if self.push_force == 0.0:
             window = (big, big)
         o = np.array([*(0.0 if k in lock else 1.0 for k in ITEMS), self.system.use_desired,
-                      float(self.settings["y_fall"]), *window, float(self.settings["gap_allowance"])])
+                      float(self.settings["y_fall"]), *window, float(self.settings["gap_allowance"]),
+                      *(self.system.threshold[k] for k in ITEMS)])
 
         def step(x, t, h):
             x_new, err = f_step(x, t, h, p, c, m)
@@ -217,33 +240,39 @@ class BraunWalk:
 
         def control(sub):
             st = states_for(sub)
-            return self.control_vector(Mode(frozenset(sub), st, mode.push))
+            return self.control_vector(Mode(frozenset(sub), st, mode.push, mode.slope))
 
-        chosen, viol = self.system.active_set(q, qd, frozenset(items), states_for, control)
-        new = Mode(frozenset(chosen), self.transition(states, items, chosen), mode.push)
+        released = [cause] if cause in mode.items and cause not in items else []
+        chosen, viol = self.system.active_set(q, qd, frozenset(items), states_for, control, released)
+        new = Mode(frozenset(chosen), self.transition(states, items, chosen), mode.push, mode.slope)
         self.transitions.append({"t": t, "cause": cause, "from": mode.name, "to": new.name,
                                  "violation": float(viol)})
         return new
 
     def reset(self, guard: str, phase: str, t: float, x: np.ndarray):
         mode = self.modes[phase]
+        self.system.p = self.p_of(mode)
         n = self.n
         q, qd = x[:n], x[n:].copy()
         info: dict = {}
         if guard in FALLS:
             raise Stop("fell", f"fell at t={t:.3f} s ({self.step_count()} steps): {FALLS[guard]}")
         if guard in ("push_on", "push_off"):
-            mode = Mode(mode.items, mode.states, 1 if guard == "push_on" else 2)
+            mode = Mode(mode.items, mode.states, 1 if guard == "push_on" else 2, mode.slope)
             items = mode.items
         elif guard in mode.items:  # release
             items = mode.items - {guard}
             info["release"] = guard
         else:  # impact
             states_after = self.transition(mode.states, mode.items, mode.items | {guard})
+            strike = any(a == 1 and b != 1 for a, b in zip(states_after, mode.states))
+            if strike and self.slope_steps and t >= self.slope_start and mode.slope < self.slope_steps:
+                mode = Mode(mode.items, mode.states, mode.push, mode.slope + 1)  # the slope grows
             lock = self.system.locked(states_after)
             qd, items, imp = self.system.impact(q, qd, mode.items, [guard], lock)
             info.update(imp)
             info["impact"] = guard
+            self.system.p = self.p_of(mode)
         new = self.settle(q, qd, mode, items, t, guard)
         info["items"] = sorted(new.items)
         info["states"] = new.states
@@ -265,6 +294,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     t_end = float(duration) if duration is not None else (1e6 if steps is not None else 10.0)
     walk = BraunWalk(settings, model_params)
     system = walk.system
+    system.p = walk.p_of(Mode(frozenset(), (1, 1), 0))  # the ground at the start (flat before a slope change)
     q_printed, q0, eq_items = initial_state(system, settings)
     qd0 = np.zeros(walk.n)
     states0 = (int(settings["init_state_right"]), int(settings["init_state_left"]))

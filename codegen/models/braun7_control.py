@@ -34,7 +34,8 @@ Pi = D - D K^T (K D K^T)^-1 K D.
 
 Eq. (8): Q_d = (d phi/dq)^T (-K_d (phi - phi_d) - B_d phi_dot) on
 phi = [theta, theta1, theta2 - theta1, theta3 - theta2 + pi/2, theta4, theta5 - theta4,
-theta6 - theta5 + pi/2], plus an external horizontal force F_push at the upper body's
+theta6 - theta5 + pi/2] (the hip entries theta_i - w (theta - pi/2) with the frame weight w =
+hip_rel, 0 as printed: inertial), plus an external horizontal force F_push at the upper body's
 mass centre (generalized force F_push e_x, since (x, y) is that point).  The gains and
 equilibrium angles of the per-leg states (Table II) are the controller vector c.
 """
@@ -51,11 +52,13 @@ ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
 # The unilateral items (guards, consistency): z rows of the contact points and the knees.
 UNILATERAL = ("right_toe", "right_heel", "left_toe", "left_heel", "right_knee", "left_knee")
 UNILATERAL_ROWS = (1, 3, 5, 7, 8, 9)
-LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ankle", "theta_a")
+# hip_rel (0..1): the hip spring's frame, 0 the inertial frame (the paper), 1 the upper body's
+# (phi_hip = theta_i - hip_rel (theta - pi/2): the hip joint angle, upright torso = inertial)
+LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ankle", "theta_a", "hip_rel")
 CONTROL_PARAMS = ("k_body", "b_body", "theta_b", *(f"right_{k}" for k in LEG_PARAMS),
                   *(f"left_{k}" for k in LEG_PARAMS), "push_force")
 GUARD_OPTIONS = (*(f"release_{k}" for k in UNILATERAL), "use_desired", "y_fall", "push_start", "push_end",
-                 "gap_allowance")
+                 "gap_allowance", *(f"threshold_{k}" for k in UNILATERAL))
 FALL_GUARDS = ("upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground", "upper_body_top_ground")
 GUARDS = (*UNILATERAL, *FALL_GUARDS, "push_on", "push_off")
 
@@ -101,7 +104,9 @@ def desired_forces(sxm, c):
     """Q_d of eq. (8) and the push force, in generalized coordinates."""
     q, qd, n = sxm.q, sxm.qd, sxm.model.n
     k = {name: c[i] for i, name in enumerate(CONTROL_PARAMS)}
-    phi = cs.vertcat(q[2], q[3], q[4] - q[3], q[5] - q[4] + np.pi / 2, q[6], q[7] - q[6], q[8] - q[7] + np.pi / 2)
+    wr, wl = k["right_hip_rel"], k["left_hip_rel"]
+    phi = cs.vertcat(q[2], q[3] - wr * (q[2] - np.pi / 2), q[4] - q[3], q[5] - q[4] + np.pi / 2,
+                     q[6] - wl * (q[2] - np.pi / 2), q[7] - q[6], q[8] - q[7] + np.pi / 2)
     Jphi = cs.jacobian(phi, q)
     leg = lambda s: [k[f"{s}_theta_l"], 0, k[f"{s}_theta_a"]]  # noqa: E731
     phi_d = cs.vertcat(k["theta_b"], *leg("right"), *leg("left"))
@@ -148,7 +153,11 @@ def gauss_dynamics(sxm, c, m):
     zc = cs.vertcat(D[1], D[3], D[5], D[7])
     delta = _two_points(zc)
     Dc = cs.diag(cs.vertcat(D[:8], 0, 0))
-    KDK = K @ Dc @ K.T + (1 - delta) * cs.DM.eye(3)
+    KD = K @ Dc
+    # a net-force component no active row acts on (a mask of z rows only: no net x) has a zero
+    # row and column in K D K^T; a unit diagonal entry there changes nothing else (exact)
+    unused = cs.vertcat(*[cs.if_else(cs.sumsqr(KD[i, :]) == 0, 1, 0) for i in range(3)])
+    KDK = KD @ K.T + (1 - delta) * cs.DM.eye(3) + delta * cs.diag(unused)
     Pi_c = Dc - Dc @ K.T @ cs.solve(KDK, K @ Dc)
     Pi = cs.diag(cs.vertcat(cs.SX.zeros(8), D[8], D[9])) + delta * Pi_c
     Z = E_pinv @ A.T @ Pi
@@ -189,14 +198,15 @@ def export(sxm, fs) -> dict:
     # Guards: an inactive unilateral item's gap (plus a small allowance, so that an item
     # released at zero gap is armed at once and a penetration beyond the allowance is an
     # impact), an active one's force (real or desired; 1 when it may not release), the
-    # fall conditions and the push's start and end.
+    # fall conditions and the push's start and end.  An active item releases when its force
+    # falls to its threshold (0 as printed; > 0 releases early, < 0 tolerates a pull).
     o = cs.SX.sym("o", len(GUARD_OPTIONS))
-    rel, use_d, y_fall, t_on, t_off, allowance = o[:6], o[6], o[7], o[8], o[9], o[10]
+    rel, use_d, y_fall, t_on, t_off, allowance, thr = o[:6], o[6], o[7], o[8], o[9], o[10], o[11:17]
     D = out["mask"]
     g = []
     for k, r in enumerate(UNILATERAL_ROWS):
         force = use_d * out["lam_d"][r] + (1 - use_d) * out["lam"][r]
-        held = rel[k] * force + (1 - rel[k])
+        held = rel[k] * (force - thr[k]) + (1 - rel[k])
         g.append(D[r] * held + (1 - D[r]) * (out["rows"][r] + allowance))
     d = sxm.derivation
     Pz = sxm.sx(d.point_positions)[1, :]
