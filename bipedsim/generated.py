@@ -15,7 +15,7 @@ from functools import cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-MANIFEST_FORMAT = 1
+MANIFEST_FORMAT = 2
 
 
 class StaleModelError(RuntimeError):
@@ -57,7 +57,8 @@ def staleness(name: str) -> list[str]:
     """Why the generated model `name` is out of date ([] when it is current).
 
     Checks the generated files against their recorded hashes, and, where the codegen
-    sources are present (a source checkout), each source and the model's spec.
+    sources are present (a source checkout), each source the model was generated from
+    and its spec files.
     """
     entry, data, gen = model_entry(name), manifest(), generated_dir()
     problems = []
@@ -68,7 +69,7 @@ def staleness(name: str) -> list[str]:
         elif _sha256(path) != f["sha256"]:
             problems.append(f"{path} was changed after generation")
     if (ROOT / "codegen").is_dir():
-        recorded = dict(data["codegen_sources"]) | entry["spec_files"]
+        recorded = dict(entry["codegen_sources"]) | entry["spec_files"]
         for rel, digest in recorded.items():
             path = ROOT / rel
             if not path.exists():

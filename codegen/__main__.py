@@ -24,7 +24,7 @@ from .lagrangian import derive
 from .models import MODELS
 
 ROOT = Path(__file__).resolve().parent.parent
-FORMAT = 1
+FORMAT = 2
 
 
 def fingerprints() -> tuple[dict[str, str], dict[str, dict]]:
@@ -57,12 +57,9 @@ def main(argv=None) -> int:
     manifest_path = args.out / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     sources, specs = fingerprints()
-    manifest.update({
-        "format": FORMAT,
-        "versions": {"sympy": sympy.__version__, "casadi": casadi.__version__},
-        "codegen_sources": sources,
-        "codegen_hash": hashlib.sha256(json.dumps(sources, sort_keys=True).encode()).hexdigest(),
-    })
+    manifest.update({"format": FORMAT})
+    for key in ("codegen_sources", "codegen_hash", "versions"):  # format 1 kept them for all models at once
+        manifest.pop(key, None)
     manifest.setdefault("models", {})
     timings = {}
     for name in args.models or sorted(MODELS):
@@ -74,6 +71,11 @@ def main(argv=None) -> int:
         entry = write_model(exported, name, args.out)
         t3 = time.perf_counter()
         entry["spec_files"] = specs[name]
+        # what this model was generated from, so that regenerating one model never makes
+        # another one look current
+        entry["codegen_sources"] = sources
+        entry["codegen_hash"] = hashlib.sha256(json.dumps(sources, sort_keys=True).encode()).hexdigest()
+        entry["versions"] = {"sympy": sympy.__version__, "casadi": casadi.__version__}
         manifest["models"][name] = entry
         timings[name] = {"derivation_s": t1 - t0, "export_s": t2 - t1, "write_s": t3 - t2,
                          "c_bytes": entry["files"]["c_source"]["bytes"]}

@@ -23,9 +23,9 @@ def test_committed_generated_matches_current_specs():
 
 def test_manifest_records_versions_and_hashes():
     m = generated.manifest()
-    assert set(m["versions"]) == {"sympy", "casadi"}
-    assert m["codegen_sources"] and len(m["codegen_hash"]) == 64
     for entry in m["models"].values():
+        assert set(entry["versions"]) == {"sympy", "casadi"}
+        assert entry["codegen_sources"] and len(entry["codegen_hash"]) == 64
         assert all(len(h) == 64 for h in entry["spec_files"].values())
         assert {"c_source", "serialized"} <= set(entry["files"])
 
@@ -48,6 +48,17 @@ def test_stale_spec_is_refused(generated_copy):
     with pytest.raises(bipedsim.StaleModelError, match=r"olensek8.py changed since generation.*make codegen"):
         bipedsim.load_model("olensek8")
     bipedsim.load_model("braun7")  # the other model is still current
+
+
+def test_a_model_generated_from_older_sources_is_stale(generated_copy):
+    """Each model records its own sources: regenerating another one cannot hide it."""
+    path = generated_copy / "manifest.json"
+    m = json.loads(path.read_text())
+    m["models"]["braun7"]["codegen_sources"]["codegen/export.py"] = "0" * 64
+    path.write_text(json.dumps(m))
+    with pytest.raises(bipedsim.StaleModelError, match=r"braun7.*codegen/export.py changed since generation"):
+        bipedsim.load_model("braun7")
+    bipedsim.load_model("olensek8")
 
 
 def test_edited_c_source_is_refused(generated_copy):
