@@ -33,7 +33,7 @@ test-all: build
 	$(PY) -m pytest -q -m ''
 
 bench: build
-	$(PY) -m bipedsim bench --json build/bench.json
+	$(PY) -m bipedsim bench
 
 clean:
 	rm -rf build

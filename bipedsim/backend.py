@@ -70,11 +70,14 @@ def compile_source(src: Path, cc: str | None = None) -> Path:
     with tempfile.NamedTemporaryFile(dir=lib.parent, suffix=".so", delete=False) as tmp:
         pass
     cmd = [cc, *CFLAGS, "-o", tmp.name, str(src), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        os.unlink(tmp.name)
-        raise BuildError(f"compiling {src} failed ({' '.join(cmd)}):\n{proc.stderr}")
-    os.replace(tmp.name, lib)  # atomic: a concurrent build never sees half a library
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"compiling {src} failed ({' '.join(cmd)}):\n{proc.stderr}")
+        os.replace(tmp.name, lib)  # atomic: a concurrent build never sees half a library
+    finally:
+        if os.path.exists(tmp.name):
+            os.unlink(tmp.name)
     return lib
 
 

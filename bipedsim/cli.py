@@ -14,7 +14,7 @@ import sys
 
 from .generated import StaleModelError, model_names
 
-EXIT_BAD_INPUT = 2
+from .walking import EXIT_BAD_INPUT
 
 
 def _summary(args) -> int:
@@ -104,9 +104,13 @@ def _build(args) -> int:
     names = model_names()
     for name in names:
         check_current(name)
+    from .steploop import library
+
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # one compiler per core
+        loop = pool.submit(library)
         for name, lib in zip(names, pool.map(shared_library, names)):
             print(f"{name}: {lib}")
+        loop.result()
     return 0
 
 

@@ -107,8 +107,8 @@ class Phase:
     project(x, t) -> x on the phase's constraint manifold, applied after every step.
     loop: optionally the same steps and guards as one compiled inner loop
     (bipedsim.steploop.StepLoop): accepted steps then run in C until a guard crosses,
-    with the same step-size control, error norm and arming; locating the crossing and
-    the reset stay here.
+    with the same step-size control, error norm and arming (agreeing to the integration
+    tolerance); locating the crossing and the reset stay here.
     """
 
     name: str
@@ -224,6 +224,17 @@ def _error_norm(err, x, x_new, atol, rtol, w1, w2) -> float:
     w1 += atol
     np.divide(err, w1, out=w1)
     return math.sqrt(w1.dot(w1) / w1.size)
+
+
+def _guarded(fn, what: str, t: float, *args):
+    """fn(*args); an exception other than Stop ends the run with status "error" naming it
+    (the trajectory so far is kept) instead of escaping simulate."""
+    try:
+        return fn(*args)
+    except Stop:
+        raise
+    except Exception as exc:
+        raise Stop("error", f"{what} failed at t={t:.10g}: {type(exc).__name__}: {exc}") from exc
 
 
 class _Arming:
@@ -359,7 +370,7 @@ class _Simulation:
         return t, x, h, None, g
 
     def _run_phase_in_c(self, name: str, ph: Phase, x: np.ndarray, t: float, h: float):
-        """_run_phase with the accepted steps taken by ph.loop in C (same results)."""
+        """_run_phase with the accepted steps taken by ph.loop in C (the same to the tolerance)."""
         g = self._guards(ph, x, t, check_shape=True)
         arm = _Arming(ph.guard_specs, g, self.guard_tol)
         atol = np.broadcast_to(np.asarray(self.atol, dtype=float), x.shape)
@@ -398,6 +409,8 @@ class _Simulation:
                 raise Stop("max_steps", f"reached max_steps={self.max_steps} at t={t:.10g} in phase {name!r}")
             if code == "too_small":
                 raise Stop("error", f"step size {h:.3g} below h_min={self.h_min:g} in phase {name!r} at t={t:.10g}")
+            if code == "step_failed":
+                raise Stop("error", f"the compiled step of phase {name!r} failed at t={t:.10g}")
             what = "guard value" if code == "guard_nonfinite" else "state"
             raise Stop("error", f"non-finite {what} in phase {name!r} in the step from t={t:.10g} (h={h:.3g})")
 
@@ -473,7 +486,8 @@ class _Simulation:
         """Apply the reset map of guard `fired` of phase `name`; start the next phase."""
         guard = self.phases[name].guard_specs[fired].name
         try:
-            next_name, x_plus, info = self.reset(guard, name, t, x_minus.copy())
+            next_name, x_plus, info = _guarded(self.reset, f"the reset of guard {guard!r} of phase {name!r}", t,
+                                               guard, name, t, x_minus.copy())
             x_plus = np.array(x_plus, dtype=float)
             _check_phase(self.phases, next_name, f"reset of guard {guard!r} of phase {name!r} returned")
             if x_plus.shape != x_minus.shape:
@@ -493,7 +507,7 @@ class _Simulation:
         """Record an event, tell on_event, and enforce max_events."""
         self.events.append(event)
         if self.on_event is not None:
-            self.on_event(event)
+            _guarded(self.on_event, f"on_event after {event.name!r}", event.t, event)
         if self.max_events is not None and len(self.events) >= self.max_events:
             raise Stop("max_events", f"reached max_events={self.max_events} at t={event.t:.10g}")
 
@@ -501,7 +515,7 @@ class _Simulation:
         self._t.append(t)
         self._x.append(x)
         if self.on_sample is not None:
-            self.on_sample(name, t, x)
+            _guarded(self.on_sample, "on_sample", t, name, t, x)
 
     def _start_phase(self, name: str, t: float, x: np.ndarray):
         self._segments.append((len(self._t), name))

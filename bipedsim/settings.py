@@ -62,13 +62,16 @@ class SettingsTable:
             raise ValueError(f"unknown case {case!r}; cases: {', '.join(self.cases)}")
         values = {k: s.default for k, s in self.settings.items()} | self.cases[case]
         model = {}
+        groups = {info.group[0] for info in self.model_parameters.values() if getattr(info, "group", None)}
         for key, raw in overrides.items():
             if key in self.settings:
                 values[key] = self.settings[key].check(raw)
             elif key in self.model_parameters:
                 model[key] = self.model_parameters[key].check(raw)
+            elif key in groups:  # a vector parameter, e.g. foot_com=0.02,0.01 (checked by load_model)
+                model[key] = tuple(raw.split(",")) if isinstance(raw, str) else raw
             else:
-                raise ValueError(f"unknown setting {key!r}; allowed: {', '.join(self.names())}")
+                raise ValueError(f"unknown setting {key!r}; allowed: {', '.join(self.names() + sorted(groups))}")
         return values, model
 
     def listing(self, case: str) -> str:

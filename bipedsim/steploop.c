@@ -41,7 +41,8 @@ typedef struct {  /* in/out */
     double watch_min;
 } state_t;
 
-enum { DONE = 0, CROSSED = 1, FULL = 2, MAX_STEPS = 3, NONFINITE = -1, TOO_SMALL = -2, GUARD_NONFINITE = -3 };
+enum { DONE = 0, CROSSED = 1, FULL = 2, MAX_STEPS = 3, NONFINITE = -1, TOO_SMALL = -2, GUARD_NONFINITE = -3,
+       STEP_FAILED = -4 };
 
 /* 1 if a live guard crossed at g; else the references move to g (as _Arming.check). */
 static int crossed(const options_t *o, double *ref, const double *g) {
@@ -69,7 +70,7 @@ int bipedsim_advance(const fn_t *S, const fn_t *F, const options_t *o, state_t *
         memcpy(call->arg[0], st->x, nx * sizeof(double));
         call->arg[1][0] = st->t;
         call->arg[2][0] = h;
-        call->f((const double **)call->arg, call->res, call->iw, call->w, 0);
+        if (call->f((const double **)call->arg, call->res, call->iw, call->w, 0)) return STEP_FAILED;
         st->n_step_calls++;
         const double *xn = call->res[0], *err = call->res[1];
         double sum = 0, xx = 0;

@@ -19,7 +19,8 @@ from .backend import compile_source
 SOURCE = Path(__file__).with_name("steploop.c")
 CAPACITY = 4096  # samples per call; a fuller buffer only costs one more call
 _dp = ctypes.POINTER(ctypes.c_double)
-CODES = {0: "done", 1: "crossed", 2: "full", 3: "max_steps", -1: "nonfinite", -2: "too_small", -3: "guard_nonfinite"}
+CODES = {0: "done", 1: "crossed", 2: "full", 3: "max_steps", -1: "nonfinite", -2: "too_small", -3: "guard_nonfinite",
+         -4: "step_failed"}
 
 
 class _Fn(ctypes.Structure):
@@ -45,6 +46,11 @@ class _State(ctypes.Structure):
 _lib = None
 
 
+def library():
+    """The compiled inner loop (built once under build/lib/)."""
+    return _library()
+
+
 def _library():
     global _lib
     if _lib is None:
@@ -67,6 +73,7 @@ class StepLoop:
     """watch: index of a guard whose smallest accepted value (less margin) is kept in watch_min."""
 
     def __init__(self, step, step_fsal, margin, watch: int = -1):
+        _library()  # compiled (once) now, not inside a timed run
         self.step_fn, self.fsal_fn = _fn(step), _fn(step_fsal)
         self._keep = (step, step_fsal)
         self.nx = step.inputs[0].size
@@ -88,6 +95,8 @@ class StepLoop:
         Returns (code, state, samples_t, samples_x): state has t, h, fac_max, x, g, the
         crossing step's x_prev, t_prev, g_prev, h_step, and the step counts of this call.
         """
+        if ref.dtype != np.float64 or not ref.flags.c_contiguous:
+            raise ValueError("the arming references must be a contiguous float64 array")
         self.x[:] = x
         self.g[:] = g
         self.atol[:] = atol

@@ -94,11 +94,26 @@ def test_codegen_is_byte_identical(tmp_path):
     assert first == committed
 
 
+def _imports(path: Path) -> set[str]:
+    import ast
+
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module.split(".")[0])
+    return found
+
+
 def test_layers_do_not_cross():
-    """The runtime runs without sympy; the symbolic side never imports the runtime."""
-    code = ("import sys, numpy as np, bipedsim; m = bipedsim.load_model('olensek8'); "
-            "m.mass_matrix(np.zeros(10)); assert 'sympy' not in sys.modules, 'sympy imported'")
+    """A walk of each model and the CLI run without sympy; codegen/ never imports the runtime."""
+    code = ("import sys; from bipedsim.cli import main; "
+            "assert main(['run', 'case3', '--steps', '2', '--quiet']) == 0; "
+            "assert main(['run', 'braun-nominal', '--duration', '0.5', '--quiet']) in (0, 3); "
+            "assert 'sympy' not in sys.modules, 'sympy imported'")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)
+    for path in (ROOT / "bipedsim").rglob("*.py"):
+        assert "sympy" not in _imports(path), path
     for path in (ROOT / "codegen").rglob("*.py"):
-        text = path.read_text()
-        assert "import bipedsim" not in text and "from bipedsim" not in text, path
+        assert "bipedsim" not in _imports(path), path

@@ -330,3 +330,26 @@ def test_on_sample_sees_every_recorded_state():
     np.testing.assert_array_equal([t for _, t, _ in seen], res.t)
     np.testing.assert_array_equal(np.array([x for _, _, x in seen]), res.x)
     assert all(p == "flight" for p, _, _ in seen)
+
+
+def test_an_exception_in_a_reset_map_ends_the_run_and_keeps_it():
+    flight = Phase("flight", dopri5_step(lambda t, x: np.array([x[1], -9.81])),
+                   guards=lambda x, t: x[:1].copy(), guard_specs=(Guard("ground"),))
+
+    def broken(guard, phase, t, x):
+        raise np.linalg.LinAlgError("singular contact rows")
+
+    res = simulate({"flight": flight}, broken, "flight", [1.0, 0.0], 0.0, 2.0, h_max=0.05)
+    assert res.status == "error"
+    assert "the reset of guard 'ground'" in res.reason and "LinAlgError: singular contact rows" in res.reason
+    assert res.t[-1] == pytest.approx(math.sqrt(2 / 9.81), abs=1e-9)  # kept up to the impact
+
+
+def test_the_code_generator_uses_the_same_tableau():
+    """codegen/integrators.py (exact rationals, for the compiled step) and the numpy one agree."""
+    from codegen import integrators
+
+    assert [float(c) for c in integrators.C] == pytest.approx(list(DOPRI5_C), abs=1e-16)
+    for row, ref in zip(integrators.A, DOPRI5_A):
+        assert [float(a) for a in row] == pytest.approx(list(ref), abs=1e-16)
+    assert [float(e) for e in integrators.E] == pytest.approx(list(DOPRI5_E), abs=1e-16)

@@ -116,11 +116,13 @@ def test_an_inverted_initial_foot_is_refused():
     assert out.returncode == 2 and "inverted foot" in out.stderr
 
 
-def test_normal_forces_and_heel(case3):
+def test_normal_forces_and_heel(case3, model):
     contact = case3.extra["in_contact"]
     assert np.all(case3.forces[:, 1][contact[:, 0]] > -1e-5)
     assert np.all(case3.forces[:, 3][contact[:, 1]] > -1e-5)
     assert np.all(case3.forces[:, [1, 3]][~contact] == 0)
+    heels = np.array([[model.point_position(f"{s}_heel", q)[1] for s in ("left", "right")] for q in case3.q[::5]])
+    assert heels.min() > 0.01  # the heel (the ankle end of the foot) never comes near the ground
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -222,3 +224,16 @@ def test_params_lists_table2_names():
     assert out.returncode == 0
     for name in ("v_gait_d", "q_T_d", "cad_gait_d", "Ldot_st_ankle_v_d", "init_vx", "torso_mass"):
         assert name in out.stdout
+
+
+def test_c_inner_loop_agrees_with_the_python_engine():
+    settings, params = settings_table("case3").resolve("case3", {})
+    from bipedsim.olensek.walker import OlensekWalker
+
+    a = OlensekWalker("case3", settings, params).run(steps=6, in_c=True)
+    b = OlensekWalker("case3", settings, params).run(steps=6, in_c=False)
+    assert a.status == b.status == "walking"
+    assert len(a.t) == len(b.t)
+    assert np.max(np.abs(a.t - b.t)) < 1e-8
+    assert np.max(np.abs(a.x - b.x)) < 1e-6 * max(1.0, np.max(np.abs(b.x)))
+    np.testing.assert_allclose([s.speed for s in a.steps], [s.speed for s in b.steps], rtol=1e-8)

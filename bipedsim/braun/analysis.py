@@ -208,35 +208,21 @@ def one_step(walk, k, t, x, lam, active, t0, t1, i0, i1, leg, leg_next) -> StepR
 class LiveSteps:
     """Step records as the run goes: each one passed to on_step when its heel strike ends it.
 
-    It sees every state the engine passes to the phases' `project` hook (which returns it
-    unchanged): accepted step ends, then, in a step that crosses a guard, the trial points
-    of the event location.  At the event these are replaced by the located state and the
-    state after the reset, as the engine records them, so a live record equals the one
-    step_records makes from the whole run (tests/test_braun.py)."""
+    It sees every state the engine records (its on_sample observer), so a live record
+    equals the one step_records makes from the whole run (tests/test_braun.py)."""
 
-    def __init__(self, walk, on_step, t0: float, x0: np.ndarray, phase0: str, leg0: str):
+    def __init__(self, walk, on_step, t0: float, leg0: str):
         self.walk, self.on_step = walk, on_step
-        self.t, self.x, self.phase = [t0], [x0.copy()], [phase0]
+        self.t, self.x, self.phase = [], [], []
         self.k = 0
         self.start = (t0, leg0)
-        self.t_event = t0  # the time of the last event (samples are increasing after it)
 
-    def sample(self, x, t):
+    def sample(self, phase: str, t: float, x: np.ndarray) -> None:
         self.t.append(t)
         self.x.append(x.copy())
-        self.phase.append(self.phase[-1])
-        return x
+        self.phase.append(phase)
 
     def event(self, ev, strike_leg: str | None):
-        # The step that crossed: its end (the latest sample) and the trial points of the
-        # engine's event location after it are replaced by the located state.
-        p = int(np.argmax(self.t))
-        if self.t[p] > self.t_event:
-            del self.t[p:], self.x[p:], self.phase[p:]
-        self.t_event = ev.t
-        self.t.append(ev.t), self.x.append(ev.x_minus.copy()), self.phase.append(ev.phase)
-        if ev.next_phase != ev.phase:
-            self.t.append(ev.t), self.x.append(ev.x_plus.copy()), self.phase.append(ev.next_phase)
         if strike_leg is None:
             return
         (t0, leg), t1 = self.start, ev.t

@@ -176,7 +176,6 @@ class BraunWalk:
         self.slope_index = list(self.model.parameter_info).index("slope_deg")
         self.modes: dict[str, Mode] = {}
         self.transitions: list[dict] = []
-        self.observer = None  # Phase.project: sees each accepted state, returns it unchanged
         self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
 
     def transition(self, states, before, after) -> tuple[int, int]:
@@ -228,7 +227,7 @@ class BraunWalk:
         def guards(x, t):
             return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
 
-        return Phase(name, step, guards, GUARD_SPECS, self.observer)
+        return Phase(name, step, guards, GUARD_SPECS)
 
     # --- events -----------------------------------------------------------------------
     def settle(self, q, qd, mode: Mode, items, t: float, cause: str) -> Mode:
@@ -310,9 +309,16 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     if on_step is not None:
         from .analysis import LiveSteps
 
-        live = LiveSteps(walk, on_step, 0.0, np.concatenate([q0, qd0]), mode0.name,
-                         "right" if states0[0] == 1 else "left")
-        walk.observer = live.sample
+        live = LiveSteps(walk, on_step, 0.0, "right" if states0[0] == 1 else "left")
+    stall = float(settings["stall_time"])
+
+    def on_sample(phase, t, x):
+        if live is not None:
+            live.sample(phase, t, x)
+        last = heel_strikes[-1] if heel_strikes else 0.0
+        if t - last > stall:  # a standing deadlock ends the run where it happens
+            raise Stop("fell", f"stopped walking: no heel strike after t={last:.3f} s ({len(heel_strikes)} steps) "
+                               f"for {t - last:.1f} s > stall_time={stall:g} s (standing deadlock)")
 
     def on_event(ev):
         strike = None
@@ -332,7 +338,8 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     t0 = time.perf_counter()
     s = settings
     res = simulate(phases, walk.reset, mode0.name, np.concatenate([q0, qd0]), 0.0, t_end,
-                   rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event)
+                   rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event,
+                   on_sample=on_sample)
     wall = time.perf_counter() - t0
     if res.status in ("completed", "walking"):
         status, reason = "walking", (res.reason if res.status == "walking" else f"walked to t={t_end:g} s")
@@ -340,12 +347,6 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
         status, reason = "fell", res.reason
     else:
         status, reason = "error", f"{res.status}: {res.reason}"
-    last = heel_strikes[-1] if heel_strikes else 0.0
-    stall = float(s["stall_time"])
-    if status == "walking" and res.t[-1] - last > stall:
-        status = "fell"
-        reason = (f"stopped walking: no heel strike after t={last:.3f} s ({len(heel_strikes)} steps) "
-                  f"for {res.t[-1] - last:.1f} s > stall_time={stall:g} s (standing deadlock)")
     from .analysis import summarize
 
     return summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, PAPER_SPEED.get(case))

@@ -23,7 +23,6 @@ class PushOffAdaptation:
     kd: float
     Ldot: float
     speeds: list[float] = field(default_factory=list)
-    history: list[float] = field(default_factory=list)  # Ldot used in each step
 
     def step_done(self, v: float) -> float:
         """Record v^(k-1) of the finished step; return Ldot^k for the next one."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import null_space
 
+from ..contact import impact_map
 from .walker import OlensekWalker
 
 
@@ -30,12 +31,22 @@ class StrideMap:
         z[self.ix] -= self.model.point_position("left_toe", x[: self.n])[0]
         return z
 
+    def consistent(self, x: np.ndarray) -> np.ndarray:
+        """x with its velocity projected (M-orthogonally) onto the stance toe held at rest."""
+        n = self.n
+        q = x[:n]
+        qd, _ = impact_map(self.model.mass_matrix(q), self.model.point_jacobian("left_toe", q), x[n:])
+        return np.concatenate([q, qd])
+
     def __call__(self, z: np.ndarray) -> tuple[np.ndarray, str]:
-        """z = (x, Ldot, v_prev) at a left SS start -> the same two steps later, and the status."""
+        """z = (x, Ldot, v_prev) at a left SS start -> the same two steps later, and the status.
+
+        A perturbed configuration moves the toe's velocity off zero to first order, so the
+        start is made consistent first (a smooth map: it does not bias the derivative)."""
         w = OlensekWalker(self.case, self.settings, self.model_params)
         w.adaptation.Ldot = float(z[-2])
         w.adaptation.speeds = [float(z[-1])]
-        res = w.run(steps=2, start=z[:-2], leg="left")
+        res = w.run(steps=2, start=self.consistent(z[:-2]), leg="left")
         if res.status != "walking":
             return np.full_like(z, np.nan), res.reason
         x_end = self._normalize(res.x[-1])
@@ -50,7 +61,8 @@ class StrideMap:
         return np.concatenate([self._normalize(res.x[-1]), [w.adaptation.Ldot, w.adaptation.speeds[-1]]])
 
     def tangent_basis(self, z: np.ndarray) -> np.ndarray:
-        """Directions in z that keep the stance toe on the ground and at rest (to first order)."""
+        """Directions in z that keep the stance toe on the ground (configurations to first
+        order; velocities made consistent by `consistent`), and the controller memory."""
         n = self.n
         J = self.model.point_jacobian("left_toe", z[:n])
         Nq = null_space(J)

@@ -286,8 +286,12 @@ class OlensekWalker:
     # --- the run -----------------------------------------------------------------------
     def run(self, steps: int | None = 60, duration: float | None = None,
             on_step: Callable[[StepRecord], None] | None = None, start: np.ndarray | None = None,
-            leg: str = "left") -> WalkResult:
-        """Walk from the initial state (or `start`, an SS-start state with `leg` standing)."""
+            leg: str = "left", in_c: bool = True) -> WalkResult:
+        """Walk from the initial state (or `start`, an SS-start state with `leg` standing).
+
+        in_c: accepted steps in the C inner loop (bipedsim/steploop.c) when the model is
+        compiled; False keeps them in Python (the two agree to the integration tolerance).
+        """
         self.on_step, self.max_steps = on_step, steps
         t_end = duration if duration is not None else 1e6
         x0 = self.x0 if start is None else np.asarray(start, dtype=float)
@@ -299,7 +303,7 @@ class OlensekWalker:
             res = Result(np.array([0.0]), x0[None, :], np.array([f"ss_{leg}"]), [], stop.status, stop.reason)
             self.instances = [(f"ss_{leg}", self.phases[f"ss_{leg}"].c.copy())]
         else:
-            res = simulate({k: p.engine_phase() for k, p in self.phases.items()}, self.reset, first, x0, 0.0,
+            res = simulate({k: p.engine_phase(in_c) for k, p in self.phases.items()}, self.reset, first, x0, 0.0,
                            t_end, rtol=s["rtol"], atol=s["atol"], h0=1e-3, h_max=0.01)
         wall = time.perf_counter() - t0
         status, reason = res.status, res.reason
