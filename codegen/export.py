@@ -225,6 +225,8 @@ def model_functions(sxm: SXModel) -> FunctionSet:
     fs.add("point_jacobian_dot_qd", qqdp, [("Jdqd", sxm.Jdqd)], "J_dot qd, 2 x n_points")
     qdd, _ = sxm.accelerations(None, sxm.B @ u)
     fs.add("forward_dynamics", all4, [("qdd", qdd)], "unconstrained accelerations M^-1 (B u - C qd - G)")
+    fs.add("bias_forces_jacobian", qqdp, [("dh_dx", cs.jacobian(sxm.h, cs.vertcat(q, qd)))],
+           "d (C qd + G) / d (q, qd) (forward AD), compared with sympy lambdify", DERIVATIVES)
     fs.add("forward_dynamics_jacobian", all4, [("dqdd_dx", cs.jacobian(qdd, cs.vertcat(q, qd)))],
            "d qdd / d (q, qd) of the unconstrained dynamics (forward AD)", DERIVATIVES)
     for cset in model.constraint_sets:

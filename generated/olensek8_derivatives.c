@@ -36,6 +36,7 @@ extern "C" {
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
@@ -78,9 +79,9 @@ CASADI_SYMBOL_EXPORT int olensek8_derivatives_casadi_int_size(void) { return (in
 CASADI_SYMBOL_EXPORT int olensek8_derivatives_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
 static const casadi_int casadi_s0[3] = {10, 1, 1};
-static const casadi_int casadi_s1[3] = {7, 1, 1};
-static const casadi_int casadi_s2[3] = {23, 1, 1};
-static const casadi_int casadi_s3[3] = {10, 20, 1};
+static const casadi_int casadi_s1[3] = {23, 1, 1};
+static const casadi_int casadi_s2[3] = {10, 20, 1};
+static const casadi_int casadi_s3[3] = {7, 1, 1};
 static const casadi_int casadi_s4[3] = {1, 1, 1};
 static const casadi_int casadi_s5[3] = {47, 1, 1};
 static const casadi_int casadi_s6[3] = {20, 20, 1};
@@ -91,8 +92,1161 @@ static const casadi_int casadi_s10[3] = {5, 1, 1};
 static const casadi_int casadi_s11[3] = {5, 7, 1};
 static const casadi_int casadi_s12[3] = {5, 10, 1};
 
-/* olensek8_forward_dynamics_jacobian:(q[10],qd[10],u[7],p[23])->(dqdd_dx[10x20]) */
+/* olensek8_bias_forces_jacobian:(q[10],qd[10],p[23])->(dh_dx[10x20]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76, a77, a78, a79, a80, a81, a82, a83;
+  casadi_real a84, a85, a86, a87, a88;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=cos(a00);
+  a02=arg[2]? arg[2][0] : 0;
+  a03=(2.*a02);
+  a04=arg[2]? arg[2][1] : 0;
+  a05=arg[0]? arg[0][2] : 0;
+  a06=cos(a05);
+  a07=arg[2]? arg[2][9] : 0;
+  a08=(a06*a07);
+  a09=5.0000000000000000e-01;
+  a10=arg[1]? arg[1][2] : 0;
+  a11=(a09*a10);
+  a12=(a11*a10);
+  a13=(a08*a12);
+  a14=arg[0]? arg[0][1] : 0;
+  a15=cos(a14);
+  a16=arg[2]? arg[2][5] : 0;
+  a17=(a15*a16);
+  a18=arg[1]? arg[1][1] : 0;
+  a19=(a09*a18);
+  a20=(a19*a18);
+  a21=(a17*a20);
+  a21=(a13+a21);
+  a22=(a04*a21);
+  a23=arg[2]? arg[2][3] : 0;
+  a21=(a23*a21);
+  a22=(a22-a21);
+  a22=(a03*a22);
+  a21=(a23-a04);
+  a24=1.7453292519943295e-02;
+  a25=arg[2]? arg[2][22] : 0;
+  a24=(a24*a25);
+  a25=cos(a24);
+  a26=(a21*a25);
+  a27=arg[2]? arg[2][21] : 0;
+  a28=(a02*a27);
+  a26=(a26*a28);
+  a22=(a22-a26);
+  a22=(a01*a22);
+  a00=sin(a00);
+  a05=sin(a05);
+  a29=(a05*a07);
+  a30=(a29*a12);
+  a14=sin(a14);
+  a31=(a14*a16);
+  a32=(a31*a20);
+  a32=(a30+a32);
+  a33=(a23*a32);
+  a32=(a04*a32);
+  a33=(a33-a32);
+  a33=(a03*a33);
+  a24=sin(a24);
+  a21=(a21*a24);
+  a21=(a21*a28);
+  a33=(a33+a21);
+  a33=(a00*a33);
+  a22=(a22-a33);
+  if (res[0]!=0) res[0][0]=a22;
+  a22=arg[1]? arg[1][0] : 0;
+  a33=(a09*a22);
+  a32=(a33*a22);
+  a34=(a17*a32);
+  a35=(a23*a34);
+  a34=(a04*a34);
+  a35=(a35-a34);
+  a35=(a03*a35);
+  a35=(a01*a35);
+  a34=(a31*a32);
+  a36=(a04*a34);
+  a34=(a23*a34);
+  a36=(a36-a34);
+  a36=(a03*a36);
+  a36=(a00*a36);
+  a35=(a35-a36);
+  if (res[0]!=0) res[0][1]=a35;
+  a35=(a08*a32);
+  a36=(a23*a35);
+  a35=(a04*a35);
+  a36=(a36-a35);
+  a36=(a03*a36);
+  a36=(a01*a36);
+  a35=(a29*a32);
+  a34=(a04*a35);
+  a35=(a23*a35);
+  a34=(a34-a35);
+  a34=(a03*a34);
+  a34=(a00*a34);
+  a36=(a36-a34);
+  if (res[0]!=0) res[0][2]=a36;
+  a36=0.;
+  if (res[0]!=0) res[0][3]=a36;
+  if (res[0]!=0) res[0][4]=a36;
+  if (res[0]!=0) res[0][5]=a36;
+  if (res[0]!=0) res[0][6]=a36;
+  if (res[0]!=0) res[0][7]=a36;
+  a34=(a02*a32);
+  a34=(a04*a34);
+  a34=(2.*a34);
+  a35=(a23*a32);
+  a35=(a03*a35);
+  a34=(a34-a35);
+  a35=(a01*a34);
+  if (res[0]!=0) res[0][8]=a35;
+  a34=(a00*a34);
+  a34=(-a34);
+  if (res[0]!=0) res[0][9]=a34;
+  a34=(a01*a03);
+  a35=(a34*a23);
+  a37=(a35*a20);
+  a34=(a34*a04);
+  a38=(a34*a20);
+  a37=(a37-a38);
+  a37=(a16*a37);
+  a37=(a15*a37);
+  a38=(a03*a00);
+  a39=(a38*a04);
+  a40=(a39*a20);
+  a38=(a38*a23);
+  a41=(a38*a20);
+  a40=(a40-a41);
+  a40=(a16*a40);
+  a40=(a14*a40);
+  a37=(a37-a40);
+  if (res[0]!=0) res[0][10]=a37;
+  a37=(a16*a28);
+  a40=arg[2]? arg[2][7] : 0;
+  a41=(a40-a16);
+  a42=arg[2]? arg[2][4] : 0;
+  a43=(a27*a42);
+  a41=(a41*a43);
+  a44=(a37-a41);
+  a44=(a25*a44);
+  a45=-2.;
+  a46=(a45*a06);
+  a47=(a07*a12);
+  a48=(a42*a47);
+  a49=(a40*a48);
+  a50=(a46*a49);
+  a50=(a44+a50);
+  a51=(2.*a42);
+  a52=(a16*a13);
+  a52=(a51*a52);
+  a50=(a50+a52);
+  a52=(a03*a16);
+  a13=(a52*a13);
+  a50=(a50+a13);
+  a13=(a34*a32);
+  a53=(a35*a32);
+  a54=(a13-a53);
+  a54=(a16*a54);
+  a50=(a50+a54);
+  a50=(a15*a50);
+  a41=(a24*a41);
+  a37=(a24*a37);
+  a41=(a41-a37);
+  a37=(a45*a05);
+  a48=(a16*a48);
+  a54=(a37*a48);
+  a54=(a41+a54);
+  a55=(a16*a47);
+  a55=(a02*a55);
+  a56=(a37*a55);
+  a54=(a54+a56);
+  a30=(a40*a30);
+  a30=(a51*a30);
+  a54=(a54+a30);
+  a30=(a38*a32);
+  a32=(a39*a32);
+  a56=(a30-a32);
+  a56=(a16*a56);
+  a54=(a54+a56);
+  a54=(a14*a54);
+  a50=(a50-a54);
+  if (res[0]!=0) res[0][11]=a50;
+  a50=(a07*a20);
+  a54=(a42*a50);
+  a56=(a16*a54);
+  a57=(a37*a56);
+  a50=(a16*a50);
+  a50=(a02*a50);
+  a58=(a37*a50);
+  a57=(a57+a58);
+  a58=(a29*a20);
+  a58=(a40*a58);
+  a58=(a51*a58);
+  a57=(a57+a58);
+  a57=(a14*a57);
+  a54=(a40*a54);
+  a58=(a46*a54);
+  a59=(a08*a20);
+  a60=(a16*a59);
+  a60=(a51*a60);
+  a58=(a58+a60);
+  a59=(a52*a59);
+  a58=(a58+a59);
+  a58=(a15*a58);
+  a57=(a57-a58);
+  if (res[0]!=0) res[0][12]=a57;
+  if (res[0]!=0) res[0][13]=a36;
+  if (res[0]!=0) res[0][14]=a36;
+  if (res[0]!=0) res[0][15]=a36;
+  if (res[0]!=0) res[0][16]=a36;
+  if (res[0]!=0) res[0][17]=a36;
+  a57=(a16*a20);
+  a58=(a40*a20);
+  a57=(a57-a58);
+  a57=(a51*a57);
+  a58=(a52*a20);
+  a59=(a57+a58);
+  a59=(a15*a59);
+  if (res[0]!=0) res[0][18]=a59;
+  a58=(a58+a57);
+  a58=(a14*a58);
+  a58=(-a58);
+  if (res[0]!=0) res[0][19]=a58;
+  a58=(a35*a12);
+  a57=(a34*a12);
+  a58=(a58-a57);
+  a58=(a07*a58);
+  a58=(a06*a58);
+  a57=(a39*a12);
+  a59=(a38*a12);
+  a57=(a57-a59);
+  a57=(a07*a57);
+  a57=(a05*a57);
+  a58=(a58-a57);
+  if (res[0]!=0) res[0][20]=a58;
+  a48=(a15*a48);
+  a48=(a45*a48);
+  a55=(a15*a55);
+  a55=(a45*a55);
+  a48=(a48+a55);
+  a55=(a51*a15);
+  a58=(a55*a40);
+  a57=(a58*a12);
+  a57=(a07*a57);
+  a48=(a48+a57);
+  a48=(a06*a48);
+  a49=(a14*a49);
+  a49=(a45*a49);
+  a57=(a51*a14);
+  a59=(a57*a16);
+  a60=(a59*a12);
+  a61=(a52*a14);
+  a62=(a61*a12);
+  a60=(a60+a62);
+  a60=(a07*a60);
+  a49=(a49+a60);
+  a49=(a05*a49);
+  a48=(a48-a49);
+  if (res[0]!=0) res[0][21]=a48;
+  a43=(a43+a28);
+  a43=(a07*a43);
+  a28=arg[2]? arg[2][11] : 0;
+  a48=(a28-a07);
+  a49=arg[2]? arg[2][8] : 0;
+  a60=(a27*a49);
+  a62=(a48*a60);
+  a62=(a43-a62);
+  a62=(a25*a62);
+  a56=(a15*a56);
+  a56=(a45*a56);
+  a56=(a62-a56);
+  a50=(a15*a50);
+  a50=(a45*a50);
+  a56=(a56-a50);
+  a50=(a58*a20);
+  a50=(a50+a53);
+  a13=(a13-a50);
+  a13=(a07*a13);
+  a56=(a56+a13);
+  a56=(a06*a56);
+  a60=(a24*a60);
+  a48=(a48*a60);
+  a43=(a24*a43);
+  a48=(a48-a43);
+  a54=(a14*a54);
+  a54=(a45*a54);
+  a54=(a48-a54);
+  a43=(a59*a20);
+  a20=(a61*a20);
+  a43=(a43+a20);
+  a43=(a43+a32);
+  a30=(a30-a43);
+  a30=(a07*a30);
+  a54=(a54+a30);
+  a54=(a05*a54);
+  a56=(a56-a54);
+  if (res[0]!=0) res[0][22]=a56;
+  if (res[0]!=0) res[0][23]=a36;
+  if (res[0]!=0) res[0][24]=a36;
+  if (res[0]!=0) res[0][25]=a36;
+  if (res[0]!=0) res[0][26]=a36;
+  if (res[0]!=0) res[0][27]=a36;
+  a49=(2.*a49);
+  a56=(a28*a12);
+  a47=(a47-a56);
+  a47=(a49*a47);
+  a56=(a51*a12);
+  a12=(a03*a12);
+  a56=(a56+a12);
+  a56=(a07*a56);
+  a47=(a47+a56);
+  a56=(a06*a47);
+  if (res[0]!=0) res[0][28]=a56;
+  a47=(a05*a47);
+  a47=(-a47);
+  if (res[0]!=0) res[0][29]=a47;
+  if (res[0]!=0) res[0][30]=a36;
+  if (res[0]!=0) res[0][31]=a36;
+  if (res[0]!=0) res[0][32]=a36;
+  a47=arg[0]? arg[0][3] : 0;
+  a56=cos(a47);
+  a12=arg[0]? arg[0][5] : 0;
+  a54=cos(a12);
+  a30=(a54*a07);
+  a43=arg[1]? arg[1][5] : 0;
+  a32=(a09*a43);
+  a20=(a32*a43);
+  a60=(a04*a20);
+  a13=(a30*a60);
+  a50=(a30*a20);
+  a53=(a23*a50);
+  a13=(a13-a53);
+  a13=(a03*a13);
+  a53=arg[0]? arg[0][4] : 0;
+  a63=cos(a53);
+  a64=(a52*a63);
+  a65=arg[1]? arg[1][4] : 0;
+  a66=(a09*a65);
+  a67=(a66*a65);
+  a68=(a04*a67);
+  a69=(a23*a67);
+  a70=(a68-a69);
+  a71=(a64*a70);
+  a13=(a13+a71);
+  a13=(a13-a26);
+  a13=(a56*a13);
+  a47=sin(a47);
+  a12=sin(a12);
+  a26=(a12*a07);
+  a71=(a26*a20);
+  a72=(a23*a71);
+  a73=(a26*a60);
+  a72=(a72-a73);
+  a72=(a03*a72);
+  a53=sin(a53);
+  a73=(a52*a53);
+  a69=(a69-a68);
+  a68=(a73*a69);
+  a72=(a72+a68);
+  a72=(a72+a21);
+  a72=(a47*a72);
+  a13=(a13-a72);
+  if (res[0]!=0) res[0][33]=a13;
+  a13=arg[1]? arg[1][3] : 0;
+  a72=(a09*a13);
+  a21=(a72*a13);
+  a68=(a23*a21);
+  a74=(a04*a21);
+  a75=(a68-a74);
+  a76=(a64*a75);
+  a76=(a56*a76);
+  a77=(a74-a68);
+  a78=(a73*a77);
+  a78=(a47*a78);
+  a76=(a76-a78);
+  if (res[0]!=0) res[0][34]=a76;
+  a76=(a30*a21);
+  a76=(a23*a76);
+  a78=(a30*a74);
+  a76=(a76-a78);
+  a76=(a03*a76);
+  a76=(a56*a76);
+  a78=(a26*a74);
+  a79=(a26*a21);
+  a79=(a23*a79);
+  a78=(a78-a79);
+  a78=(a03*a78);
+  a78=(a47*a78);
+  a76=(a76-a78);
+  if (res[0]!=0) res[0][35]=a76;
+  if (res[0]!=0) res[0][36]=a36;
+  if (res[0]!=0) res[0][37]=a36;
+  a76=(a02*a21);
+  a76=(a04*a76);
+  a76=(2.*a76);
+  a68=(a03*a68);
+  a76=(a76-a68);
+  a68=(a56*a76);
+  if (res[0]!=0) res[0][38]=a68;
+  a76=(a47*a76);
+  a76=(-a76);
+  if (res[0]!=0) res[0][39]=a76;
+  if (res[0]!=0) res[0][40]=a36;
+  if (res[0]!=0) res[0][41]=a36;
+  if (res[0]!=0) res[0][42]=a36;
+  a69=(a56*a69);
+  a69=(a52*a69);
+  a69=(a63*a69);
+  a70=(a47*a70);
+  a70=(a52*a70);
+  a70=(a53*a70);
+  a69=(a69-a70);
+  if (res[0]!=0) res[0][43]=a69;
+  a69=(a07*a20);
+  a70=(a42*a69);
+  a76=(a40*a70);
+  a68=(a54*a76);
+  a68=(a45*a68);
+  a44=(a44+a68);
+  a68=(a16*a50);
+  a68=(a51*a68);
+  a44=(a44+a68);
+  a77=(a56*a77);
+  a50=(a50+a77);
+  a50=(a52*a50);
+  a44=(a44+a50);
+  a44=(a63*a44);
+  a70=(a16*a70);
+  a50=(a12*a70);
+  a50=(a45*a50);
+  a41=(a41+a50);
+  a50=(a16*a69);
+  a50=(a02*a50);
+  a77=(a12*a50);
+  a77=(a45*a77);
+  a41=(a41+a77);
+  a71=(a40*a71);
+  a71=(a51*a71);
+  a41=(a41+a71);
+  a75=(a47*a75);
+  a75=(a52*a75);
+  a41=(a41+a75);
+  a41=(a53*a41);
+  a44=(a44-a41);
+  if (res[0]!=0) res[0][44]=a44;
+  a44=(a07*a67);
+  a41=(a42*a44);
+  a75=(a16*a41);
+  a71=(a12*a75);
+  a71=(a45*a71);
+  a44=(a16*a44);
+  a44=(a02*a44);
+  a77=(a12*a44);
+  a77=(a45*a77);
+  a71=(a71+a77);
+  a77=(a26*a67);
+  a77=(a40*a77);
+  a77=(a51*a77);
+  a71=(a71+a77);
+  a71=(a53*a71);
+  a41=(a40*a41);
+  a77=(a54*a41);
+  a77=(a45*a77);
+  a68=(a30*a67);
+  a78=(a16*a68);
+  a78=(a51*a78);
+  a77=(a77+a78);
+  a68=(a52*a68);
+  a77=(a77+a68);
+  a77=(a63*a77);
+  a71=(a71-a77);
+  if (res[0]!=0) res[0][45]=a71;
+  if (res[0]!=0) res[0][46]=a36;
+  if (res[0]!=0) res[0][47]=a36;
+  a71=(a16*a67);
+  a77=(a40*a67);
+  a71=(a71-a77);
+  a71=(a51*a71);
+  a77=(a52*a67);
+  a71=(a71+a77);
+  a77=(a63*a71);
+  if (res[0]!=0) res[0][48]=a77;
+  a71=(a53*a71);
+  a71=(-a71);
+  if (res[0]!=0) res[0][49]=a71;
+  if (res[0]!=0) res[0][50]=a36;
+  if (res[0]!=0) res[0][51]=a36;
+  if (res[0]!=0) res[0][52]=a36;
+  a71=(a03*a56);
+  a77=(a71*a23);
+  a68=(a77*a20);
+  a78=(a71*a60);
+  a68=(a68-a78);
+  a68=(a07*a68);
+  a68=(a54*a68);
+  a78=(a03*a47);
+  a60=(a78*a60);
+  a79=(a78*a23);
+  a80=(a79*a20);
+  a60=(a60-a80);
+  a60=(a07*a60);
+  a60=(a12*a60);
+  a68=(a68-a60);
+  if (res[0]!=0) res[0][53]=a68;
+  a68=(a45*a63);
+  a70=(a68*a70);
+  a50=(a68*a50);
+  a70=(a70+a50);
+  a63=(a51*a63);
+  a50=(a63*a40);
+  a60=(a50*a20);
+  a60=(a07*a60);
+  a70=(a70+a60);
+  a70=(a54*a70);
+  a60=(a45*a53);
+  a76=(a60*a76);
+  a53=(a51*a53);
+  a80=(a53*a16);
+  a81=(a80*a20);
+  a82=(a73*a20);
+  a81=(a81+a82);
+  a81=(a07*a81);
+  a76=(a76+a81);
+  a76=(a12*a76);
+  a70=(a70-a76);
+  if (res[0]!=0) res[0][54]=a70;
+  a75=(a68*a75);
+  a62=(a62-a75);
+  a44=(a68*a44);
+  a62=(a62-a44);
+  a44=(a71*a74);
+  a75=(a50*a67);
+  a44=(a44-a75);
+  a75=(a77*a21);
+  a44=(a44-a75);
+  a44=(a07*a44);
+  a62=(a62+a44);
+  a62=(a54*a62);
+  a41=(a60*a41);
+  a48=(a48-a41);
+  a21=(a79*a21);
+  a41=(a80*a67);
+  a67=(a73*a67);
+  a41=(a41+a67);
+  a74=(a78*a74);
+  a41=(a41+a74);
+  a21=(a21-a41);
+  a21=(a07*a21);
+  a48=(a48+a21);
+  a48=(a12*a48);
+  a62=(a62-a48);
+  if (res[0]!=0) res[0][55]=a62;
+  if (res[0]!=0) res[0][56]=a36;
+  if (res[0]!=0) res[0][57]=a36;
+  a62=(a28*a20);
+  a69=(a69-a62);
+  a69=(a49*a69);
+  a62=(a51*a20);
+  a20=(a03*a20);
+  a62=(a62+a20);
+  a62=(a07*a62);
+  a69=(a69+a62);
+  a62=(a54*a69);
+  if (res[0]!=0) res[0][58]=a62;
+  a69=(a12*a69);
+  a69=(-a69);
+  if (res[0]!=0) res[0][59]=a69;
+  if (res[0]!=0) res[0][60]=a36;
+  if (res[0]!=0) res[0][61]=a36;
+  if (res[0]!=0) res[0][62]=a36;
+  if (res[0]!=0) res[0][63]=a36;
+  if (res[0]!=0) res[0][64]=a36;
+  if (res[0]!=0) res[0][65]=a36;
+  a69=arg[0]? arg[0][6] : 0;
+  a62=cos(a69);
+  a20=arg[2]? arg[2][14] : 0;
+  a48=arg[2]? arg[2][17] : 0;
+  a21=(a20*a48);
+  a41=arg[2]? arg[2][20] : 0;
+  a74=arg[0]? arg[0][7] : 0;
+  a67=cos(a74);
+  a44=(a41*a67);
+  a75=arg[1]? arg[1][7] : 0;
+  a70=casadi_sq(a75);
+  a70=(a09*a70);
+  a76=(a44*a70);
+  a76=(a21*a76);
+  a76=(2.*a76);
+  a81=(a27*a48);
+  a82=(a20*a81);
+  a83=arg[2]? arg[2][16] : 0;
+  a84=arg[2]? arg[2][13] : 0;
+  a27=(a27*a84);
+  a27=(a83*a27);
+  a85=(a82+a27);
+  a85=(a25*a85);
+  a76=(a76-a85);
+  a76=(a62*a76);
+  a69=sin(a69);
+  a82=(a24*a82);
+  a27=(a24*a27);
+  a82=(a82+a27);
+  a74=sin(a74);
+  a27=(a48*a70);
+  a27=(a41*a27);
+  a27=(a20*a27);
+  a85=(a74*a27);
+  a85=(a45*a85);
+  a82=(a82+a85);
+  a82=(a69*a82);
+  a76=(a76-a82);
+  if (res[0]!=0) res[0][66]=a76;
+  a76=arg[1]? arg[1][6] : 0;
+  a82=(a09*a76);
+  a85=(a82*a76);
+  a86=(a48*a85);
+  a86=(a41*a86);
+  a86=(a20*a86);
+  a87=(a74*a86);
+  a87=(a45*a87);
+  a87=(a69*a87);
+  a88=(a44*a85);
+  a88=(a21*a88);
+  a88=(-a88);
+  a88=(2.*a88);
+  a88=(a62*a88);
+  a87=(a87+a88);
+  if (res[0]!=0) res[0][67]=a87;
+  a83=(a83*a84);
+  a84=(a83*a85);
+  a87=(a21*a85);
+  a84=(a84+a87);
+  a84=(-a84);
+  a84=(2.*a84);
+  a87=(a62*a84);
+  if (res[0]!=0) res[0][68]=a87;
+  a84=(a69*a84);
+  a84=(-a84);
+  if (res[0]!=0) res[0][69]=a84;
+  if (res[0]!=0) res[0][70]=a36;
+  if (res[0]!=0) res[0][71]=a36;
+  if (res[0]!=0) res[0][72]=a36;
+  if (res[0]!=0) res[0][73]=a36;
+  if (res[0]!=0) res[0][74]=a36;
+  if (res[0]!=0) res[0][75]=a36;
+  a45=(a45*a62);
+  a27=(a45*a27);
+  a27=(a67*a27);
+  a69=(2.*a69);
+  a84=(a69*a21);
+  a70=(a84*a70);
+  a70=(a41*a70);
+  a70=(a74*a70);
+  a27=(a27-a70);
+  if (res[0]!=0) res[0][76]=a27;
+  a25=(a25*a41);
+  a25=(a25*a81);
+  a86=(a45*a86);
+  a25=(a25+a86);
+  a25=(a67*a25);
+  a24=(a24*a41);
+  a24=(a24*a81);
+  a85=(a84*a85);
+  a85=(a41*a85);
+  a24=(a24-a85);
+  a24=(a74*a24);
+  a25=(a25+a24);
+  a25=(-a25);
+  if (res[0]!=0) res[0][77]=a25;
+  a25=(a75*a48);
+  a24=(a41*a75);
+  a85=(a25*a24);
+  a67=(a67*a85);
+  a67=(-a67);
+  if (res[0]!=0) res[0][78]=a67;
+  a67=(a25*a75);
+  a67=(a41*a67);
+  a67=(a74*a67);
+  if (res[0]!=0) res[0][79]=a67;
+  if (res[0]!=0) res[0][80]=a36;
+  if (res[0]!=0) res[0][81]=a36;
+  if (res[0]!=0) res[0][82]=a36;
+  if (res[0]!=0) res[0][83]=a36;
+  if (res[0]!=0) res[0][84]=a36;
+  if (res[0]!=0) res[0][85]=a36;
+  if (res[0]!=0) res[0][86]=a36;
+  if (res[0]!=0) res[0][87]=a36;
+  if (res[0]!=0) res[0][88]=a36;
+  if (res[0]!=0) res[0][89]=a36;
+  if (res[0]!=0) res[0][90]=a36;
+  if (res[0]!=0) res[0][91]=a36;
+  if (res[0]!=0) res[0][92]=a36;
+  if (res[0]!=0) res[0][93]=a36;
+  if (res[0]!=0) res[0][94]=a36;
+  if (res[0]!=0) res[0][95]=a36;
+  if (res[0]!=0) res[0][96]=a36;
+  if (res[0]!=0) res[0][97]=a36;
+  if (res[0]!=0) res[0][98]=a36;
+  if (res[0]!=0) res[0][99]=a36;
+  if (res[0]!=0) res[0][100]=a36;
+  a67=(a17*a38);
+  a85=(a34*a31);
+  a67=(a67+a85);
+  a17=(a17*a39);
+  a67=(a67-a17);
+  a31=(a35*a31);
+  a67=(a67-a31);
+  a31=(a67*a33);
+  a17=(a67*a22);
+  a17=(a09*a17);
+  a31=(a31+a17);
+  if (res[0]!=0) res[0][101]=a31;
+  a31=(a38*a08);
+  a34=(a34*a29);
+  a31=(a31+a34);
+  a34=(a29*a35);
+  a31=(a31-a34);
+  a39=(a08*a39);
+  a31=(a31-a39);
+  a39=(a33*a31);
+  a34=(a31*a22);
+  a34=(a09*a34);
+  a39=(a39+a34);
+  if (res[0]!=0) res[0][102]=a39;
+  if (res[0]!=0) res[0][103]=a36;
+  if (res[0]!=0) res[0][104]=a36;
+  if (res[0]!=0) res[0][105]=a36;
+  if (res[0]!=0) res[0][106]=a36;
+  if (res[0]!=0) res[0][107]=a36;
+  a00=(2.*a00);
+  a00=(a00*a04);
+  a00=(a00*a02);
+  a00=(a00-a38);
+  a38=(a33*a00);
+  a00=(a00*a22);
+  a00=(a09*a00);
+  a38=(a38+a00);
+  if (res[0]!=0) res[0][108]=a38;
+  a01=(2.*a01);
+  a01=(a01*a04);
+  a01=(a01*a02);
+  a01=(a01-a35);
+  a33=(a33*a01);
+  a01=(a01*a22);
+  a01=(a09*a01);
+  a33=(a33+a01);
+  if (res[0]!=0) res[0][109]=a33;
+  a33=(a67*a19);
+  a67=(a67*a18);
+  a67=(a09*a67);
+  a33=(a33+a67);
+  a33=(-a33);
+  if (res[0]!=0) res[0][110]=a33;
+  if (res[0]!=0) res[0][111]=a36;
+  a33=(a29*a58);
+  a67=(a08*a61);
+  a33=(a33+a67);
+  a67=(a08*a59);
+  a33=(a33+a67);
+  a37=(a37*a15);
+  a67=(a37*a02);
+  a67=(a67*a16);
+  a67=(a67*a07);
+  a33=(a33+a67);
+  a37=(a37*a16);
+  a37=(a37*a42);
+  a37=(a37*a07);
+  a33=(a33+a37);
+  a46=(a46*a14);
+  a46=(a46*a40);
+  a46=(a46*a42);
+  a46=(a46*a07);
+  a33=(a33+a46);
+  a46=(a19*a33);
+  a14=(a33*a18);
+  a14=(a09*a14);
+  a46=(a46+a14);
+  a46=(-a46);
+  if (res[0]!=0) res[0][112]=a46;
+  if (res[0]!=0) res[0][113]=a36;
+  if (res[0]!=0) res[0][114]=a36;
+  if (res[0]!=0) res[0][115]=a36;
+  if (res[0]!=0) res[0][116]=a36;
+  if (res[0]!=0) res[0][117]=a36;
+  a61=(a61+a59);
+  a57=(a57*a40);
+  a61=(a61-a57);
+  a57=(a19*a61);
+  a61=(a61*a18);
+  a61=(a09*a61);
+  a57=(a57+a61);
+  if (res[0]!=0) res[0][118]=a57;
+  a52=(a52*a15);
+  a52=(a52-a58);
+  a55=(a55*a16);
+  a52=(a52+a55);
+  a19=(a19*a52);
+  a52=(a52*a18);
+  a52=(a09*a52);
+  a19=(a19+a52);
+  if (res[0]!=0) res[0][119]=a19;
+  a19=(a31*a11);
+  a31=(a31*a10);
+  a31=(a09*a31);
+  a19=(a19+a31);
+  a19=(-a19);
+  if (res[0]!=0) res[0][120]=a19;
+  a19=(a33*a11);
+  a33=(a33*a10);
+  a33=(a09*a33);
+  a19=(a19+a33);
+  if (res[0]!=0) res[0][121]=a19;
+  if (res[0]!=0) res[0][122]=a36;
+  if (res[0]!=0) res[0][123]=a36;
+  if (res[0]!=0) res[0][124]=a36;
+  if (res[0]!=0) res[0][125]=a36;
+  if (res[0]!=0) res[0][126]=a36;
+  if (res[0]!=0) res[0][127]=a36;
+  a19=(a03*a29);
+  a29=(a29*a51);
+  a19=(a19+a29);
+  a05=(a05*a49);
+  a29=(a05*a07);
+  a19=(a19+a29);
+  a05=(a05*a28);
+  a19=(a19-a05);
+  a05=(a11*a19);
+  a19=(a19*a10);
+  a19=(a09*a19);
+  a05=(a05+a19);
+  if (res[0]!=0) res[0][128]=a05;
+  a05=(a03*a08);
+  a08=(a08*a51);
+  a05=(a05+a08);
+  a06=(a06*a49);
+  a08=(a06*a07);
+  a05=(a05+a08);
+  a06=(a06*a28);
+  a05=(a05-a06);
+  a11=(a11*a05);
+  a05=(a05*a10);
+  a05=(a09*a05);
+  a11=(a11+a05);
+  if (res[0]!=0) res[0][129]=a11;
+  if (res[0]!=0) res[0][130]=a36;
+  if (res[0]!=0) res[0][131]=a36;
+  if (res[0]!=0) res[0][132]=a36;
+  if (res[0]!=0) res[0][133]=a36;
+  a11=(a56*a73);
+  a05=(a11*a04);
+  a10=(a47*a64);
+  a06=(a10*a23);
+  a05=(a05+a06);
+  a11=(a11*a23);
+  a05=(a05-a11);
+  a10=(a10*a04);
+  a05=(a05-a10);
+  a10=(a05*a72);
+  a11=(a05*a13);
+  a11=(a09*a11);
+  a10=(a10+a11);
+  if (res[0]!=0) res[0][134]=a10;
+  a10=(a30*a79);
+  a11=(a77*a26);
+  a10=(a10-a11);
+  a71=(a71*a26);
+  a71=(a71*a04);
+  a10=(a10+a71);
+  a78=(a78*a30);
+  a78=(a78*a04);
+  a10=(a10-a78);
+  a78=(a72*a10);
+  a71=(a10*a13);
+  a71=(a09*a71);
+  a78=(a78+a71);
+  if (res[0]!=0) res[0][135]=a78;
+  if (res[0]!=0) res[0][136]=a36;
+  if (res[0]!=0) res[0][137]=a36;
+  a47=(2.*a47);
+  a47=(a47*a04);
+  a47=(a47*a02);
+  a47=(a47-a79);
+  a79=(a72*a47);
+  a47=(a47*a13);
+  a47=(a09*a47);
+  a79=(a79+a47);
+  if (res[0]!=0) res[0][138]=a79;
+  a56=(2.*a56);
+  a56=(a56*a04);
+  a56=(a56*a02);
+  a56=(a56-a77);
+  a72=(a72*a56);
+  a56=(a56*a13);
+  a56=(a09*a56);
+  a72=(a72+a56);
+  if (res[0]!=0) res[0][139]=a72;
+  if (res[0]!=0) res[0][140]=a36;
+  if (res[0]!=0) res[0][141]=a36;
+  if (res[0]!=0) res[0][142]=a36;
+  a72=(a05*a66);
+  a05=(a05*a65);
+  a05=(a09*a05);
+  a72=(a72+a05);
+  a72=(-a72);
+  if (res[0]!=0) res[0][143]=a72;
+  if (res[0]!=0) res[0][144]=a36;
+  a72=(a73*a30);
+  a05=(a26*a50);
+  a72=(a72+a05);
+  a05=(a30*a80);
+  a72=(a72+a05);
+  a60=(a60*a54);
+  a60=(a60*a40);
+  a60=(a60*a42);
+  a60=(a60*a07);
+  a72=(a72+a60);
+  a68=(a68*a12);
+  a02=(a68*a02);
+  a02=(a02*a16);
+  a02=(a02*a07);
+  a72=(a72+a02);
+  a68=(a68*a16);
+  a68=(a68*a42);
+  a68=(a68*a07);
+  a72=(a72+a68);
+  a68=(a66*a72);
+  a42=(a72*a65);
+  a42=(a09*a42);
+  a68=(a68+a42);
+  a68=(-a68);
+  if (res[0]!=0) res[0][145]=a68;
+  if (res[0]!=0) res[0][146]=a36;
+  if (res[0]!=0) res[0][147]=a36;
+  a73=(a73+a80);
+  a53=(a53*a40);
+  a73=(a73-a53);
+  a53=(a66*a73);
+  a73=(a73*a65);
+  a73=(a09*a73);
+  a53=(a53+a73);
+  if (res[0]!=0) res[0][148]=a53;
+  a64=(a64-a50);
+  a63=(a63*a16);
+  a64=(a64+a63);
+  a66=(a66*a64);
+  a64=(a64*a65);
+  a64=(a09*a64);
+  a66=(a66+a64);
+  if (res[0]!=0) res[0][149]=a66;
+  if (res[0]!=0) res[0][150]=a36;
+  if (res[0]!=0) res[0][151]=a36;
+  if (res[0]!=0) res[0][152]=a36;
+  a66=(a10*a32);
+  a10=(a10*a43);
+  a10=(a09*a10);
+  a66=(a66+a10);
+  a66=(-a66);
+  if (res[0]!=0) res[0][153]=a66;
+  a66=(a72*a32);
+  a72=(a72*a43);
+  a72=(a09*a72);
+  a66=(a66+a72);
+  if (res[0]!=0) res[0][154]=a66;
+  if (res[0]!=0) res[0][155]=a36;
+  if (res[0]!=0) res[0][156]=a36;
+  if (res[0]!=0) res[0][157]=a36;
+  a66=(a03*a26);
+  a26=(a51*a26);
+  a66=(a66+a26);
+  a12=(a49*a12);
+  a26=(a12*a07);
+  a66=(a66+a26);
+  a12=(a12*a28);
+  a66=(a66-a12);
+  a12=(a32*a66);
+  a66=(a66*a43);
+  a66=(a09*a66);
+  a12=(a12+a66);
+  if (res[0]!=0) res[0][158]=a12;
+  a03=(a03*a30);
+  a51=(a51*a30);
+  a03=(a03+a51);
+  a49=(a49*a54);
+  a07=(a49*a07);
+  a03=(a03+a07);
+  a49=(a49*a28);
+  a03=(a03-a49);
+  a32=(a32*a03);
+  a03=(a03*a43);
+  a03=(a09*a03);
+  a32=(a32+a03);
+  if (res[0]!=0) res[0][159]=a32;
+  if (res[0]!=0) res[0][160]=a36;
+  if (res[0]!=0) res[0][161]=a36;
+  if (res[0]!=0) res[0][162]=a36;
+  if (res[0]!=0) res[0][163]=a36;
+  if (res[0]!=0) res[0][164]=a36;
+  if (res[0]!=0) res[0][165]=a36;
+  if (res[0]!=0) res[0][166]=a36;
+  a32=(a84*a44);
+  a45=(a45*a74);
+  a45=(a45*a20);
+  a45=(a45*a41);
+  a45=(a45*a48);
+  a32=(a32+a45);
+  a45=(a32*a82);
+  a20=(a32*a76);
+  a20=(a09*a20);
+  a45=(a45+a20);
+  a45=(-a45);
+  if (res[0]!=0) res[0][167]=a45;
+  a69=(a69*a83);
+  a84=(a84+a69);
+  a69=(a82*a84);
+  a84=(a84*a76);
+  a84=(a09*a84);
+  a69=(a69+a84);
+  a69=(-a69);
+  if (res[0]!=0) res[0][168]=a69;
+  a62=(2.*a62);
+  a21=(a21*a62);
+  a83=(a83*a62);
+  a21=(a21+a83);
+  a82=(a82*a21);
+  a21=(a21*a76);
+  a21=(a09*a21);
+  a82=(a82+a21);
+  a82=(-a82);
+  if (res[0]!=0) res[0][169]=a82;
+  if (res[0]!=0) res[0][170]=a36;
+  if (res[0]!=0) res[0][171]=a36;
+  if (res[0]!=0) res[0][172]=a36;
+  if (res[0]!=0) res[0][173]=a36;
+  if (res[0]!=0) res[0][174]=a36;
+  if (res[0]!=0) res[0][175]=a36;
+  a09=(a09*a32);
+  a09=(a09*a75);
+  a09=(2.*a09);
+  if (res[0]!=0) res[0][176]=a09;
+  if (res[0]!=0) res[0][177]=a36;
+  a09=(a74*a25);
+  a09=(a09*a41);
+  a74=(a74*a24);
+  a74=(a48*a74);
+  a09=(a09+a74);
+  a09=(-a09);
+  if (res[0]!=0) res[0][178]=a09;
+  a25=(a44*a25);
+  a44=(a44*a75);
+  a48=(a48*a44);
+  a25=(a25+a48);
+  a25=(-a25);
+  if (res[0]!=0) res[0][179]=a25;
+  if (res[0]!=0) res[0][180]=a36;
+  if (res[0]!=0) res[0][181]=a36;
+  if (res[0]!=0) res[0][182]=a36;
+  if (res[0]!=0) res[0][183]=a36;
+  if (res[0]!=0) res[0][184]=a36;
+  if (res[0]!=0) res[0][185]=a36;
+  if (res[0]!=0) res[0][186]=a36;
+  if (res[0]!=0) res[0][187]=a36;
+  if (res[0]!=0) res[0][188]=a36;
+  if (res[0]!=0) res[0][189]=a36;
+  if (res[0]!=0) res[0][190]=a36;
+  if (res[0]!=0) res[0][191]=a36;
+  if (res[0]!=0) res[0][192]=a36;
+  if (res[0]!=0) res[0][193]=a36;
+  if (res[0]!=0) res[0][194]=a36;
+  if (res[0]!=0) res[0][195]=a36;
+  if (res[0]!=0) res[0][196]=a36;
+  if (res[0]!=0) res[0][197]=a36;
+  if (res[0]!=0) res[0][198]=a36;
+  if (res[0]!=0) res[0][199]=a36;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_bias_forces_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f0(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_bias_forces_jacobian_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_bias_forces_jacobian_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_bias_forces_jacobian_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void olensek8_bias_forces_jacobian_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_bias_forces_jacobian_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int olensek8_bias_forces_jacobian_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real olensek8_bias_forces_jacobian_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_bias_forces_jacobian_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* olensek8_bias_forces_jacobian_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "dh_dx";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_bias_forces_jacobian_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* olensek8_bias_forces_jacobian_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_bias_forces_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int olensek8_bias_forces_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* olensek8_forward_dynamics_jacobian:(q[10],qd[10],u[7],p[23])->(dqdd_dx[10x20]) */
+static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -4047,7 +5201,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_forward_dynamics_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f0(arg, res, iw, w, mem);
+  return casadi_f1(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_forward_dynamics_jacobian_checkout(void) {
@@ -4094,15 +5248,15 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_forward_dynamics_jacobian_sparsi
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s1;
-    case 3: return casadi_s2;
+    case 2: return casadi_s3;
+    case 3: return casadi_s1;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* olensek8_forward_dynamics_jacobian_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s2;
     default: return 0;
   }
 }
@@ -4124,7 +5278,7 @@ CASADI_SYMBOL_EXPORT int olensek8_forward_dynamics_jacobian_work_bytes(casadi_in
 }
 
 /* olensek8_ss_left_jacobian:(q[10],qd[10],t,p[23],c[47])->(dxdot_dx[20x20]) */
-static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0000, a0001, a0002, a0003, a0004, a0005, a0006, a0007, a0008, a0009, a0010, a0011;
   casadi_real a0012, a0013, a0014, a0015, a0016, a0017, a0018, a0019, a0020, a0021, a0022, a0023;
   casadi_real a0024, a0025, a0026, a0027, a0028, a0029, a0030, a0031, a0032, a0033, a0034, a0035;
@@ -50795,7 +51949,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f1(arg, res, iw, w, mem);
+  return casadi_f2(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_jacobian_checkout(void) {
@@ -50844,7 +51998,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_jacobian_sparsity_in(cas
     case 0: return casadi_s0;
     case 1: return casadi_s0;
     case 2: return casadi_s4;
-    case 3: return casadi_s2;
+    case 3: return casadi_s1;
     case 4: return casadi_s5;
     default: return 0;
   }
@@ -50874,7 +52028,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_left_jacobian_work_bytes(casadi_int *sz_arg
 }
 
 /* olensek8_ss_left_lie:(q[10],qd[10],t,p[23],c[47])->(h[7],Lfh[7],Lf2h[7],LgLfh[7x7]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -54284,7 +55438,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_lie(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_lie_checkout(void) {
@@ -54336,7 +55490,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_lie_sparsity_in(casadi_i
     case 0: return casadi_s0;
     case 1: return casadi_s0;
     case 2: return casadi_s4;
-    case 3: return casadi_s2;
+    case 3: return casadi_s1;
     case 4: return casadi_s5;
     default: return 0;
   }
@@ -54344,9 +55498,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_lie_sparsity_in(casadi_i
 
 CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_lie_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s1;
-    case 1: return casadi_s1;
-    case 2: return casadi_s1;
+    case 0: return casadi_s3;
+    case 1: return casadi_s3;
+    case 2: return casadi_s3;
     case 3: return casadi_s7;
     default: return 0;
   }
@@ -54369,7 +55523,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_left_lie_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* olensek8_ss_left_output_terms:(q[10],qd[10],t,p[23],c[47])->(h[7],H[7x10],Lfh[7],drift[7]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -55425,7 +56579,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_output_terms(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ss_left_output_terms_checkout(void) {
@@ -55477,7 +56631,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_output_terms_sparsity_in
     case 0: return casadi_s0;
     case 1: return casadi_s0;
     case 2: return casadi_s4;
-    case 3: return casadi_s2;
+    case 3: return casadi_s1;
     case 4: return casadi_s5;
     default: return 0;
   }
@@ -55485,10 +56639,10 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_output_terms_sparsity_in
 
 CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ss_left_output_terms_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s1;
+    case 0: return casadi_s3;
     case 1: return casadi_s8;
-    case 2: return casadi_s1;
-    case 3: return casadi_s1;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
@@ -55510,7 +56664,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ss_left_output_terms_work_bytes(casadi_int *sz
 }
 
 /* olensek8_ds_left_jacobian:(q[10],qd[10],t,p[23],c[31])->(dxdot_dx[20x20]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0000, a0001, a0002, a0003, a0004, a0005, a0006, a0007, a0008, a0009, a0010, a0011;
   casadi_real a0012, a0013, a0014, a0015, a0016, a0017, a0018, a0019, a0020, a0021, a0022, a0023;
   casadi_real a0024, a0025, a0026, a0027, a0028, a0029, a0030, a0031, a0032, a0033, a0034, a0035;
@@ -108725,7 +109879,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_jacobian_checkout(void) {
@@ -108774,7 +109928,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_left_jacobian_sparsity_in(cas
     case 0: return casadi_s0;
     case 1: return casadi_s0;
     case 2: return casadi_s4;
-    case 3: return casadi_s2;
+    case 3: return casadi_s1;
     case 4: return casadi_s9;
     default: return 0;
   }
@@ -108804,7 +109958,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_left_jacobian_work_bytes(casadi_int *sz_arg
 }
 
 /* olensek8_ds_left_lie:(q[10],qd[10],t,p[23],c[31])->(h[5],Lfh[5],Lf2h[5],LgLfh[5x7]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -112212,7 +113366,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_lie(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_lie_checkout(void) {
@@ -112264,7 +113418,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_left_lie_sparsity_in(casadi_i
     case 0: return casadi_s0;
     case 1: return casadi_s0;
     case 2: return casadi_s4;
-    case 3: return casadi_s2;
+    case 3: return casadi_s1;
     case 4: return casadi_s9;
     default: return 0;
   }
@@ -112297,7 +113451,7 @@ CASADI_SYMBOL_EXPORT int olensek8_ds_left_lie_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* olensek8_ds_left_output_terms:(q[10],qd[10],t,p[23],c[31])->(h[5],H[5x10],Lfh[5],drift[5]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -112903,7 +114057,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_output_terms(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int olensek8_ds_left_output_terms_checkout(void) {
@@ -112955,7 +114109,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* olensek8_ds_left_output_terms_sparsity_in
     case 0: return casadi_s0;
     case 1: return casadi_s0;
     case 2: return casadi_s4;
-    case 3: return casadi_s2;
+    case 3: return casadi_s1;
     case 4: return casadi_s9;
     default: return 0;
   }

@@ -114,3 +114,40 @@ def test_c_finite_differences_match_python(tmp_path, phase_states):
                           fd=("central", 2, 6e-6))
     J_py = _fd_python(model.functions["ss_left_closed_loop"], inputs, 2, 6e-6, True)
     np.testing.assert_allclose(values.reshape(20, 20, order="F"), J_py, rtol=1e-9, atol=1e-9)
+
+
+def test_braun_closed_loop_jacobians_agree():
+    from bipedsim.backend import DERIVATIVES, load_functions
+    from bipedsim.bench.jacobians import _fd_python, braun_modes, rel_err
+    from bipedsim.bench.precision import reference_jacobian
+
+    model = bipedsim.load_model("braun7")
+    _, vm_main = load_functions("braun7", "casadi")
+    jac = load_functions("braun7", "casadi", DERIVATIVES)[1]["gauss_jacobian"]
+    for mode, (x, t, p, c, m) in braun_modes(duration=2.0).items():
+        inputs = [x, np.array([t]), p, c, m]
+        ref = reference_jacobian(vm_main["gauss_closed_loop"]._f, inputs, wrt=1)
+        assert rel_err(jac(*inputs)[0], ref) < 1e-11, mode
+        central = _fd_python(model.functions["gauss_closed_loop"], inputs, 1, 6e-6, True)
+        assert rel_err(central, ref) < 1e-4, mode
+
+
+def test_lambdify_agrees_with_compiled():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from bipedsim.backend import DERIVATIVES, load_functions
+    from bipedsim.bench.jacobians import rel_err
+    from bipedsim.generated import ROOT
+
+    model = bipedsim.load_model("olensek8")
+    rng = np.random.default_rng(2)
+    q, qd = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n)
+    data = {"q": q.tolist(), "qd": qd.tolist(), "p": model.p.tolist(), "reps": 2}
+    out = json.loads(subprocess.run([sys.executable, "-m", "codegen.lambdify_bench", "olensek8"], cwd=ROOT,
+                                    input=json.dumps(data), capture_output=True, text=True, check=True,
+                                    env=dict(os.environ, PYTHONHASHSEED="0")).stdout)
+    compiled = load_functions("olensek8", "casadi", DERIVATIVES)[1]["bias_forces_jacobian"](q, qd, model.p)[0]
+    assert rel_err(np.array(out["value"]), compiled) < 1e-12

@@ -177,12 +177,15 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         exe = build_harness(tmp)
         costs = codegen_costs(tmp, chain_max=9 if quick else 15)
         t0 = time.perf_counter()
-        shared_library("olensek8", library=DERIVATIVES)
+        for name in model_names():
+            shared_library(name, library=DERIVATIVES)
         derivatives_build = time.perf_counter() - t0
         o8 = load_model("olensek8")
-        closed = {"olensek8": jacobians.closed_loop(o8, exe, quick)}
+        closed = {"olensek8": jacobians.closed_loop(o8, exe, quick),
+                  "braun7": jacobians.braun_closed_loop(load_model("braun7"), exe, quick)}
         lie = {"olensek8": jacobians.lie_derivatives(o8, quick)}
         aba = {name: jacobians.pinocchio_aba(load_model(name), exe, quick) for name in model_names()}
+        lambdified = {name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()}
         calls = {name: per_call_costs(name, exe, quick) for name in model_names()}
     runs = whole_runs()
     result = {
@@ -197,6 +200,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         "closed_loop": closed,
         "lie_derivatives": lie,
         "unconstrained_vs_pinocchio": aba,
+        "bias_jacobian_vs_lambdify": lambdified,
         "per_call": calls,
         "runs": runs,
         "realtime_factor": {case: r["realtime_factor"] for case, r in runs.items()},
@@ -237,22 +241,22 @@ def _mark(ok: bool) -> str:
 def render(r: dict) -> str:
     T = TARGETS
     L = []
-    L.append("1. Jacobian of the closed-loop state derivative (olensek8, settled case3 state)")
-    L.append(f"{'phase':<9} {'method':<26} {'C µs':>9} {'Python µs':>10} {'error':>9}")
-    for phase, row in r["closed_loop"]["olensek8"].items():
-        L.append(f"{phase:<9} {'right-hand side':<26} {row['rhs_c_us']:>9.2f} {row['rhs_python_us']:>10.2f} {'':>9}"
+    L.append("1. Jacobian of the closed-loop state derivative (olensek8: settled case3; braun7: braun-nominal)")
+    L.append(f"{'phase':<24} {'method':<26} {'C µs':>9} {'Python µs':>10} {'error':>9}")
+    for phase, row in [(f"{m} {p}", row) for m, rows in r["closed_loop"].items() for p, row in rows.items()]:
+        L.append(f"{phase:<24} {'right-hand side':<26} {row['rhs_c_us']:>9.2f} {row['rhs_python_us']:>10.2f} {'':>9}"
                  f"  {_mark(row['rhs_c_us'] <= T['rhs_c_us'])} C<={T['rhs_c_us']}"
                  f" {_mark(row['rhs_python_us'] <= T['rhs_python_us'])} Py<={T['rhs_python_us']}")
-        L.append(f"{'':<9} {'compiled AD':<26} {row['jacobian_c_us']:>9.2f} {row['jacobian_python_us']:>10.2f} "
+        L.append(f"{'':<24} {'compiled AD':<26} {row['jacobian_c_us']:>9.2f} {row['jacobian_python_us']:>10.2f} "
                  f"{row['jacobian_max_error']:>9.1e}")
-        L.append(f"{'':<9} {'CasADi VM (same Function)':<26} {'':>9} {row['jacobian_vm_us']:>10.1f}")
+        L.append(f"{'':<24} {'CasADi VM (same Function)':<26} {'':>9} {row['jacobian_vm_us']:>10.1f}")
         for kind in ("forward", "central"):
-            L.append(f"{'':<9} {kind + ' differences':<26} {row[f'jacobian_fd_{kind}_c_us']:>9.2f} "
+            L.append(f"{'':<24} {kind + ' differences':<26} {row[f'jacobian_fd_{kind}_c_us']:>9.2f} "
                      f"{row[f'jacobian_fd_{kind}_python_us']:>10.1f} {row[f'jacobian_fd_{kind}_max_error']:>9.1e}")
         sc = row["jacobian_fd_central_c_us"] / row["jacobian_c_us"]
         sp = row["jacobian_fd_central_python_us"] / row["jacobian_python_us"]
         acc = row["jacobian_fd_central_max_error"] / max(row["jacobian_max_error"], 1e-300)
-        L.append(f"{'':<9} AD vs central: {sc:.1f}x faster in C ({_mark(sc >= T['speedup_c'])}), {sp:.1f}x from "
+        L.append(f"{'':<24} AD vs central: {sc:.1f}x faster in C ({_mark(sc >= T['speedup_c'])}), {sp:.1f}x from "
                  f"Python ({_mark(sp >= T['speedup_python'])}), {acc:.1e}x more accurate "
                  f"({_mark(acc >= T['accuracy_gain'])})")
     L.append("")
@@ -270,6 +274,12 @@ def render(r: dict) -> str:
                      f"(error {row['compiled_max_error']:.1e}); Pinocchio Python {row['pinocchio_python_us']:.2f} µs "
                      f"(error {row['pinocchio_max_error']:.1e}) "
                      f"{_mark(row['compiled_python_us'] < row['pinocchio_python_us'])}")
+    L.append("")
+    L.append("   d (C qd + G) / d (q, qd): compiled AD vs sympy lambdify (numpy, with CSE)")
+    for name, row in r["bias_jacobian_vs_lambdify"].items():
+        L.append(f"{name:<9} compiled C {row['compiled_c_us']:.2f} µs, Python {row['compiled_python_us']:.2f} µs "
+                 f"(error {row['compiled_max_error']:.1e}); lambdify {row['lambdify_python_us']:.1f} µs "
+                 f"(error {row['lambdify_max_error']:.1e}, {row['lambdify_setup_s']:.1f} s to derive and lambdify)")
     L.append("")
     L.append(f"2. per call, µs (median)          {'C loop':>7} {'ctypes':>7} {'API':>6} {'external':>9} {'VM':>7}")
     for name, rows in r["per_call"].items():

@@ -1,7 +1,7 @@
 """Compiled symbolic derivatives against numeric ones: time per Jacobian and error.
 
 For the closed-loop state derivative of each olensek8 phase (ss_left, ds_left at a
-settled case3 state):
+settled case3 state) and of braun7 with one and with both feet down (braun-nominal):
     compiled AD Jacobian   C loop, Python (ctypes), CasADi's virtual machine
     finite differences     forward and central over the compiled right-hand side, in C
                            and from Python
@@ -69,8 +69,8 @@ def _fd_python(f, inputs, n_wrt, step, central):
     return np.column_stack(cols)
 
 
-def closed_loop(model, exe, quick: bool) -> dict:
-    """Jacobians of the closed-loop state derivative, per phase."""
+def _jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: int, quick: bool) -> dict:
+    """Timings and errors of every method for the Jacobian of rhs over its first n_wrt inputs."""
     name = model.name
     _, deriv = load_functions(name, "compiled", DERIVATIVES)
     _, vm = load_functions(name, "casadi", DERIVATIVES)
@@ -78,39 +78,65 @@ def closed_loop(model, exe, quick: bool) -> dict:
     lib, dlib = shared_library(name), shared_library(name, library=DERIVATIVES)
     entry = model_entry(name)["functions"]
     reps = 200 if quick else 2000
+    rhs, jac = model.functions[rhs_name], deriv[jac_name]
+    ref = reference_jacobian(vm_main[rhs_name]._f, inputs, wrt=n_wrt)
+    J_ad = jac(*inputs)[0].copy()
+    nx = ref.shape[1]
+    row = {
+        "rhs_c_us": c_loop_ns(exe, lib, entry[rhs_name]["symbol"], inputs, reps * 10)[0] / 1e3,
+        "rhs_python_us": median_time(rhs.call, reps * 5) * 1e6,
+        "jacobian_c_us": c_loop_ns(exe, dlib, entry[jac_name]["symbol"], inputs, reps)[0] / 1e3,
+        "jacobian_python_us": median_time(jac.call, reps) * 1e6,
+        "jacobian_vm_us": median_time(lambda: vm[jac_name](*inputs), max(reps // 20, 10)) * 1e6,
+        "jacobian_max_error": rel_err(J_ad, ref),
+    }
+    for kind, step in FD_STEPS.items():
+        central = kind == "central"
+        ns, values = c_loop_ns(exe, lib, entry[rhs_name]["symbol"], inputs, reps // 2, fd=(kind, n_wrt, step))
+        row[f"jacobian_fd_{kind}_c_us"] = ns / 1e3
+        row[f"jacobian_fd_{kind}_max_error"] = rel_err(values.reshape(ref.shape[0], nx, order="F"), ref)
+        row[f"jacobian_fd_{kind}_python_us"] = median_time(
+            lambda: _fd_python(rhs, inputs, n_wrt, step, central), max(reps // 50, 5)) * 1e6
+    row["fd_error_by_step"] = fd_error_sweep(rhs, inputs, ref, n_wrt)
+    return row
+
+
+def closed_loop(model, exe, quick: bool) -> dict:
+    """olensek8: the closed-loop Jacobian in single and double support (settled case3)."""
+    n = model.n
+    return {phase: _jacobian_row(model, exe, f"{phase}_closed_loop", f"{phase}_jacobian",
+                                 [x[:n], x[n:], np.array([t]), model.p, c], 2, quick)
+            for phase, (x, t, c) in settled_states().items()}
+
+
+def braun_modes(duration: float = 4.0) -> dict:
+    """{"single_support" | "double_support": (x, t, p, c, m)} from a braun-nominal walk."""
+    from ..braun import run
+    from ..cases import settings_table
+
+    settings, params = settings_table("braun-nominal").resolve("braun-nominal", {})
+    result = run("braun-nominal", settings, params, steps=None, duration=duration)
+    feet = result.extra["in_contact"].sum(axis=1)
     out = {}
-    for phase, (x, t, c) in settled_states().items():
-        n = model.n
-        inputs = [x[:n], x[n:], np.array([t]), model.p, c]
-        rhs, jac = model.functions[f"{phase}_closed_loop"], deriv[f"{phase}_jacobian"]
-        ref = reference_jacobian(vm_main[f"{phase}_closed_loop"]._f, inputs)
-        J_ad = jac(*inputs)[0].copy()
-        row = {
-            "rhs_c_us": c_loop_ns(exe, lib, entry[f"{phase}_closed_loop"]["symbol"], inputs, reps * 10)[0] / 1e3,
-            "rhs_python_us": median_time(rhs.call, reps * 5) * 1e6,
-            "jacobian_c_us": c_loop_ns(exe, dlib, entry[f"{phase}_jacobian"]["symbol"], inputs, reps)[0] / 1e3,
-            "jacobian_python_us": median_time(jac.call, reps) * 1e6,
-            "jacobian_vm_us": median_time(lambda: vm[f"{phase}_jacobian"](*inputs), max(reps // 20, 10)) * 1e6,
-            "jacobian_max_error": rel_err(J_ad, ref),
-        }
-        for kind, step in FD_STEPS.items():
-            central = kind == "central"
-            ns, values = c_loop_ns(exe, lib, entry[f"{phase}_closed_loop"]["symbol"], inputs, reps // 2,
-                                   fd=(kind, 2, step))
-            J_c = values.reshape(2 * n, 2 * n, order="F")
-            row[f"jacobian_fd_{kind}_c_us"] = ns / 1e3
-            row[f"jacobian_fd_{kind}_max_error"] = rel_err(J_c, ref)
-            row[f"jacobian_fd_{kind}_python_us"] = median_time(
-                lambda: _fd_python(rhs, inputs, 2, step, central), max(reps // 50, 5)) * 1e6
-        out[phase] = row
-        out[phase]["fd_error_by_step"] = fd_error_sweep(rhs, inputs, ref)
+    for label, count in (("single_support", 1), ("double_support", 2)):
+        idx = np.flatnonzero(feet == count)
+        i = int(idx[len(idx) // 2])
+        inputs = result.extra["mode_inputs"][result.phase[i]]
+        out[label] = (result.x[i].copy(), float(result.t[i]), inputs["p"], inputs["c"], inputs["m"])
     return out
 
 
-def fd_error_sweep(rhs, inputs, ref) -> dict:
+def braun_closed_loop(model, exe, quick: bool) -> dict:
+    """braun7: the Gauss-principle closed loop's Jacobian with one foot and with both feet down."""
+    return {mode: _jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian",
+                                [x, np.array([t]), p, c, m], 1, quick)
+            for mode, (x, t, p, c, m) in braun_modes().items()}
+
+
+def fd_error_sweep(rhs, inputs, ref, n_wrt: int = 2) -> dict:
     """Error of forward and central differences for steps 1e-2 ... 1e-12."""
     steps = [10.0 ** -k for k in range(2, 13)]
-    return {kind: {f"{h:.0e}": rel_err(_fd_python(rhs, inputs, 2, h, kind == "central"), ref) for h in steps}
+    return {kind: {f"{h:.0e}": rel_err(_fd_python(rhs, inputs, n_wrt, h, kind == "central"), ref) for h in steps}
             for kind in FD_STEPS}
 
 
@@ -205,4 +231,37 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
         "compiled_max_error": rel_err(jac(*inputs)[0], ref),
         "pinocchio_python_us": median_time(aba, reps) * 1e6,
         "pinocchio_max_error": rel_err(aba(), ref),
+    }
+
+
+def lambdify_comparison(model, exe, quick: bool) -> dict:
+    """d(C qd + G)/d(q, qd): compiled AD against sympy lambdify (run on the symbolic side)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from ..generated import ROOT
+
+    rng = np.random.default_rng(4)
+    q, qd = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n)
+    inputs = [q, qd, model.p]
+    _, deriv = load_functions(model.name, "compiled", DERIVATIVES)
+    _, vm_main = load_functions(model.name, "casadi")
+    ref = reference_jacobian(vm_main["bias_forces"]._f, inputs)
+    jac = deriv["bias_forces_jacobian"]
+    reps = 200 if quick else 2000
+    data = {"q": q.tolist(), "qd": qd.tolist(), "p": model.p.tolist(), "reps": max(reps // 10, 20)}
+    out = json.loads(subprocess.run([sys.executable, "-m", "codegen.lambdify_bench", model.name], cwd=ROOT,
+                                    input=json.dumps(data), capture_output=True, text=True, check=True,
+                                    env=dict(os.environ, PYTHONHASHSEED="0")).stdout)
+    entry = model_entry(model.name)["functions"]["bias_forces_jacobian"]
+    return {
+        "compiled_c_us": c_loop_ns(exe, shared_library(model.name, library=DERIVATIVES), entry["symbol"], inputs,
+                                   reps * 5)[0] / 1e3,
+        "compiled_python_us": median_time(jac.call, reps) * 1e6,
+        "compiled_max_error": rel_err(jac(*inputs)[0], ref),
+        "lambdify_python_us": out["call_us"],
+        "lambdify_setup_s": out["derivation_s"] + out["lambdify_s"],
+        "lambdify_max_error": rel_err(np.array(out["value"]), ref),
     }

@@ -19,6 +19,9 @@ _BINARY = {
     cs.OP_ADD: lambda a, b: a + b, cs.OP_SUB: lambda a, b: a - b, cs.OP_MUL: lambda a, b: a * b,
     cs.OP_DIV: lambda a, b: a / b, cs.OP_POW: lambda a, b: a ** b, cs.OP_CONSTPOW: lambda a, b: a ** b,
     cs.OP_ATAN2: mpmath.atan2, cs.OP_FMIN: min, cs.OP_FMAX: max,
+    cs.OP_EQ: lambda a, b: mpmath.mpf(a == b), cs.OP_NE: lambda a, b: mpmath.mpf(a != b),
+    cs.OP_LT: lambda a, b: mpmath.mpf(a < b), cs.OP_LE: lambda a, b: mpmath.mpf(a <= b),
+    cs.OP_IF_ELSE_ZERO: lambda c, x: x if c != 0 else mpmath.mpf(0),
 }
 _UNARY = {
     cs.OP_NEG: lambda a: -a, cs.OP_SQ: lambda a: a * a, cs.OP_TWICE: lambda a: 2 * a, cs.OP_INV: lambda a: 1 / a,

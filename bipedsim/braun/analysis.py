@@ -117,6 +117,9 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "contact_release", "pulling_force_share", "worst_pulling_force", "worst_pulling_knee_moment",
         "cost_of_transport", "cost_of_transport_abs", "paper_mean_speed", "speed_error_vs_paper",
         "initial_state_correction", "inconsistent_contact_events")}
+    # the compiled functions' inputs of each mode used (the benchmark evaluates them at samples)
+    extra["mode_inputs"] = {name: {"p": walk.p_of(mode), "c": walk.control_vector(mode), "m": row_mask(mode.items)}
+                            for name, mode in walk.modes.items() if name in set(res.phase)}
     return WalkResult(
         model="braun7", case=case, status=status, reason=reason, coordinates=model.coordinates,
         inputs=model.inputs, t=t, x=x, phase=res.phase, torques=u, forces=forces, events=res.events,

@@ -45,7 +45,7 @@ from __future__ import annotations
 import casadi as cs
 import numpy as np
 
-from ..export import FUNCTION_OPTIONS
+from ..export import DERIVATIVES, FUNCTION_OPTIONS
 
 ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
         "left_toe_x", "left_toe_z", "left_heel_x", "left_heel_z", "right_knee", "left_knee")
@@ -190,6 +190,9 @@ def export(sxm, fs) -> dict:
            "(real and of the Q_d-driven motion), row values, rates and accelerations")
     closed = fs.add("gauss_closed_loop", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
                     [("xdot", cs.vertcat(qd, out["qdd"]))], "closed-loop state derivative with eq. (7) torques")
+    fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
+           [("dxdot_dx", cs.jacobian(cs.vertcat(qd, out["qdd"]), cs.vertcat(q, qd)))],
+           "Jacobian of the closed-loop state derivative (forward AD), for the benchmark", DERIVATIVES)
     X, T, H = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h")
     P, Cc, Mm = cs.MX.sym("p", p.shape[0]), cs.MX.sym("c", c.shape[0]), cs.MX.sym("m", m.shape[0])
     x_new, err = dopri5_step(lambda xx, tt: closed(xx, tt, P, Cc, Mm), X, T, H)
