@@ -141,7 +141,7 @@ def figures(result: dict, out: Path) -> list[Path]:
         ax.axhline(row["jacobian_max_error"] or 1e-17, ls="--", lw=0.8, color="k")
     ax.set_xlabel("finite-difference step")
     ax.set_ylabel("max |J - J_ref| / max |J_ref|")
-    ax.set_title("olensek8 closed-loop Jacobian: finite differences vs compiled AD (dashed)")
+    ax.set_title("olensek8 closed-loop Jacobian:\nfinite differences vs compiled AD (dashed)", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(out / "fd_error.png")
