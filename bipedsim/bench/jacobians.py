@@ -14,10 +14,15 @@ max|J - J_ref| / max|J_ref| against an extended-precision reference (precision.p
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 
 from ..backend import DERIVATIVES, load_functions, shared_library
-from ..generated import model_entry
+from ..generated import ROOT, model_entry
 from .precision import reference_jacobian, reference_value
 from .timing import c_loop_ns, median_time
 
@@ -201,18 +206,14 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
     from .pinocchio_models import BUILDERS
 
     ref_model = BUILDERS[model.name](dict(model.params), model.coordinates)
-    _, deriv = load_functions(model.name, "compiled", DERIVATIVES)
     _, vm_main = load_functions(model.name, "casadi")
     rng = np.random.default_rng(3)
     n = model.n
-    q = np.zeros(n)
-    c = {k: i for i, k in enumerate(model.coordinates)}
-    q += rng.uniform(-0.5, 0.5, n)
-    q[[c[k] for k in model.coordinates if k in ("zH", "y")]] = 1.0
+    q = rng.uniform(-0.5, 0.5, n)
+    q[[i for i, k in enumerate(model.coordinates) if k in ("zH", "y")]] = 1.0
     qd, u = rng.normal(0, 1, n), rng.normal(0, 10, model.m)
     inputs = [q, qd, u, model.p]
     ref = reference_jacobian(vm_main["forward_dynamics"]._f, inputs)
-    jac = deriv["forward_dynamics_jacobian"]
     T = ref_model.T
     Tinv = np.linalg.inv(T)
     tau_pin = Tinv.T @ (model.input_matrix(q) @ u)
@@ -223,44 +224,38 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
         return np.hstack([Tinv @ pd.ddq_dq @ T, Tinv @ pd.ddq_dv @ T])
 
     reps = 200 if quick else 2000
-    entry = model_entry(model.name)["functions"]["forward_dynamics_jacobian"]
-    return {
-        "compiled_c_us": c_loop_ns(exe, shared_library(model.name, library=DERIVATIVES), entry["symbol"], inputs,
-                                   reps * 5)[0] / 1e3,
-        "compiled_python_us": median_time(jac.call, reps) * 1e6,
-        "compiled_max_error": rel_err(jac(*inputs)[0], ref),
+    return _compiled_jacobian(model, exe, "forward_dynamics_jacobian", inputs, ref, reps) | {
         "pinocchio_python_us": median_time(aba, reps) * 1e6,
         "pinocchio_max_error": rel_err(aba(), ref),
     }
 
 
+def _compiled_jacobian(model, exe, fname: str, inputs: list, ref: np.ndarray, reps: int) -> dict:
+    """Time (C loop, Python) and error of a compiled derivatives-library Jacobian."""
+    _, deriv = load_functions(model.name, "compiled", DERIVATIVES)
+    jac = deriv[fname]
+    symbol = model_entry(model.name)["functions"][fname]["symbol"]
+    return {
+        "compiled_c_us": c_loop_ns(exe, shared_library(model.name, library=DERIVATIVES), symbol, inputs,
+                                   reps * 5)[0] / 1e3,
+        "compiled_python_us": median_time(jac.call, reps) * 1e6,
+        "compiled_max_error": rel_err(jac(*inputs)[0], ref),
+    }
+
+
 def lambdify_comparison(model, exe, quick: bool) -> dict:
     """d(C qd + G)/d(q, qd): compiled AD against sympy lambdify (run on the symbolic side)."""
-    import json
-    import os
-    import subprocess
-    import sys
-
-    from ..generated import ROOT
-
     rng = np.random.default_rng(4)
     q, qd = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n)
     inputs = [q, qd, model.p]
-    _, deriv = load_functions(model.name, "compiled", DERIVATIVES)
     _, vm_main = load_functions(model.name, "casadi")
     ref = reference_jacobian(vm_main["bias_forces"]._f, inputs)
-    jac = deriv["bias_forces_jacobian"]
     reps = 200 if quick else 2000
     data = {"q": q.tolist(), "qd": qd.tolist(), "p": model.p.tolist(), "reps": max(reps // 10, 20)}
     out = json.loads(subprocess.run([sys.executable, "-m", "codegen.lambdify_bench", model.name], cwd=ROOT,
                                     input=json.dumps(data), capture_output=True, text=True, check=True,
                                     env=dict(os.environ, PYTHONHASHSEED="0")).stdout)
-    entry = model_entry(model.name)["functions"]["bias_forces_jacobian"]
-    return {
-        "compiled_c_us": c_loop_ns(exe, shared_library(model.name, library=DERIVATIVES), entry["symbol"], inputs,
-                                   reps * 5)[0] / 1e3,
-        "compiled_python_us": median_time(jac.call, reps) * 1e6,
-        "compiled_max_error": rel_err(jac(*inputs)[0], ref),
+    return _compiled_jacobian(model, exe, "bias_forces_jacobian", inputs, ref, reps) | {
         "lambdify_python_us": out["call_us"],
         "lambdify_setup_s": out["derivation_s"] + out["lambdify_s"],
         "lambdify_max_error": rel_err(np.array(out["value"]), ref),
