@@ -30,6 +30,7 @@ typedef struct {
     const double *dirs;    /* ng: -1, 0, +1 */
     const double *margin;  /* ng: added to every guard value */
     ci max_steps;
+    int k1_arg;            /* the index of step_fsal's input k1 (its last input) */
     int watch;             /* a guard whose smallest accepted value (less margin) is kept, or -1 */
 } options_t;
 
@@ -59,7 +60,7 @@ static int crossed(const options_t *o, double *ref, const double *g) {
 int bipedsim_advance(const fn_t *S, const fn_t *F, const options_t *o, state_t *st,
                      double *sample_t, double *sample_x, int capacity, int *n_samples) {
     const int nx = o->nx;
-    int have_k = 0;  /* F->arg[5] holds the derivative at (t, x) */
+    int have_k = 0;  /* F->arg[k1_arg] holds the derivative at (t, x) */
     *n_samples = 0;
     while (st->t < o->t_end) {
         if (st->n_steps >= o->max_steps) return MAX_STEPS;
@@ -111,7 +112,7 @@ int bipedsim_advance(const fn_t *S, const fn_t *F, const options_t *o, state_t *
             st->h = h_next;
             return CROSSED;
         }
-        memcpy(F->arg[5], call->res[3], nx * sizeof(double));  /* the next step's first stage */
+        memcpy(F->arg[o->k1_arg], call->res[3], nx * sizeof(double));  /* the next step's first stage */
         have_k = 1;
         memcpy(st->x, xn, nx * sizeof(double));
         memcpy(st->g, g_new, o->ng * sizeof(double));

@@ -32,7 +32,7 @@ class _Options(ctypes.Structure):
     _fields_ = [("nx", ctypes.c_int), ("ng", ctypes.c_int), ("t_end", ctypes.c_double),
                 ("h_max", ctypes.c_double), ("h_min", ctypes.c_double), ("rtol", ctypes.c_double),
                 ("guard_tol", ctypes.c_double), ("atol", _dp), ("dirs", _dp), ("margin", _dp),
-                ("max_steps", ctypes.c_longlong), ("watch", ctypes.c_int)]
+                ("max_steps", ctypes.c_longlong), ("k1_arg", ctypes.c_int), ("watch", ctypes.c_int)]
 
 
 class _State(ctypes.Structure):
@@ -76,6 +76,7 @@ class StepLoop:
         _library()  # compiled (once) now, not inside a timed run
         self.step_fn, self.fsal_fn = _fn(step), _fn(step_fsal)
         self._keep = (step, step_fsal)
+        self.k1_arg = len(step_fsal.inputs) - 1
         self.nx = step.inputs[0].size
         self.margin = np.asarray(margin, dtype=float)
         self.ng = self.margin.size
@@ -102,7 +103,7 @@ class StepLoop:
         self.atol[:] = atol
         dirs = np.ascontiguousarray(dirs, dtype=float)
         opts = _Options(self.nx, self.ng, t_end, h_max, h_min, rtol, guard_tol, _ptr(self.atol), _ptr(dirs),
-                        _ptr(self.margin), max_steps, self.watch)
+                        _ptr(self.margin), max_steps, self.k1_arg, self.watch)
         st = _State(_ptr(self.x), t, h, fac_max, _ptr(self.g), _ptr(ref), _ptr(self.x_prev), 0.0, _ptr(self.g_prev),
                     0.0, 0, 0, 0, 0, self.watch_min)
         code = _library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts), ctypes.byref(st), _ptr(self.samples_t),

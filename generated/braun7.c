@@ -44,6 +44,8 @@ extern "C" {
 #define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f20 CASADI_PREFIX(f20)
+#define casadi_f21 CASADI_PREFIX(f21)
+#define casadi_f22 CASADI_PREFIX(f22)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
@@ -38065,6 +38067,532 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_guards_work_bytes(casadi_int *sz_arg, casa
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 413*sizeof(casadi_real);
+  return 0;
+}
+
+/* braun7_gauss_loop_step:(x[18],t,h,p[21],c[22],m[10],o[17])->(x_new[18],err[18],g_new[13],k_last[18]) */
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+4, *rr, *w00=w+447, w01, w02, w03, *w07=w+465, *w08=w+483, w09, *w10=w+501, w11, *w12=w+519;
+  casadi_real *w13=w+537, *w14=w+555, *w15=w+573, *w16=w+591, *w17=w+600, *w19=w+609;
+  const casadi_real **arg1=arg+7, *cr, *cs, *wr00, *wr04, *wr05, *wr06, *wr18;
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  w01 = arg[2] ? arg[2][0] : 0;
+  w02 = 9.1145833333333329e-02;
+  w03 = arg[1] ? arg[1][0] : 0;
+  wr04 = arg[3] ? arg[3] : casadi_zeros;
+  wr05 = arg[4] ? arg[4] : casadi_zeros;
+  wr06 = arg[5] ? arg[5] : casadi_zeros;
+  arg1[0]=wr00;
+  arg1[1]=(&w03);
+  arg1[2]=wr04;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  res1[0]=w07;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w08, cs=w07; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = 4.4923629829290207e-01;
+  w09 = 7.4999999999999997e-02;
+  for (i=0, rr=w10, cs=w07; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  w09 = 2.2500000000000001e-01;
+  w11 = 2.0000000000000001e-01;
+  for (i=0, rr=w12, cs=w07; i<18; ++i) (*rr++)  = (w11*(*cs++));
+  for (i=0, rr=w12, cs=w12; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w12, cr=wr00, cs=w12; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w11 *= w01;
+  w11  = (w03+w11);
+  arg1[0]=w12;
+  arg1[1]=(&w11);
+  arg1[2]=wr04;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  res1[0]=w13;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w12, cs=w13; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w12; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w10, cs=w10; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w10, cr=wr00, cs=w10; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w09 = 2.9999999999999999e-01;
+  w09 *= w01;
+  w09  = (w03+w09);
+  arg1[0]=w10;
+  arg1[1]=(&w09);
+  arg1[2]=wr04;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  res1[0]=w12;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w10, cs=w12; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w10; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 6.5104166666666663e-01;
+  w09 = 9.7777777777777775e-01;
+  for (i=0, rr=w10, cs=w07; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  w09 = -3.7333333333333334e+00;
+  for (i=0, rr=w14, cs=w13; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w14; i<18; ++i) (*rr++) += (*cs++);
+  w09 = 3.5555555555555554e+00;
+  for (i=0, rr=w14, cs=w12; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w14; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w10, cs=w10; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w10, cr=wr00, cs=w10; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w09 = 8.0000000000000004e-01;
+  w09 *= w01;
+  w09  = (w03+w09);
+  arg1[0]=w10;
+  arg1[1]=(&w09);
+  arg1[2]=wr04;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  res1[0]=w14;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w10, cs=w14; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w10; i<18; ++i) (*rr++) += (*cs++);
+  w02 = -3.2237617924528300e-01;
+  w09 = 2.9525986892242035e+00;
+  for (i=0, rr=w10, cs=w07; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  w09 = -1.1595793324188385e+01;
+  for (i=0, rr=w15, cs=w13; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  w09 = 9.8228928516994358e+00;
+  for (i=0, rr=w15, cs=w12; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  w09 = -2.9080932784636487e-01;
+  for (i=0, rr=w15, cs=w14; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w10, cs=w10; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w10, cr=wr00, cs=w10; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w09 = 8.8888888888888884e-01;
+  w09 *= w01;
+  w09  = (w03+w09);
+  arg1[0]=w10;
+  arg1[1]=(&w09);
+  arg1[2]=wr04;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  res1[0]=w15;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w10, cs=w15; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w10; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 1.3095238095238096e-01;
+  w09 = 2.8462752525252526e+00;
+  for (i=0, rr=w10, cs=w07; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  w09 = -1.0757575757575758e+01;
+  for (i=0, rr=w13, cs=w13; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w09 = 8.9064227177434727e+00;
+  for (i=0, rr=w13, cs=w12; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w09 = 2.7840909090909088e-01;
+  for (i=0, rr=w13, cs=w14; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w09 = -2.7353130360205830e-01;
+  for (i=0, rr=w13, cs=w15; i<18; ++i) (*rr++)  = (w09*(*cs++));
+  for (i=0, rr=w10, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w10, cs=w10; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w10, cr=wr00, cs=w10; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w03 += w01;
+  arg1[0]=w10;
+  arg1[1]=(&w03);
+  arg1[2]=wr04;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  res1[0]=w13;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w10, cs=w13; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w08, cs=w10; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w08, cs=w08; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w00, cr=wr00, cs=w08; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  casadi_copy(w00, 18, res[0]);
+  w02 = 1.2326388888888888e-03;
+  for (i=0, rr=w07, cs=w07; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = -4.2527702905061394e-03;
+  for (i=0, rr=w12, cs=w12; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w07, cs=w12; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 3.6979166666666667e-02;
+  for (i=0, rr=w14, cs=w14; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w07, cs=w14; i<18; ++i) (*rr++) += (*cs++);
+  w02 = -5.0863797169811320e-02;
+  for (i=0, rr=w15, cs=w15; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w07, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 4.1904761904761903e-02;
+  for (i=0, rr=w13, cs=w13; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w07, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w02 = -2.5000000000000001e-02;
+  arg1[0]=w00;
+  arg1[1]=(&w03);
+  arg1[2]=wr04;
+  arg1[3]=wr05;
+  arg1[4]=wr06;
+  res1[0]=w13;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w15, cs=w13; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w07, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w07, cs=w07; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  casadi_copy(w07, 18, res[1]);
+  for (rr=w16, cs=w00+0; cs!=w00+9; cs+=1) *rr++ = *cs;
+  for (rr=w17, cs=w00+9; cs!=w00+18; cs+=1) *rr++ = *cs;
+  wr18 = arg[6] ? arg[6] : casadi_zeros;
+  arg1[0]=w16;
+  arg1[1]=w17;
+  arg1[2]=(&w03);
+  arg1[3]=wr04;
+  arg1[4]=wr05;
+  arg1[5]=wr06;
+  arg1[6]=wr18;
+  res1[0]=w19;
+  if (casadi_f20(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w19, 13, res[2]);
+  casadi_copy(w13, 18, res[3]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f21(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void braun7_gauss_loop_step_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void braun7_gauss_loop_step_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void braun7_gauss_loop_step_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int braun7_gauss_loop_step_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int braun7_gauss_loop_step_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real braun7_gauss_loop_step_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* braun7_gauss_loop_step_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "t";
+    case 2: return "h";
+    case 3: return "p";
+    case 4: return "c";
+    case 5: return "m";
+    case 6: return "o";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* braun7_gauss_loop_step_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_new";
+    case 1: return "err";
+    case 2: return "g_new";
+    case 3: return "k_last";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s12;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s1;
+    case 4: return casadi_s9;
+    case 5: return casadi_s10;
+    case 6: return casadi_s13;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s12;
+    case 1: return casadi_s12;
+    case 2: return casadi_s14;
+    case 3: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 14;
+  if (sz_res) *sz_res = 5;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 622;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 622*sizeof(casadi_real);
+  return 0;
+}
+
+/* braun7_gauss_loop_step_fsal:(x[18],t,h,p[21],c[22],m[10],o[17],k1[18])->(x_new[18],err[18],g_new[13],k_last[18]) */
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_int i;
+  casadi_real **res1=res+4, *rr, *w00=w+447, w01, w02, *w03=w+465, *w04=w+483, w05, *w06=w+501, w07, *w08=w+519, w09;
+  casadi_real *w13=w+537, *w14=w+555, *w15=w+573, *w16=w+591, *w17=w+600, *w19=w+609;
+  const casadi_real **arg1=arg+8, *cr, *cs, *wr00, *wr03, *wr10, *wr11, *wr12, *wr18;
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  w01 = arg[2] ? arg[2][0] : 0;
+  w02 = 9.1145833333333329e-02;
+  wr03 = arg[7] ? arg[7] : casadi_zeros;
+  for (i=0, rr=w04, cs=wr03; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = 4.4923629829290207e-01;
+  w05 = 7.4999999999999997e-02;
+  for (i=0, rr=w06, cs=wr03; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = 2.2500000000000001e-01;
+  w07 = 2.0000000000000001e-01;
+  for (i=0, rr=w08, cs=wr03; i<18; ++i) (*rr++)  = (w07*(*cs++));
+  for (i=0, rr=w08, cs=w08; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w08, cr=wr00, cs=w08; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w09 = arg[1] ? arg[1][0] : 0;
+  w07 *= w01;
+  w07  = (w09+w07);
+  wr10 = arg[3] ? arg[3] : casadi_zeros;
+  wr11 = arg[4] ? arg[4] : casadi_zeros;
+  wr12 = arg[5] ? arg[5] : casadi_zeros;
+  arg1[0]=w08;
+  arg1[1]=(&w07);
+  arg1[2]=wr10;
+  arg1[3]=wr11;
+  arg1[4]=wr12;
+  res1[0]=w13;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w08, cs=w13; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w08; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w05 = 2.9999999999999999e-01;
+  w05 *= w01;
+  w05  = (w09+w05);
+  arg1[0]=w06;
+  arg1[1]=(&w05);
+  arg1[2]=wr10;
+  arg1[3]=wr11;
+  arg1[4]=wr12;
+  res1[0]=w08;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w06, cs=w08; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w06; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 6.5104166666666663e-01;
+  w05 = 9.7777777777777775e-01;
+  for (i=0, rr=w06, cs=wr03; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -3.7333333333333334e+00;
+  for (i=0, rr=w14, cs=w13; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w14; i<18; ++i) (*rr++) += (*cs++);
+  w05 = 3.5555555555555554e+00;
+  for (i=0, rr=w14, cs=w08; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w14; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w05 = 8.0000000000000004e-01;
+  w05 *= w01;
+  w05  = (w09+w05);
+  arg1[0]=w06;
+  arg1[1]=(&w05);
+  arg1[2]=wr10;
+  arg1[3]=wr11;
+  arg1[4]=wr12;
+  res1[0]=w14;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w06, cs=w14; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w06; i<18; ++i) (*rr++) += (*cs++);
+  w02 = -3.2237617924528300e-01;
+  w05 = 2.9525986892242035e+00;
+  for (i=0, rr=w06, cs=wr03; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.1595793324188385e+01;
+  for (i=0, rr=w15, cs=w13; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  w05 = 9.8228928516994358e+00;
+  for (i=0, rr=w15, cs=w08; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  w05 = -2.9080932784636487e-01;
+  for (i=0, rr=w15, cs=w14; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w05 = 8.8888888888888884e-01;
+  w05 *= w01;
+  w05  = (w09+w05);
+  arg1[0]=w06;
+  arg1[1]=(&w05);
+  arg1[2]=wr10;
+  arg1[3]=wr11;
+  arg1[4]=wr12;
+  res1[0]=w15;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w06, cs=w15; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w06; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 1.3095238095238096e-01;
+  w05 = 2.8462752525252526e+00;
+  for (i=0, rr=w06, cs=wr03; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  w05 = -1.0757575757575758e+01;
+  for (i=0, rr=w13, cs=w13; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w05 = 8.9064227177434727e+00;
+  for (i=0, rr=w13, cs=w08; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w05 = 2.7840909090909088e-01;
+  for (i=0, rr=w13, cs=w14; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w05 = -2.7353130360205830e-01;
+  for (i=0, rr=w13, cs=w15; i<18; ++i) (*rr++)  = (w05*(*cs++));
+  for (i=0, rr=w06, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w06, cs=w06; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w06, cr=wr00, cs=w06; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  w09 += w01;
+  arg1[0]=w06;
+  arg1[1]=(&w09);
+  arg1[2]=wr10;
+  arg1[3]=wr11;
+  arg1[4]=wr12;
+  res1[0]=w13;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w06, cs=w13; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w04, cs=w06; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w04, cs=w04; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  for (i=0, rr=w00, cr=wr00, cs=w04; i<18; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  casadi_copy(w00, 18, res[0]);
+  w02 = 1.2326388888888888e-03;
+  for (i=0, rr=w03, cs=wr03; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  w02 = -4.2527702905061394e-03;
+  for (i=0, rr=w08, cs=w08; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w08; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 3.6979166666666667e-02;
+  for (i=0, rr=w14, cs=w14; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w14; i<18; ++i) (*rr++) += (*cs++);
+  w02 = -5.0863797169811320e-02;
+  for (i=0, rr=w15, cs=w15; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  w02 = 4.1904761904761903e-02;
+  for (i=0, rr=w13, cs=w13; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w13; i<18; ++i) (*rr++) += (*cs++);
+  w02 = -2.5000000000000001e-02;
+  arg1[0]=w00;
+  arg1[1]=(&w09);
+  arg1[2]=wr10;
+  arg1[3]=wr11;
+  arg1[4]=wr12;
+  res1[0]=w13;
+  if (casadi_f17(arg1, res1, iw, w, 0)) return 1;
+  for (i=0, rr=w15, cs=w13; i<18; ++i) (*rr++)  = (w02*(*cs++));
+  for (i=0, rr=w03, cs=w15; i<18; ++i) (*rr++) += (*cs++);
+  for (i=0, rr=w03, cs=w03; i<18; ++i) (*rr++)  = (w01*(*cs++));
+  casadi_copy(w03, 18, res[1]);
+  for (rr=w16, cs=w00+0; cs!=w00+9; cs+=1) *rr++ = *cs;
+  for (rr=w17, cs=w00+9; cs!=w00+18; cs+=1) *rr++ = *cs;
+  wr18 = arg[6] ? arg[6] : casadi_zeros;
+  arg1[0]=w16;
+  arg1[1]=w17;
+  arg1[2]=(&w09);
+  arg1[3]=wr10;
+  arg1[4]=wr11;
+  arg1[5]=wr12;
+  arg1[6]=wr18;
+  res1[0]=w19;
+  if (casadi_f20(arg1, res1, iw, w, 0)) return 1;
+  casadi_copy(w19, 13, res[2]);
+  casadi_copy(w13, 18, res[3]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_fsal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f22(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_fsal_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void braun7_gauss_loop_step_fsal_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void braun7_gauss_loop_step_fsal_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void braun7_gauss_loop_step_fsal_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int braun7_gauss_loop_step_fsal_n_in(void) { return 8;}
+
+CASADI_SYMBOL_EXPORT casadi_int braun7_gauss_loop_step_fsal_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real braun7_gauss_loop_step_fsal_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* braun7_gauss_loop_step_fsal_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "t";
+    case 2: return "h";
+    case 3: return "p";
+    case 4: return "c";
+    case 5: return "m";
+    case 6: return "o";
+    case 7: return "k1";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* braun7_gauss_loop_step_fsal_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "x_new";
+    case 1: return "err";
+    case 2: return "g_new";
+    case 3: return "k_last";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_fsal_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s12;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s1;
+    case 4: return casadi_s9;
+    case 5: return casadi_s10;
+    case 6: return casadi_s13;
+    case 7: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_fsal_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s12;
+    case 1: return casadi_s12;
+    case 2: return casadi_s14;
+    case 3: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_fsal_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 15;
+  if (sz_res) *sz_res = 5;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 622;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_fsal_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 15*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 5*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 622*sizeof(casadi_real);
   return 0;
 }
 

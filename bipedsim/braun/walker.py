@@ -21,8 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..backend import CompiledFunction
 from ..hybrid import Guard, Phase, Stop, simulate
 from ..model import load_model
+from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult
 from .cases import PAPER_SPEED
 from .system import C_INDEX, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
@@ -156,6 +158,23 @@ class _Modes(Mapping):
         return len(self._phases)
 
 
+class ModeLoop:
+    """The C inner loop (bipedsim.steploop) for one contact mode: the step functions are
+    shared by every mode, so the mode's inputs (p, c, m, o) are set before each call."""
+
+    def __init__(self, loop: StepLoop, functions, inputs):
+        self.loop, self.functions, self.inputs = loop, functions, inputs
+
+    def advance(self, *args, **kwargs):
+        for f in self.functions:
+            for k, value in enumerate(self.inputs, start=3):
+                f.inputs[k][:] = value
+        return self.loop.advance(*args, **kwargs)
+
+    def __getattr__(self, name):  # the loop's state buffers: x, g, x_prev, g_prev
+        return getattr(self.loop, name)
+
+
 class BraunWalk:
     """One run: the model, its system, its modes and the reset map."""
 
@@ -177,6 +196,7 @@ class BraunWalk:
         self.modes: dict[str, Mode] = {}
         self.transitions: list[dict] = []
         self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
+        self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
 
     def transition(self, states, before, after) -> tuple[int, int]:
         return transition(states, before, after, self.strike_from)
@@ -227,7 +247,16 @@ class BraunWalk:
         def guards(x, t):
             return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
 
-        return Phase(name, step, guards, GUARD_SPECS)
+        return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
+
+    def _mode_loop(self, inputs) -> "ModeLoop | None":
+        """The engine's C inner loop for a mode, when the model is compiled."""
+        fns = self.model.functions["gauss_loop_step"], self.model.functions["gauss_loop_step_fsal"]
+        if not all(isinstance(f, CompiledFunction) for f in fns):
+            return None
+        if self._loop is None:
+            self._loop = StepLoop(*fns, margin=np.zeros(len(GUARD_SPECS)))
+        return ModeLoop(self._loop, fns, inputs)
 
     # --- events -----------------------------------------------------------------------
     def settle(self, q, qd, mode: Mode, items, t: float, cause: str) -> Mode:

@@ -219,6 +219,16 @@ def export(sxm, fs) -> dict:
     O = cs.MX.sym("o", o.shape[0])
     fs.add("gauss_guards", [("x", X), ("t", T), ("p", P), ("c", Cc), ("m", Mm), ("o", O)],
            [("g", gfun(X[:n], X[n:], T, P, Cc, Mm, O))], "guard values: " + ", ".join(GUARDS))
+    # For the engine's C inner loop: the step with the guard values at its end, and the same
+    # step given the derivative at its start (first same as last: six stages, not seven).
+    K1 = cs.MX.sym("k1", 2 * n)
+    loop_inputs = [("x", X), ("t", T), ("h", H), ("p", P), ("c", Cc), ("m", Mm), ("o", O)]
+    for name, k1 in (("gauss_loop_step", None), ("gauss_loop_step_fsal", K1)):
+        x_end, err_end, k_last = dopri5_step(lambda xx, tt: closed(xx, tt, P, Cc, Mm), X, T, H,
+                                             with_outputs=True, k1=k1)
+        fs.add(name, loop_inputs + ([("k1", K1)] if k1 is not None else []),
+               [("x_new", x_end), ("err", err_end), ("g_new", gfun(x_end[:n], x_end[n:], T + H, P, Cc, Mm, O)),
+                ("k_last", k_last)], "one step with the guards and the derivative at its end (C inner loop)")
     return {"gauss": {"rows": list(ROWS), "unilateral": list(UNILATERAL), "unilateral_rows": list(UNILATERAL_ROWS),
                       "control_params": list(CONTROL_PARAMS), "guard_options": list(GUARD_OPTIONS),
                       "guards": list(GUARDS)}}
