@@ -100,8 +100,9 @@ def solve_min_norm(A: cs.SX, c: cs.SX):
 def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) -> dict:
     """Add <phase>_closed_loop, <phase>_step, <phase>_guards, <phase>_monitors to the function set.
 
-    With `derivatives`, also the benchmark's <phase>_jacobian, <phase>_lie and
-    <phase>_output_terms, in the separately compiled derivatives library.
+    With `derivatives`, also the benchmark's <phase>_jacobian, <phase>_jacobian_tc (the
+    stride map's sensitivities), <phase>_lie and <phase>_output_terms, in the separately
+    compiled derivatives library.
     """
     from .integrators import dopri5_step
 
@@ -144,6 +145,19 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
         xdot = cs.vertcat(qd, qdd)
         fs.add(f"{phase.name}_jacobian", ins, [("dxdot_dx", cs.jacobian(xdot, cs.vertcat(q, qd)))],
                f"Jacobian of the closed-loop state derivative of {phase.name} (forward AD)", DERIVATIVES)
+        # The stride map's variational sensitivities (bipedsim/olensek/sensitivity.py): xdot and
+        # its derivative in (t, c) (that in x is <phase>_jacobian); where a force output ends
+        # the phase (double support's take-off guard is the rear toe's normal force), also the
+        # gradient of a weighted contact force w . lam in (q, qd, t, c), by one reverse sweep.
+        outs = [("xdot", xdot), ("lam", lam), ("dxdot_dtc", cs.jacobian(xdot, cs.vertcat(t, c)))]
+        extra = []
+        if phase.force_outputs:
+            w = cs.SX.sym("w", lam.shape[0])
+            extra = [("w", w)]
+            outs.append(("dwlam", cs.jtimes(lam, cs.vertcat(q, qd, t, c), w, True).T))
+        fs.add(f"{phase.name}_jacobian_tc", ins + extra, outs,
+               f"closed-loop xdot, lam of {phase.name}, d xdot/d(t, c) and (double support) "
+               f"d(w . lam)/d(q, qd, t, c): the stride map's variational sensitivities", DERIVATIVES)
     if derivatives and phase.outputs:
         fs.add(f"{phase.name}_lie", ins, [("h", hs), ("Lfh", dhs), ("Lf2h", Lf2h), ("LgLfh", LgLfh)],
                f"outputs of {phase.name} and their Lie derivatives under its constraints", DERIVATIVES)

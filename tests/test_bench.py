@@ -151,3 +151,34 @@ def test_lambdify_agrees_with_compiled():
                                     env=dict(os.environ, PYTHONHASHSEED="0")).stdout)
     compiled = load_functions("olensek8", "casadi", DERIVATIVES)[1]["bias_forces_jacobian"](q, qd, model.p)[0]
     assert rel_err(np.array(out["value"]), compiled) < 1e-12
+
+
+# --- the stride map's Jacobian: compiled sensitivities against whole-stride differences -----
+
+def test_stride_map_sensitivities_agree_with_finite_differences():
+    """One stride's variational sensitivities (CasADi VM on the derivatives library's Functions,
+    no compilation) against central differences of whole strides (eps 1e-4: at rtol 1e-8 the
+    default 1e-6 sees the integration's noise, ~6e-4)."""
+    from bipedsim.bench.jacobians import multiplier_error, rel_err
+    from bipedsim.cases import settings_table
+    from bipedsim.olensek.poincare import StrideMap
+    from bipedsim.olensek.sensitivity import StrideSensitivity
+
+    settings, params = settings_table("case3").resolve("case3", {})
+    sm = StrideMap("case3", settings, params)
+    z = sm.settle(10)
+    ev, J = StrideSensitivity(sm, backend="casadi").jacobian(z)
+    ev_fd, J_fd = sm.multipliers(z, eps=1e-4)
+    assert rel_err(J, J_fd) < 1e-4
+    assert multiplier_error(ev, ev_fd) < 1e-4
+    assert np.max(np.abs(ev)) < 1  # the settled gait is a stable limit cycle
+
+
+def test_right_phases_mirror_the_left(phase_states):
+    """The sensitivities of the right phases use the legs' mirror symmetry."""
+    from bipedsim.olensek.sensitivity import mirror_error
+
+    model = bipedsim.load_model("olensek8")
+    x, t, c_ss = phase_states["ss_left"]
+    _, _, c_ds = phase_states["ds_left"]
+    assert mirror_error(model, x, t, c_ss, c_ds) < 1e-12

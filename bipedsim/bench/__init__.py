@@ -9,6 +9,9 @@
 3. Whole runs: case3 for 60 steps, braun-nominal for 10 s (simulation alone).
 4. Codegen: derivation, SX/CSE, writing and compilation per model, C size, and the
    derivation time of a generic planar chain of 3..15 links with its fitted exponent.
+5. The stride (Poincare) map of the settled case3 gait: its Jacobian and multipliers from
+   compiled variational sensitivities along one stride against central differences of
+   whole-stride simulations (jacobians.stride_map).
 
 Timings are medians over batches after a warm-up; compare them as ratios within one
 run (the machine drifts).  Figures and the JSON go to build/bench/ unless --json says
@@ -188,6 +191,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         lambdified = {name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()}
         calls = {name: per_call_costs(name, exe, quick) for name in model_names()}
     runs = whole_runs()
+    poincare = jacobians.stride_map(quick)
     result = {
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count(), "python": sys.version.split()[0]},
@@ -204,6 +208,11 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         "per_call": calls,
         "runs": runs,
         "realtime_factor": {case: r["realtime_factor"] for case, r in runs.items()},
+        "poincare": poincare,
+        "poincare_sensitivity_s": poincare["sensitivity_s"],
+        "poincare_fd_s": poincare["fd_s"],
+        "poincare_max_error": poincare["max_error"],
+        "poincare_multipliers": poincare["multipliers"],
     }
     for key in ("rhs_c_us", "rhs_python_us", "jacobian_c_us", "jacobian_python_us", "jacobian_max_error"):
         result[key] = _by(closed, key)
@@ -305,5 +314,20 @@ def render(r: dict) -> str:
         L.append(f"{name:<10} {m['derivation_s']:>9.2f} {m['export_s']:>9.2f} {m['write_s']:>8.2f} "
                  f"{m['compile_s']:>10.2f} {m['c_bytes'] / 1e3:>7.0f} {m['derivatives_c_bytes'] / 1e3:>12.0f}")
     L.append(f"planar chain 3..{max(int(k) for k in c['chain'])} links: derivation time ~ n^{c['chain_exponent']:.2f}")
+    L.append("")
+    p = r["poincare"]
+    L.append("5. stride map of the settled case3 gait (Jacobian in the tangent coordinates, 18 x 18)")
+    L.append(f"{'method':<44} {'wall s':>8} {'|lambda|max':>12}")
+    L.append(f"{'compiled sensitivities along one stride':<44} {p['sensitivity_s']:>8.3f} "
+             f"{p['spectral_radius']['sensitivity']:>12.6f}  ({p['sensitivity_stage_evaluations']} stage evaluations)")
+    L.append(f"{'central differences, eps 1e-6':<44} {p['fd_s']:>8.3f} {p['spectral_radius']['fd']:>12.6f}  "
+             f"({p['fd_strides']} strides)")
+    L.append(f"{'':<44} sensitivities {p['fd_s'] / p['sensitivity_s']:.1f}x faster; Jacobian difference "
+             f"{p['max_error']:.1e}, leading multipliers {p['multiplier_error']:.1e}")
+    if "max_error_fd_eps_1e-4" in p:
+        L.append(f"{'':<44} against central differences with eps 1e-4: {p['max_error_fd_eps_1e-4']:.1e}, "
+                 f"multipliers {p['multiplier_error_fd_eps_1e-4']:.1e}")
+    lead = ", ".join(f"{complex(*v):.4f}".strip("()") for v in p["multipliers"]["sensitivity"][:3])
+    L.append(f"{'':<44} leading multipliers: {lead}")
     return "\n".join(L)
 

@@ -10,6 +10,9 @@ compiled L_f h, and FROST's way (compiled dh/dq and drift, numeric f and g from 
 compiled M, C qd + G and contact Jacobians, numpy solves).  For the unconstrained
 dynamics, Pinocchio's computeABADerivatives is the external reference.  Errors are
 max|J - J_ref| / max|J_ref| against an extended-precision reference (precision.py).
+And the stride (Poincare) map's Jacobian at the settled case3 gait: compiled variational
+sensitivities along one stride (olensek/sensitivity.py) against central differences of
+whole-stride simulations (olensek/poincare.py).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 
@@ -260,3 +264,48 @@ def lambdify_comparison(model, exe, quick: bool) -> dict:
         "lambdify_setup_s": out["derivation_s"] + out["lambdify_s"],
         "lambdify_max_error": rel_err(np.array(out["value"]), ref),
     }
+
+
+def _leading(ev: np.ndarray, k: int = 3) -> np.ndarray:
+    return ev[np.argsort(-np.abs(ev), kind="stable")[:k]]
+
+
+def multiplier_error(ev: np.ndarray, ev_ref: np.ndarray, k: int = 3) -> float:
+    """max over the k largest multipliers of ev of the distance to the nearest of ev_ref."""
+    return float(max(np.min(np.abs(ev_ref - lam)) for lam in _leading(ev, k)))
+
+
+def stride_map(quick: bool) -> dict:
+    """The stride map's Jacobian at the settled case3 gait: compiled sensitivities vs central
+    differences of whole-stride simulations (StrideMap.multipliers, eps 1e-6 and 1e-4)."""
+    from ..cases import settings_table
+    from ..olensek.poincare import StrideMap
+    from ..olensek.sensitivity import StrideSensitivity
+
+    settings, params = settings_table("case3").resolve("case3", {})
+    sm = StrideMap("case3", settings, params)
+    z = sm.settle(10 if quick else 30)
+    sens = StrideSensitivity(sm)
+    sens.jacobian(z)  # warm-up (loads the derivatives library)
+    times = []
+    for _ in range(3 if quick else 5):
+        t0 = time.perf_counter()
+        ev, J = sens.jacobian(z)
+        times.append(time.perf_counter() - t0)
+    evaluations = sens.n_evaluations // (len(times) + 1)
+    t0 = time.perf_counter()
+    ev_fd, J_fd = sm.multipliers(z)
+    fd_s = time.perf_counter() - t0
+    out = {
+        "sensitivity_s": float(np.median(times)), "fd_s": fd_s,
+        "sensitivity_stage_evaluations": evaluations, "fd_strides": 2 * J.shape[1],
+        "max_error": rel_err(J, J_fd), "multiplier_error": multiplier_error(ev, ev_fd),
+        "multipliers": {"sensitivity": [[float(v.real), float(v.imag)] for v in _leading(ev, 6)],
+                        "fd": [[float(v.real), float(v.imag)] for v in _leading(ev_fd, 6)]},
+        "spectral_radius": {"sensitivity": float(np.max(np.abs(ev))), "fd": float(np.max(np.abs(ev_fd)))},
+    }
+    if not quick:  # the finite differences' own error: a larger step agrees better at this tolerance
+        ev_fd4, J_fd4 = sm.multipliers(z, eps=1e-4)
+        out |= {"max_error_fd_eps_1e-4": rel_err(J, J_fd4), "multiplier_error_fd_eps_1e-4":
+                multiplier_error(ev, ev_fd4)}
+    return out

@@ -6,7 +6,8 @@ x = 0), with the between-step controller's memory (Ldot, the last step's speed):
 z = (q, qd, Ldot, v_prev).  One application walks two steps.  Its Jacobian, by
 central differences over perturbations tangent to the single-support constraints,
 gives the multipliers: the gait is a stable limit cycle when all lie inside the unit
-circle.
+circle.  sensitivity.StrideSensitivity gives the same Jacobian from one stride's compiled
+variational sensitivities.
 """
 
 from __future__ import annotations
