@@ -40,25 +40,20 @@ def generated_copy(tmp_path, monkeypatch):
     generated.manifest.cache_clear()
 
 
-def test_stale_spec_is_refused(generated_copy):
-    path = generated_copy / "manifest.json"
-    m = json.loads(path.read_text())
-    m["models"]["olensek8"]["spec_files"]["codegen/models/olensek8.py"] = "0" * 64
-    path.write_text(json.dumps(m))
-    with pytest.raises(bipedsim.StaleModelError, match=r"olensek8.py changed since generation.*make codegen"):
-        bipedsim.load_model("olensek8")
-    bipedsim.load_model("braun7")  # the other model is still current
-
-
-def test_a_model_generated_from_older_sources_is_stale(generated_copy):
-    """Each model records its own sources: regenerating another one cannot hide it."""
-    path = generated_copy / "manifest.json"
-    m = json.loads(path.read_text())
-    m["models"]["braun7"]["codegen_sources"]["codegen/export.py"] = "0" * 64
-    path.write_text(json.dumps(m))
-    with pytest.raises(bipedsim.StaleModelError, match=r"braun7.*codegen/export.py changed since generation"):
-        bipedsim.load_model("braun7")
-    bipedsim.load_model("olensek8")
+@pytest.mark.parametrize("stale, record, path, current", [
+    # a spec edited since generation; the other model stays current
+    ("olensek8", "spec_files", "codegen/models/olensek8.py", "braun7"),
+    # each model records its own sources: regenerating another one cannot hide it
+    ("braun7", "codegen_sources", "codegen/export.py", "olensek8"),
+])
+def test_a_model_generated_from_other_sources_is_refused(generated_copy, stale, record, path, current):
+    manifest = generated_copy / "manifest.json"
+    m = json.loads(manifest.read_text())
+    m["models"][stale][record][path] = "0" * 64
+    manifest.write_text(json.dumps(m))
+    with pytest.raises(bipedsim.StaleModelError, match=rf"{stale}.*{path} changed since generation.*make codegen"):
+        bipedsim.load_model(stale)
+    bipedsim.load_model(current)
 
 
 def test_edited_c_source_is_refused(generated_copy):
