@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,7 @@ def compiler() -> str | None:
     return shutil.which(cc) or shutil.which("gcc")
 
 
+@cache
 def _compiler_id(cc: str) -> str:
     out = subprocess.run([cc, "--version"], capture_output=True, text=True)
     return out.stdout.splitlines()[0] if out.stdout else cc
