@@ -197,6 +197,7 @@ class BraunWalk:
         self.transitions: list[dict] = []
         self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
         self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
+        self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
 
     def transition(self, states, before, after) -> tuple[int, int]:
         return transition(states, before, after, self.strike_from)
@@ -307,8 +308,7 @@ class BraunWalk:
         return self.register(new), np.concatenate([q, qd]), info
 
     def step_count(self) -> int:
-        return sum(1 for tr in self.transitions if "-R1" in tr["to"] and "-R1" not in tr["from"]
-                   or "L1-" in tr["to"] and "L1-" not in tr["from"])
+        return len(self.heel_strikes)
 
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
@@ -333,7 +333,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     walk.transitions[-1]["to"] = mode0.name
     phases = _Modes(walk.phase, walk.modes)
     walk.register(mode0)
-    heel_strikes: list[float] = []
+    heel_strikes = walk.heel_strikes
     live = None
     if on_step is not None:
         from .analysis import LiveSteps
