@@ -59,7 +59,6 @@ extern "C" {
 #define casadi_s11 CASADI_PREFIX(s11)
 #define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s13 CASADI_PREFIX(s13)
-#define casadi_s14 CASADI_PREFIX(s14)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -121,8 +120,7 @@ static const casadi_int casadi_s9[3] = {22, 1, 1};
 static const casadi_int casadi_s10[3] = {10, 1, 1};
 static const casadi_int casadi_s11[3] = {10, 9, 1};
 static const casadi_int casadi_s12[3] = {18, 1, 1};
-static const casadi_int casadi_s13[3] = {17, 1, 1};
-static const casadi_int casadi_s14[3] = {13, 1, 1};
+static const casadi_int casadi_s13[3] = {14, 1, 1};
 
 static const casadi_real casadi_zeros[22] = 
   {0.};
@@ -29354,7 +29352,7 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_step_work_bytes(casadi_int *sz_arg, casadi
   return 0;
 }
 
-/* braun7_guard_values:(i0[9],i1[9],i2,i3[21],i4[22],i5[10],i6[17])->(o0[13]) */
+/* braun7_guard_values:(i0[9],i1[9],i2,i3[21],i4[22],i5[10],i6[18])->(o0[14]) */
 static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -37954,20 +37952,23 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a073=(a073*a103);
   a012=(a012+a073);
   if (res[0]!=0) res[0][10]=a012;
-  a012=arg[2]? arg[2][0] : 0;
-  a073=arg[6]? arg[6][8] : 0;
-  a073=(a012-a073);
-  if (res[0]!=0) res[0][11]=a073;
-  a073=arg[6]? arg[6][9] : 0;
+  a012=arg[6]? arg[6][17] : 0;
+  a073=arg[2]? arg[2][0] : 0;
   a012=(a012-a073);
+  if (res[0]!=0) res[0][11]=a012;
+  a012=arg[6]? arg[6][8] : 0;
+  a012=(a073-a012);
   if (res[0]!=0) res[0][12]=a012;
+  a012=arg[6]? arg[6][9] : 0;
+  a073=(a073-a012);
+  if (res[0]!=0) res[0][13]=a073;
   return 0;
 }
 
-/* braun7_gauss_guards:(x[18],t,p[21],c[22],m[10],o[17])->(g[13]) */
+/* braun7_gauss_guards:(x[18],t,p[21],c[22],m[10],o[18])->(g[14]) */
 static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real **res1=res+1, w3, *w8=w+400;
-  const casadi_real **arg1=arg+6, *wr0, *wr1, *wr2, *wr4, *wr5, *wr6, *wr7;
+  casadi_real **res1=res+1, w3, *w7=w+400;
+  const casadi_real **arg1=arg+6, *wr0, *wr1, *wr2, *wr4, *wr5, *wr6;
   wr0 = arg[0] ? arg[0] : casadi_zeros;
   wr1 = wr0+0;
   wr2 = wr0+9;
@@ -37975,17 +37976,17 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
   wr4 = arg[2] ? arg[2] : casadi_zeros;
   wr5 = arg[3] ? arg[3] : casadi_zeros;
   wr6 = arg[4] ? arg[4] : casadi_zeros;
-  wr7 = arg[5] ? arg[5] : casadi_zeros;
+  wr0 = arg[5] ? arg[5] : casadi_zeros;
   arg1[0]=wr1;
   arg1[1]=wr2;
   arg1[2]=(&w3);
   arg1[3]=wr4;
   arg1[4]=wr5;
   arg1[5]=wr6;
-  arg1[6]=wr7;
-  res1[0]=w8;
+  arg1[6]=wr0;
+  res1[0]=w7;
   if (casadi_f20(arg1, res1, iw, w, 0)) return 1;
-  casadi_copy(w8, 13, res[0]);
+  casadi_copy(w7, 14, res[0]);
   return 0;
 }
 
@@ -38042,14 +38043,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_guards_sparsity_in(casadi_in
     case 2: return casadi_s1;
     case 3: return casadi_s9;
     case 4: return casadi_s10;
-    case 5: return casadi_s13;
+    case 5: return casadi_s12;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_guards_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s14;
+    case 0: return casadi_s13;
     default: return 0;
   }
 }
@@ -38058,7 +38059,7 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_guards_work(casadi_int *sz_arg, casadi_int
   if (sz_arg) *sz_arg = 13;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 413;
+  if (sz_w) *sz_w = 414;
   return 0;
 }
 
@@ -38066,16 +38067,16 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_guards_work_bytes(casadi_int *sz_arg, casa
   if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 413*sizeof(casadi_real);
+  if (sz_w) *sz_w = 414*sizeof(casadi_real);
   return 0;
 }
 
-/* braun7_gauss_loop_step:(x[18],t,h,p[21],c[22],m[10],o[17])->(x_new[18],err[18],g_new[13],k_last[18]) */
+/* braun7_gauss_loop_step:(x[18],t,h,p[21],c[22],m[10],o[18])->(x_new[18],err[18],g_new[14],k_last[18]) */
 static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+4, *rr, *w00=w+447, w01, w02, w03, *w07=w+465, *w08=w+483, w09, *w10=w+501, w11, *w12=w+519;
-  casadi_real *w13=w+537, *w14=w+555, *w15=w+573, *w16=w+591, *w17=w+600, *w19=w+609;
-  const casadi_real **arg1=arg+7, *cr, *cs, *wr00, *wr04, *wr05, *wr06, *wr18;
+  casadi_real *w13=w+537, *w14=w+555, *w15=w+573, *w16=w+591, *w17=w+600, *w18=w+609;
+  const casadi_real **arg1=arg+7, *cr, *cs, *wr00, *wr04, *wr05, *wr06;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   w01 = arg[2] ? arg[2][0] : 0;
   w02 = 9.1145833333333329e-02;
@@ -38231,17 +38232,17 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_copy(w07, 18, res[1]);
   for (rr=w16, cs=w00+0; cs!=w00+9; cs+=1) *rr++ = *cs;
   for (rr=w17, cs=w00+9; cs!=w00+18; cs+=1) *rr++ = *cs;
-  wr18 = arg[6] ? arg[6] : casadi_zeros;
+  wr00 = arg[6] ? arg[6] : casadi_zeros;
   arg1[0]=w16;
   arg1[1]=w17;
   arg1[2]=(&w03);
   arg1[3]=wr04;
   arg1[4]=wr05;
   arg1[5]=wr06;
-  arg1[6]=wr18;
-  res1[0]=w19;
+  arg1[6]=wr00;
+  res1[0]=w18;
   if (casadi_f20(arg1, res1, iw, w, 0)) return 1;
-  casadi_copy(w19, 13, res[2]);
+  casadi_copy(w18, 14, res[2]);
   casadi_copy(w13, 18, res[3]);
   return 0;
 }
@@ -38304,7 +38305,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_sparsity_in(casadi
     case 3: return casadi_s1;
     case 4: return casadi_s9;
     case 5: return casadi_s10;
-    case 6: return casadi_s13;
+    case 6: return casadi_s12;
     default: return 0;
   }
 }
@@ -38313,7 +38314,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_sparsity_out(casad
   switch (i) {
     case 0: return casadi_s12;
     case 1: return casadi_s12;
-    case 2: return casadi_s14;
+    case 2: return casadi_s13;
     case 3: return casadi_s12;
     default: return 0;
   }
@@ -38323,7 +38324,7 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_work(casadi_int *sz_arg, casadi_
   if (sz_arg) *sz_arg = 14;
   if (sz_res) *sz_res = 5;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 622;
+  if (sz_w) *sz_w = 623;
   return 0;
 }
 
@@ -38331,16 +38332,16 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_work_bytes(casadi_int *sz_arg, c
   if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 5*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 622*sizeof(casadi_real);
+  if (sz_w) *sz_w = 623*sizeof(casadi_real);
   return 0;
 }
 
-/* braun7_gauss_loop_step_fsal:(x[18],t,h,p[21],c[22],m[10],o[17],k1[18])->(x_new[18],err[18],g_new[13],k_last[18]) */
+/* braun7_gauss_loop_step_fsal:(x[18],t,h,p[21],c[22],m[10],o[18],k1[18])->(x_new[18],err[18],g_new[14],k_last[18]) */
 static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+4, *rr, *w00=w+447, w01, w02, *w03=w+465, *w04=w+483, w05, *w06=w+501, w07, *w08=w+519, w09;
-  casadi_real *w13=w+537, *w14=w+555, *w15=w+573, *w16=w+591, *w17=w+600, *w19=w+609;
-  const casadi_real **arg1=arg+8, *cr, *cs, *wr00, *wr03, *wr10, *wr11, *wr12, *wr18;
+  casadi_real *w13=w+537, *w14=w+555, *w15=w+573, *w16=w+591, *w17=w+600, *w18=w+609;
+  const casadi_real **arg1=arg+8, *cr, *cs, *wr00, *wr03, *wr10, *wr11, *wr12;
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   w01 = arg[2] ? arg[2][0] : 0;
   w02 = 9.1145833333333329e-02;
@@ -38490,17 +38491,17 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_copy(w03, 18, res[1]);
   for (rr=w16, cs=w00+0; cs!=w00+9; cs+=1) *rr++ = *cs;
   for (rr=w17, cs=w00+9; cs!=w00+18; cs+=1) *rr++ = *cs;
-  wr18 = arg[6] ? arg[6] : casadi_zeros;
+  wr00 = arg[6] ? arg[6] : casadi_zeros;
   arg1[0]=w16;
   arg1[1]=w17;
   arg1[2]=(&w09);
   arg1[3]=wr10;
   arg1[4]=wr11;
   arg1[5]=wr12;
-  arg1[6]=wr18;
-  res1[0]=w19;
+  arg1[6]=wr00;
+  res1[0]=w18;
   if (casadi_f20(arg1, res1, iw, w, 0)) return 1;
-  casadi_copy(w19, 13, res[2]);
+  casadi_copy(w18, 14, res[2]);
   casadi_copy(w13, 18, res[3]);
   return 0;
 }
@@ -38564,7 +38565,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_fsal_sparsity_in(c
     case 3: return casadi_s1;
     case 4: return casadi_s9;
     case 5: return casadi_s10;
-    case 6: return casadi_s13;
+    case 6: return casadi_s12;
     case 7: return casadi_s12;
     default: return 0;
   }
@@ -38574,7 +38575,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* braun7_gauss_loop_step_fsal_sparsity_out(
   switch (i) {
     case 0: return casadi_s12;
     case 1: return casadi_s12;
-    case 2: return casadi_s14;
+    case 2: return casadi_s13;
     case 3: return casadi_s12;
     default: return 0;
   }
@@ -38584,7 +38585,7 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_fsal_work(casadi_int *sz_arg, ca
   if (sz_arg) *sz_arg = 15;
   if (sz_res) *sz_res = 5;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 622;
+  if (sz_w) *sz_w = 623;
   return 0;
 }
 
@@ -38592,7 +38593,7 @@ CASADI_SYMBOL_EXPORT int braun7_gauss_loop_step_fsal_work_bytes(casadi_int *sz_a
   if (sz_arg) *sz_arg = 15*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 5*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 622*sizeof(casadi_real);
+  if (sz_w) *sz_w = 623*sizeof(casadi_real);
   return 0;
 }
 

@@ -249,6 +249,8 @@ def test_physical_reading_has_no_consistent_set_at_the_nominal_start(model):
 
 
 def test_guards_are_gaps_when_inactive_and_forces_when_active(model):
+    from bipedsim.braun.walker import GUARD_NAMES
+
     system, s = _system(model)
     from bipedsim.braun.walker import initial_state
 
@@ -259,11 +261,12 @@ def test_guards_are_gaps_when_inactive_and_forces_when_active(model):
     d = system.dynamics(q, np.zeros(9), c, items)
     thresholds = np.array([0.0, 25.0, 0.0, 0.0, 0.0, 0.0])  # release_force_heel = 25 N on the right heel
     for thr in (np.zeros(6), thresholds):
-        o = np.array([1.0] * 6 + [0.0, 0.9, 1e9, 1e9, 1e-6, *thr])
-        g = model.functions["gauss_guards"](x, 0.0, model.p, c, row_mask(items), o)[0][:, 0]
+        o = np.array([1.0] * 6 + [0.0, 0.9, 1e9, 1e9, 1e-6, *thr, 3.0])  # stall deadline at 3 s
+        g = model.functions["gauss_guards"](x, 0.5, model.p, c, row_mask(items), o)[0][:, 0]
         for i, k in enumerate(ITEMS):
             expect = d["lam"][ITEM_ROW[k]] - thr[i] if k in items else d["rows"][ITEM_ROW[k]] + 1e-6
             assert g[i] == pytest.approx(expect, abs=1e-9)
+        assert g[GUARD_NAMES.index("stalled")] == pytest.approx(2.5)  # deadline - t
 
 
 def _resolve(case, **over):
@@ -318,6 +321,8 @@ def test_foot_mass_centre_reading_decides_longevity():
     s, mp = _resolve("braun-nominal", foot_com_reading="model")
     r = run("braun-nominal", s, mp, steps=None, duration=16.0)
     assert r.status == "fell" and "standing deadlock" in r.reason
+    last_strike = max(step.t_end for step in r.steps)  # the stall is a located event, stall_time after it
+    assert r.t[-1] == pytest.approx(last_strike + float(s["stall_time"]), abs=1e-6)
     s, mp = _resolve("braun-nominal")
     model = run("braun-nominal", s, mp, steps=1, duration=None).params
     assert model["foot_com_along"] == pytest.approx((0.2052 - 0.0684) / 3)

@@ -30,11 +30,12 @@ from .cases import PAPER_SPEED
 from .system import C_INDEX, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
 GUARD_NAMES = (*ITEMS, "upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground",
-               "upper_body_top_ground", "push_on", "push_off")
+               "upper_body_top_ground", "stalled", "push_on", "push_off")
 GUARD_SPECS = tuple(Guard(name, +1 if name.startswith("push") else -1) for name in GUARD_NAMES)
 FALLS = {"upper_body_low": "the upper body's mass centre fell below y_fall",
          "right_knee_ground": "the right knee hit the ground", "left_knee_ground": "the left knee hit the ground",
-         "hip_ground": "the hip hit the ground", "upper_body_top_ground": "the upper body hit the ground"}
+         "hip_ground": "the hip hit the ground", "upper_body_top_ground": "the upper body hit the ground",
+         "stalled": "stopped walking: no heel strike for stall_time (standing deadlock)"}
 COORDS = ("x", "y", "theta", "theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
 SEGMENT_MASSES = ("upper_body_mass", "thigh_mass", "shank_mass", "foot_mass")
 SEGMENT_INERTIAS = ("upper_body_inertia", "thigh_inertia", "shank_inertia", "foot_inertia")
@@ -198,6 +199,16 @@ class BraunWalk:
         self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
         self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
         self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
+        self.stall_time = float(settings["stall_time"])
+        self.stall_deadline = self.stall_time  # the "stalled" guard fires at this time
+        self.options: list[np.ndarray] = []  # every mode's guard options (the phases keep them)
+
+    def heel_strike(self, t: float) -> None:
+        """Record a step; the stall deadline moves to stall_time after it, in every mode."""
+        self.heel_strikes.append(t)
+        self.stall_deadline = t + self.stall_time
+        for o in self.options:
+            o[-1] = self.stall_deadline
 
     def transition(self, states, before, after) -> tuple[int, int]:
         return transition(states, before, after, self.strike_from)
@@ -239,7 +250,8 @@ class BraunWalk:
             window = (big, big)
         o = np.array([*(0.0 if k in lock else 1.0 for k in ITEMS), self.system.use_desired,
                       float(self.settings["y_fall"]), *window, float(self.settings["gap_allowance"]),
-                      *(self.system.threshold[k] for k in ITEMS)])
+                      *(self.system.threshold[k] for k in ITEMS), self.stall_deadline])
+        self.options.append(o)  # its stall deadline moves with every heel strike
 
         def step(x, t, h):
             x_new, err = f_step(x, t, h, p, c, m)
@@ -339,15 +351,6 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
         from .analysis import LiveSteps
 
         live = LiveSteps(walk, on_step, 0.0, "right" if states0[0] == 1 else "left")
-    stall = float(settings["stall_time"])
-
-    def on_sample(phase, t, x):
-        if live is not None:
-            live.sample(phase, t, x)
-        last = heel_strikes[-1] if heel_strikes else 0.0
-        if t - last > stall:  # a standing deadlock ends the run where it happens
-            raise Stop("fell", f"stopped walking: no heel strike after t={last:.3f} s ({len(heel_strikes)} steps) "
-                               f"for {t - last:.1f} s > stall_time={stall:g} s (standing deadlock)")
 
     def on_event(ev):
         strike = None
@@ -359,7 +362,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
         if live is not None:
             live.event(ev, strike)
         if strike is not None:
-            heel_strikes.append(ev.t)
+            walk.heel_strike(ev.t)
             if steps is not None and len(heel_strikes) >= steps:
                 raise Stop("walking", f"completed {steps} steps at t={ev.t:.3f} s")
 
@@ -368,7 +371,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     s = settings
     res = simulate(phases, walk.reset, mode0.name, np.concatenate([q0, qd0]), 0.0, t_end,
                    rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event,
-                   on_sample=on_sample)
+                   on_sample=live.sample if live is not None else None)
     wall = time.perf_counter() - t0
     if res.status in ("completed", "walking"):
         status, reason = "walking", (res.reason if res.status == "walking" else f"walked to t={t_end:g} s")

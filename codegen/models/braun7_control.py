@@ -58,8 +58,9 @@ LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ank
 CONTROL_PARAMS = ("k_body", "b_body", "theta_b", *(f"right_{k}" for k in LEG_PARAMS),
                   *(f"left_{k}" for k in LEG_PARAMS), "push_force")
 GUARD_OPTIONS = (*(f"release_{k}" for k in UNILATERAL), "use_desired", "y_fall", "push_start", "push_end",
-                 "gap_allowance", *(f"threshold_{k}" for k in UNILATERAL))
-FALL_GUARDS = ("upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground", "upper_body_top_ground")
+                 "gap_allowance", *(f"threshold_{k}" for k in UNILATERAL), "stall_deadline")
+FALL_GUARDS = ("upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground", "upper_body_top_ground",
+               "stalled")
 GUARDS = (*UNILATERAL, *FALL_GUARDS, "push_on", "push_off")
 
 
@@ -201,10 +202,12 @@ def export(sxm, fs) -> dict:
     # Guards: an inactive unilateral item's gap (plus a small allowance, so that an item
     # released at zero gap is armed at once and a penetration beyond the allowance is an
     # impact), an active one's force (real or desired; 1 when it may not release), the
-    # fall conditions and the push's start and end.  An active item releases when its force
+    # fall conditions (and the stall deadline: the last heel strike plus stall_time) and the
+    # push's start and end.  An active item releases when its force
     # falls to its threshold (0 as printed; > 0 releases early, < 0 tolerates a pull).
     o = cs.SX.sym("o", len(GUARD_OPTIONS))
-    rel, use_d, y_fall, t_on, t_off, allowance, thr = o[:6], o[6], o[7], o[8], o[9], o[10], o[11:17]
+    rel, use_d, y_fall, t_on, t_off, allowance, thr, deadline = (o[:6], o[6], o[7], o[8], o[9], o[10], o[11:17],
+                                                                 o[17])
     D = out["mask"]
     g = []
     for k, r in enumerate(UNILATERAL_ROWS):
@@ -214,7 +217,8 @@ def export(sxm, fs) -> dict:
     d = sxm.derivation
     Pz = sxm.sx(d.point_positions)[1, :]
     z = lambda name: Pz[d.point_index(name)]  # noqa: E731
-    g += [q[1] - y_fall, z("right_knee"), z("left_knee"), z("hip"), z("upper_body_top"), t - t_on, t - t_off]
+    g += [q[1] - y_fall, z("right_knee"), z("left_knee"), z("hip"), z("upper_body_top"), deadline - t,
+          t - t_on, t - t_off]
     gfun = cs.Function("braun7_guard_values", [q, qd, t, p, c, m, o], [cs.vertcat(*g)], FUNCTION_OPTIONS)
     O = cs.MX.sym("o", o.shape[0])
     fs.add("gauss_guards", [("x", X), ("t", T), ("p", P), ("c", Cc), ("m", Mm), ("o", O)],
