@@ -137,6 +137,9 @@ class Event:
     info: dict
 
 
+NON_FINITE = {"cause": "non_finite"}  # Result.info of a run stopped by a non-finite state or guard
+
+
 class Stop(Exception):
     """Raised by a reset map, an on_event handler, a step or a guard function to end the run."""
 
@@ -144,7 +147,7 @@ class Stop(Exception):
         super().__init__(f"{status}: {reason}")
         self.status = status
         self.reason = reason
-        self.info = {} if info is None else info
+        self.info = {} if info is None else dict(info)
 
 
 @dataclass
@@ -339,7 +342,8 @@ class _Simulation:
             self.n_step_calls += 1
             norm = _error_norm(err, x, x_new, atol, rtol, w1, w2)
             if not (math.isfinite(norm) and math.isfinite(x_new.dot(x_new))):  # one call; flags |x| > 1e154 too
-                raise Stop("error", f"non-finite state in phase {name!r} in the step from t={t:.10g} (h={h:.3g})")
+                raise Stop("error", f"non-finite state in phase {name!r} in the step from t={t:.10g} (h={h:.3g})",
+                           NON_FINITE)
             fac = _SAFETY * max(norm, 1e-10) ** _ERR_EXPONENT  # the floor avoids 0 ** -0.2; fac is capped at 5
             if norm > 1.0:
                 self.n_rejected += 1
@@ -412,7 +416,8 @@ class _Simulation:
             if code == "step_failed":
                 raise Stop("error", f"the compiled step of phase {name!r} failed at t={t:.10g}")
             what = "guard value" if code == "guard_nonfinite" else "state"
-            raise Stop("error", f"non-finite {what} in phase {name!r} in the step from t={t:.10g} (h={h:.3g})")
+            raise Stop("error", f"non-finite {what} in phase {name!r} in the step from t={t:.10g} (h={h:.3g})",
+                       NON_FINITE)
 
     def _guards(self, ph: Phase, x: np.ndarray, t: float, check_shape: bool = False) -> np.ndarray:
         """Guard values at (t, x); Stop("error") if one is not finite."""
@@ -423,7 +428,8 @@ class _Simulation:
                              f"values (one per guard spec), got {g!r}")
         if not math.isfinite(g.dot(g)):
             bad = [s.name for s, v in zip(ph.guard_specs, g) if not np.isfinite(v)]
-            raise Stop("error", f"non-finite value of guard(s) {', '.join(bad)} in phase {ph.name!r} at t={t:.10g}")
+            raise Stop("error", f"non-finite value of guard(s) {', '.join(bad)} in phase {ph.name!r} at t={t:.10g}",
+                       NON_FINITE)
         return g
 
     def _locate(self, ph: Phase, arm: _Arming, x, t, g0, h, x_h, g_h):
@@ -495,7 +501,7 @@ class _Simulation:
                                  f"{x_plus.shape}, expected {x_minus.shape}")
             if not np.isfinite(x_plus).all():
                 raise Stop("error", f"non-finite state from the reset of guard {guard!r} of phase {name!r} "
-                                    f"at t={t:.10g}")
+                                    f"at t={t:.10g}", NON_FINITE)
         except Stop as stop:
             self.events.append(Event(t, guard, name, None, x_minus, x_minus, float(g[fired]), stop.info))
             raise

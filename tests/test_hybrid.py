@@ -238,6 +238,7 @@ def test_nan_right_hand_side_is_an_error_naming_phase_and_time():
 
     res = simulate({"osc": free_phase(f)}, None, "osc", [1.0, 0.0], 0.0, 1.0, h_max=0.01)
     assert res.status == "error" and "'osc'" in res.reason
+    assert res.info["cause"] == "non_finite"  # so that a walker can call it a fall without reading the text
     t_fail = float(re.search(r"t=([-+.e\d]+)", res.reason).group(1))
     assert abs(t_fail - res.t[-1]) < 1e-9 and 0.49 <= t_fail < 0.5  # the last accepted time
     assert np.isfinite(res.x).all() and np.allclose(res.x[:, 0], np.cos(res.t), atol=1e-8)
@@ -251,6 +252,7 @@ def test_nan_guard_is_an_error_naming_the_guard():
     phase = Phase("p", dopri5_step(oscillator()), guards, (Guard("half", terminal=False),))
     res = simulate({"p": phase}, None, "p", [1.0, 0.0], 0.0, 5.0)
     assert res.status == "error" and "half" in res.reason and "'p'" in res.reason
+    assert res.info["cause"] == "non_finite"
     assert len(res.events) == 1 and abs(res.events[0].t - math.acos(0.5)) < 1e-9
     assert res.x[-1, 0] > -0.5 and abs(math.cos(res.t[-1]) + 0.5) < 0.1
 

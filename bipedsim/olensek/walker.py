@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..contact import energy_loss, impact_map
-from ..hybrid import Guard, Phase, Result, Stop, simulate
+from ..hybrid import NON_FINITE, Guard, Phase, Result, Stop, simulate
 from ..backend import CompiledFunction
 from ..model import load_model
 from ..steploop import StepLoop
@@ -309,7 +309,7 @@ class OlensekWalker:
         status, reason = res.status, res.reason
         if status == "completed":
             status, reason = "walking", f"{duration} s"
-        elif status == "error" and "non-finite" in reason:  # the engine's word for a blown-up state
+        elif status == "error" and res.info.get("cause") == NON_FINITE["cause"]:  # a blown-up state is a fall
             status = "fell"
         elif status not in ("walking", "fell"):
             status = "error"
