@@ -101,8 +101,9 @@ class CompiledFunction:
         if work(*[ctypes.byref(s) for s in sizes]):
             raise RuntimeError(f"{symbol}_work failed")
         n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
-        self.inputs = [np.zeros(n) for _, n in spec["inputs"]]
-        self.outputs = [np.zeros((r, c), order="F") for _, r, c in spec["outputs"]]
+        # tuples: the C argument arrays point at these buffers, so they are filled, never rebound
+        self.inputs = tuple(np.zeros(n) for _, n in spec["inputs"])
+        self.outputs = tuple(np.zeros((r, c), order="F") for _, r, c in spec["outputs"])
         self._arg = (_c_double_p * max(n_arg, 1))(*[a.ctypes.data_as(_c_double_p) for a in self.inputs])
         self._res = (_c_double_p * max(n_res, 1))(*[a.ctypes.data_as(_c_double_p) for a in self.outputs])
         self._iw = (ctypes.c_longlong * max(n_iw, 1))()
@@ -126,8 +127,8 @@ class CasadiFunction:
     def __init__(self, function, spec: dict):
         self.name = function.name()
         self._f = function
-        self.inputs = [np.zeros(n) for _, n in spec["inputs"]]
-        self.outputs = [np.zeros((r, c), order="F") for _, r, c in spec["outputs"]]
+        self.inputs = tuple(np.zeros(n) for _, n in spec["inputs"])
+        self.outputs = tuple(np.zeros((r, c), order="F") for _, r, c in spec["outputs"])
 
     def call(self) -> list[np.ndarray]:
         res = self._f.call(self.inputs)

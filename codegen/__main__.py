@@ -44,8 +44,8 @@ def extensions(spec) -> list:
 
 def main(argv=None) -> int:
     if os.environ.get("PYTHONHASHSEED") != "0":
-        os.environ["PYTHONHASHSEED"] = "0"
-        os.execv(sys.executable, [sys.executable, "-m", "codegen", *(sys.argv[1:] if argv is None else argv)])
+        raise RuntimeError("codegen needs PYTHONHASHSEED=0 (sympy's set order follows the hash seed); "
+                           "run `make codegen` or `python -m codegen`")
     ap = argparse.ArgumentParser(prog="python -m codegen", description=__doc__.splitlines()[0])
     ap.add_argument("models", nargs="*", help=f"models to regenerate (default: all of {sorted(MODELS)})")
     ap.add_argument("--out", type=Path, default=ROOT / "generated")
@@ -89,4 +89,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    if os.environ.get("PYTHONHASHSEED") != "0":  # re-run this command with the seed fixed
+        os.environ["PYTHONHASHSEED"] = "0"
+        os.execv(sys.executable, [sys.executable, "-m", "codegen", *sys.argv[1:]])
     sys.exit(main())

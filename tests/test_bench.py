@@ -182,3 +182,28 @@ def test_right_phases_mirror_the_left(phase_states):
     x, t, c_ss = phase_states["ss_left"]
     _, _, c_ds = phase_states["ds_left"]
     assert mirror_error(model, x, t, c_ss, c_ds) < 1e-12
+
+
+@pytest.mark.slow
+def test_compiled_derivatives_library_matches_its_serialized_functions():
+    """The benchmark times the compiled derivatives library (a minute or two to build): it
+    must compute what the CasADi VM computes from the same generated functions."""
+    from bipedsim.backend import DERIVATIVES, load_functions
+    from bipedsim.generated import model_entry
+
+    rng = np.random.default_rng(9)
+    for name in ("olensek8", "braun7"):
+        model = bipedsim.load_model(name)
+        _, compiled = load_functions(name, "compiled", DERIVATIVES)
+        _, vm = load_functions(name, "casadi", DERIVATIVES)
+        args = {"q": rng.uniform(-1, 1, model.n), "qd": rng.normal(0, 1, model.n), "u": rng.normal(0, 5, model.m),
+                "p": model.p, "t": 0.1, "x": rng.normal(0, 1, 2 * model.n)}
+        for fname, f in compiled.items():
+            spec = model_entry(name)["functions"][fname]["inputs"]
+            inputs = [args[k] if k in args else rng.integers(0, 2, size).astype(float) if k == "m"
+                      else rng.uniform(0.5, 1.5, size) for k, size in spec]
+            for a, b in zip(f(*inputs), vm[fname](*inputs)):
+                finite = np.isfinite(b)
+                np.testing.assert_array_equal(np.isfinite(a), finite)
+                assert np.max(np.abs(a[finite] - b[finite]), initial=0) <= 1e-12 * max(1.0, np.max(np.abs(b[finite]),
+                                                                                         initial=0)), fname
