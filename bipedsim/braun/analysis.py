@@ -23,18 +23,9 @@ def sample_outputs(walk, res):
     lam = np.zeros((N, 10))
     lam_d = np.zeros((N, 10))
     active = np.zeros((N, len(ITEMS)), dtype=bool)
-    f = walk.model.functions["gauss_dynamics"]
-    cache = {}
     for i in range(N):
-        name = res.phase[i]
-        if name not in cache:
-            mode = walk.modes[name]
-            cache[name] = (walk.control_vector(mode), row_mask(mode.items),
-                           np.array([k in mode.items for k in ITEMS]))
-        c, m, act = cache[name]
-        out = f(res.x[i, :n], res.x[i, n:], walk.model.p, c, m)
-        u[i], lam[i], lam_d[i] = out[1][:, 0], out[2][:, 0], out[4][:, 0]
-        active[i] = act
+        u[i], lam[i], lam_d[i] = walk.outputs(res.phase[i], res.x[i])
+        active[i] = [k in walk.modes[res.phase[i]].items for k in ITEMS]
     return u, lam, lam_d, active
 
 
@@ -244,18 +235,11 @@ class LiveSteps:
 
 def _outputs(walk, x, phases):
     """Real lambda and the active masks at the samples x (one row each) in their phases."""
-    n = walk.n
-    f = walk.model.functions["gauss_dynamics"]
     lam = np.zeros((len(x), 10))
     active = np.zeros((len(x), len(ITEMS)), dtype=bool)
-    cache = {}
     for i, name in enumerate(phases):
-        if name not in cache:
-            mode = walk.modes[name]
-            cache[name] = (walk.control_vector(mode), row_mask(mode.items), np.array([k in mode.items for k in ITEMS]))
-        c, m, act = cache[name]
-        lam[i] = f(x[i, :n], x[i, n:], walk.model.p, c, m)[2][:, 0]
-        active[i] = act
+        lam[i] = walk.outputs(name, x[i])[1]
+        active[i] = [k in walk.modes[name].items for k in ITEMS]
     return lam, active
 
 

@@ -27,7 +27,7 @@ _UNITS = {"k": ("N m/rad", "stiffness"), "b": ("N m s/rad", "damping"), "t": ("d
 _JOINT = {"hip": "hip (absolute thigh angle)", "knee": "knee", "ankle": "ankle", "l": "thigh (theta_l)",
           "a": "ankle (theta_a, + toe up)"}
 
-RELEASE_READINGS = ("desired", "physical", "physical_locked")
+RELEASE_READINGS = ("desired", "physical", "physical_locked", "feasible")
 DEFAULT_RELEASE = "desired"
 INIT_CONTACTS = ("right_flat", "right_heel+left_toe", "both_flat", "right_flat+left_toe")
 STATE_CHOICES = "1|2|3|4"
@@ -53,8 +53,13 @@ SETTINGS = [
     Setting("contact_release", DEFAULT_RELEASE, "-",
             "when an active contact or knee stop releases: 'desired' (default: the reading that reproduces "
             "the paper, on the forces of the Q_d-driven motion, stance knee locked in state 1), 'physical' "
-            "(its real force would pull), 'physical_locked' (real forces, stance knee locked in state 1)",
+            "(its real force would pull), 'physical_locked' (real forces, stance knee locked in state 1), "
+            "'feasible' (release as 'desired', torques of eq. (7) made physically feasible: the least eq. (5) error "
+            "with no pulling real force and no sinking of a just-released item, a QP)",
             "|".join(RELEASE_READINGS), CONTACT),
+    Setting("watch_omega", 50.0, "1/s", "under contact_release=feasible, an item released at rest may not come "
+            "back faster than gap acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap: no sinking)", "positive",
+            CONTACT),
     Setting("inactive_check", "real", "-", "under contact_release=desired, which motion must not accelerate an "
             "inactive touching item into its gap: the real one or the Q_d-driven one", "real|desired", CONTACT),
     Setting("knee_lock_states", "1", "-", "leg states in which the knee at its stop is a bilateral lock under "

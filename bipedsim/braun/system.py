@@ -17,6 +17,12 @@ Contact logic (docs/modelling.md):
   penetrating acceleration; locked items (the stance knee in state 1 under the locked
   readings) are always in.  If no set satisfies every condition (eq. (7) makes the forces
   depend on the set), the set with the smallest violation is taken and the event counted.
+
+Feasible torques (contact_release=feasible): release and the active set as under
+`desired`, but the torques are eq. (7) made physically feasible: u minimizes eq. (5)'s
+M-weighted acceleration error subject to no pulling real force on an active item and no
+sinking of an inactive item resting on its constraint (a small QP, bipedsim/qp.py; eq. (7)
+is its unconstrained solution, so it departs from the paper only where eq. (7) would pull).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import math
 import numpy as np
 
 from ..contact import impact_map
+from ..qp import solve_qp
 
 ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
         "left_toe_x", "left_toe_z", "left_heel_x", "left_heel_z", "right_knee", "left_knee")
@@ -66,8 +73,12 @@ class BraunSystem:
         self.p = np.array(model.p)
         self.s = settings
         self.reading = settings["contact_release"]
-        self.use_desired = 1.0 if self.reading == "desired" else 0.0
-        self.locked_knee = self.reading in ("desired", "physical_locked")
+        self.feasible = self.reading == "feasible"
+        self.use_desired = 1.0 if self.reading in ("desired", "feasible") else 0.0
+        self.locked_knee = self.reading in ("desired", "physical_locked", "feasible")
+        self.watch_omega = float(settings["watch_omega"])
+        self.qp_worst_violation = 0.0  # the feasible reading's worst infeasible QP (N, N m or m/s^2)
+        self.qp_infeasible_calls = 0
         self.lock_states = tuple(int(k) for k in str(settings["knee_lock_states"]).split(","))
         self.gap_tol = float(settings["gap_tol"])
         self.n = model.n
@@ -93,10 +104,42 @@ class BraunSystem:
         return {f"{side}_knee" for side, k in zip(SIDES, states) if self.locked_knee and k in self.lock_states}
 
     # --- evaluations ----------------------------------------------------------------
-    def dynamics(self, q, qd, c, items) -> dict:
+    def dynamics(self, q, qd, c, items, watch=()) -> dict:
+        """Accelerations, torques and forces (real and desired) in the set `items`; under the
+        feasible reading u, q_dd, lambda and the row accelerations are those of its QP."""
         out = self.f["gauss_dynamics"](q, qd, self.p, c, row_mask(items))
         names = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
-        return {k: out[i][:, 0].copy() for i, k in enumerate(names)} | {"A": out[10].copy(), "b": out[11][:, 0].copy()}
+        d = {k: out[i][:, 0].copy() for i, k in enumerate(names)} | {"A": out[10].copy(), "b": out[11][:, 0].copy()}
+        if self.feasible:
+            d |= self.feasible_motion(q, qd, self.p, c, items, watch)
+        return d
+
+    def feasible_motion(self, q, qd, p, c, items, watch=()) -> dict:
+        """The feasible reading's torques and the real motion they give (eqs. 4, 5).
+
+        u minimizes 1/2 u'Gu - rhs'u (eq. 5's M-weighted error to the desired acceleration;
+        G singular along torques that only load the constraints: a tiny multiple of eq.
+        (7)'s null-space penalty makes the optimum unique, and the minimum-norm one when no
+        bound is reached) subject to lambda_i >= 0 on the active unilateral items and, on
+        the watched items (inactive, resting on their constraint when the mode began), a gap
+        acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap and rate: no sinking)."""
+        G, null, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, rows, rates = (
+            o.copy() for o in self.f["gauss_affine"](q, qd, p, c, row_mask(items)))
+        rhs = rhs[:, 0]
+        act = [ITEM_ROW[k] for k in ITEMS if k in items]
+        wat = [ITEM_ROW[k] for k in ITEMS if k in watch]
+        w = self.watch_omega
+        C = np.vstack([lam_u[act], acc_u[wat]])
+        d = np.concatenate([-lam0[act, 0], -acc0[wat, 0] - w * w * rows[wat, 0] - 2 * w * rates[wat, 0]])
+        scale = np.max(np.diag(null))
+        H = G + (1e-6 * np.max(np.diag(G)) / scale) * null if scale > 0 else G
+        res = solve_qp(H, rhs, C, d)
+        if not res.exact:
+            self.qp_infeasible_calls += 1
+            self.qp_worst_violation = max(self.qp_worst_violation, res.violation)
+        u = res.u
+        return {"u": u, "qdd": qdd0[:, 0] + qdd_u @ u, "lam": lam0[:, 0] + lam_u @ u,
+                "row_acc": acc0[:, 0] + acc_u @ u}
 
     def rows(self, q, qd):
         d = self.dynamics(q, qd, self.control_vector((1, 1), 0.0), ())
@@ -108,6 +151,11 @@ class BraunSystem:
         gaps = {k: rows[ITEM_ROW[k]] for k in ITEMS}
         vel = {k: rates[ITEM_ROW[k]] for k in ITEMS}
         return [k for k in ITEMS if abs(gaps[k]) <= self.gap_tol], gaps, vel
+
+    def resting(self, q, qd, tol_v: float = 1e-6) -> list[str]:
+        """Items at zero gap (within gap_tol) and at rest on it (|rate| <= tol_v)."""
+        touch, _, vel = self.touching(q, qd)
+        return [k for k in touch if abs(vel[k]) <= tol_v]
 
     # --- impact ---------------------------------------------------------------------
     def impact(self, q, qd, items, new_items, locked=()) -> tuple[np.ndarray, frozenset, dict]:
@@ -123,7 +171,7 @@ class BraunSystem:
         cand = sorted(set(touch) | set(items) | set(new_items), key=ITEMS.index)
         M = self.model.mass_matrix(q)
         _, _, A = self.rows(q, qd)
-        if self.use_desired:  # no release at an impact: the desired forces decide after it
+        if self.use_desired and not self.feasible:  # no release at an impact: the desired forces decide after it
             keep = sorted(set(items) | set(new_items) | {k for k in cand if vel[k] < 0}, key=ITEMS.index)
             rows = independent_rows(keep)
             qd_plus, imp = impact_map(M, A[rows], qd)
@@ -187,7 +235,7 @@ class BraunSystem:
             lock = self.locked(states)
             if not (lock & set(resting)) <= subset:
                 continue
-            d = self.dynamics(q, qd, control(subset), subset)
+            d = self.dynamics(q, qd, control(subset), subset, watch=set(resting) - subset)
             lam = d["lam_d"] if self.use_desired else d["lam"]
             viol = 0.0
             for k in subset:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..backend import CompiledFunction
-from ..hybrid import Guard, Phase, Stop, simulate
+from ..hybrid import Guard, Phase, Stop, dopri5_step, simulate
 from ..model import load_model
 from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult
@@ -49,11 +49,15 @@ class Mode:
     states: tuple[int, int]  # right, left
     push: int  # 0 before, 1 during, 2 after the push
     slope: int = 0  # slope stage (slope_start > 0: 0 flat, then one more share per heel strike)
+    # feasible reading: inactive items resting on their constraint at the mode's start (they may not sink)
+    watch: frozenset = frozenset()
 
     @property
     def name(self) -> str:
         bits = "".join("1" if k in self.items else "0" for k in ITEMS)
-        return f"c{bits}-R{self.states[0]}L{self.states[1]}-p{self.push}" + (f"-s{self.slope}" if self.slope else "")
+        watch = "".join("1" if k in self.watch else "0" for k in ITEMS)
+        return (f"c{bits}-R{self.states[0]}L{self.states[1]}-p{self.push}" + (f"-s{self.slope}" if self.slope else "")
+                + (f"-w{watch}" if self.watch else ""))
 
     def state(self, side: str) -> int:
         return self.states[SIDES.index(side)]
@@ -253,14 +257,30 @@ class BraunWalk:
                       *(self.system.threshold[k] for k in ITEMS), self.stall_deadline])
         self.options.append(o)  # its stall deadline moves with every heel strike
 
+        def guards(x, t):
+            return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
+
+        if self.system.feasible:  # the QP's torques: the step in numpy on the compiled affine maps
+            n, system = self.n, self.system
+
+            def rhs(t, x):
+                motion = system.feasible_motion(x[:n], x[n:], p, c, mode.items, mode.watch)
+                return np.concatenate([x[n:], motion["qdd"]])
+
+            return Phase(name, dopri5_step(rhs), guards, GUARD_SPECS)
+
         def step(x, t, h):
             x_new, err = f_step(x, t, h, p, c, m)
             return x_new[:, 0].copy(), err[:, 0].copy()
 
-        def guards(x, t):
-            return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
-
         return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
+
+    def outputs(self, name: str, x: np.ndarray):
+        """u, the real lambda and lambda_d at a state x of the mode `name` (the reading's torques)."""
+        mode, n = self.modes[name], self.n
+        self.system.p = self.p_of(mode)
+        d = self.system.dynamics(x[:n], x[n:], self.control_vector(mode), mode.items, mode.watch)
+        return d["u"], d["lam"], d["lam_d"]
 
     def _mode_loop(self, inputs) -> "ModeLoop | None":
         """The engine's C inner loop for a mode, when the model is compiled."""
@@ -285,7 +305,10 @@ class BraunWalk:
 
         released = [cause] if cause in mode.items and cause not in items else []
         chosen, viol = self.system.active_set(q, qd, frozenset(items), states_for, control, released)
-        new = Mode(frozenset(chosen), self.transition(states, items, chosen), mode.push, mode.slope)
+        watch = frozenset()
+        if self.system.feasible:
+            watch = frozenset(self.system.resting(q, qd)) - chosen
+        new = Mode(frozenset(chosen), self.transition(states, items, chosen), mode.push, mode.slope, watch)
         self.transitions.append({"t": t, "cause": cause, "from": mode.name, "to": new.name,
                                  "violation": float(viol)})
         return new
@@ -324,8 +347,12 @@ class BraunWalk:
 
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
-        on_step: Callable[[StepRecord], None] | None = None) -> WalkResult:
-    """Simulate braun7 walking: the case's settings (resolved), physical parameters by name."""
+        on_step: Callable[[StepRecord], None] | None = None, start: dict | None = None) -> WalkResult:
+    """Simulate braun7 walking: the case's settings (resolved), physical parameters by name.
+
+    start: {"x": state, "states": (right, left)} to start from a state of a walk (a heel
+    strike of another run, say) instead of the case's q(0) at rest; its contacts are the
+    items touching there."""
     t_setup = time.perf_counter()
     if steps is not None and (int(steps) != steps or steps < 1):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
@@ -335,13 +362,23 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     walk = BraunWalk(settings, model_params)
     system = walk.system
     system.p = walk.p_of(Mode(frozenset(), (1, 1), 0))  # the ground at the start (flat before a slope change)
-    q_printed, q0, eq_items = initial_state(system, settings)
-    qd0 = np.zeros(walk.n)
-    states0 = (int(settings["init_state_right"]), int(settings["init_state_left"]))
+    if start is None:
+        q_printed, q0, eq_items = initial_state(system, settings)
+        qd0 = np.zeros(walk.n)
+        states0 = (int(settings["init_state_right"]), int(settings["init_state_left"]))
+    else:
+        x_start = np.asarray(start["x"], dtype=float)
+        if x_start.shape != (2 * walk.n,) or not np.isfinite(x_start).all():
+            raise ValueError(f"start['x'] must be {2 * walk.n} finite numbers (q, q_dot), got {start['x']!r}")
+        q0, qd0 = x_start[:walk.n].copy(), x_start[walk.n:].copy()
+        q_printed, eq_items = q0.copy(), []
+        states0 = tuple(int(k) for k in start["states"])
+        if len(states0) != 2 or not set(states0) <= {1, 2, 3, 4}:
+            raise ValueError(f"start['states'] must be two leg states of 1..4, got {start['states']!r}")
     push0 = 1 if (walk.push_force != 0 and walk.push_window[0] <= 0.0 < walk.push_window[1]) else 0
     touch, _, _ = system.touching(q0, qd0)
     mode0 = walk.settle(q0, qd0, Mode(frozenset(touch), states0, push0), frozenset(touch), 0.0, "start")
-    mode0 = Mode(mode0.items, states0, push0)  # the case's states, whatever the contacts imply
+    mode0 = Mode(mode0.items, states0, push0, 0, mode0.watch)  # the case's states, whatever the contacts imply
     walk.transitions[-1]["to"] = mode0.name
     phases = _Modes(walk.phase, walk.modes)
     walk.register(mode0)

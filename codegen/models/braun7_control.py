@@ -167,11 +167,17 @@ def gauss_dynamics(sxm, c, m):
     u = cs.ldl_solve(rhs, LD2, LT2, perm2)  # eq. (7)
     qdd, lam = constrained(E @ u + push)
     qdd_d, lam_d = constrained(Qd + push)
+    # The real motion is affine in u for a fixed mask: q_dd = q_dd0 + P E u (eq. 4),
+    # lambda = lambda0 - S^+ A M^-1 E u; the feasible-torque reading's QP is built on these.
+    qdd0, lam0 = constrained(push)
+    PE = project(E)
+    lam_u = -solve_S(Dm @ (A @ sxm.solve(E)))
     row_acc = A @ qdd - b  # second derivative of each row's value (gap acceleration)
     row_acc_d = A @ qdd_d - b
     return {"qdd": qdd, "u": u, "lam": lam, "qdd_d": qdd_d, "lam_d": lam_d, "row_acc": row_acc,
             "row_acc_d": row_acc_d, "rows": phi, "row_rates": A @ sxm.qd, "Qd": Qd, "A": A, "b": b,
-            "mask": D, "gauss_matrix": GH}
+            "mask": D, "gauss_matrix": GH, "G": G, "null_penalty": Z @ Z.T, "rhs": rhs, "qdd0": qdd0,
+            "qdd_u": PE, "lam0": lam0, "lam_u": lam_u, "row_acc0": A @ qdd0 - b, "row_acc_u": A @ PE}
 
 
 def export(sxm, fs) -> dict:
@@ -189,6 +195,12 @@ def export(sxm, fs) -> dict:
            [(k, out[k]) for k in names] + [("A", out["A"]), ("b", out["b"])],
            "eqs. (3), (4), (7), (8) with row masks m: accelerations, torques, constraint forces "
            "(real and of the Q_d-driven motion), row values, rates and accelerations")
+    affine = ("G", "null_penalty", "rhs", "qdd0", "qdd_u", "lam0", "lam_u", "row_acc0", "row_acc_u", "rows",
+              "row_rates")
+    fs.add("gauss_affine", [("q", q), ("qd", qd), ("p", p), ("c", c), ("m", m)], [(k, out[k]) for k in affine],
+           "the real motion as an affine function of the torques u for masks m (eq. 4): q_dd = qdd0 + qdd_u u, "
+           "lambda = lam0 + lam_u u, row accelerations row_acc0 + row_acc_u u; eq. (5)'s error "
+           "1/2 u^T G u - rhs^T u (+ const) and the penalty Z Z^T on its null space (eq. 7's tie-break)")
     closed = fs.add("gauss_closed_loop", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
                     [("xdot", cs.vertcat(qd, out["qdd"]))], "closed-loop state derivative with eq. (7) torques")
     fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
