@@ -152,6 +152,103 @@ def test_torque_map_minimizes_the_weighted_acceleration_error_when_underactuated
             assert abs(cost(d["u"] + 1e-4 * du) - cost(d["u"] - 1e-4 * du)) < 1e-6 * max(1, J0)
 
 
+FEASIBLE_SETS = {  # contact sets for the feasible-torque reading's tests (items, as the walker holds them)
+    "right_flat_knee": ("right_toe", "right_heel", "right_knee"), "right_heel_knee": ("right_heel", "right_knee"),
+    "right_toe": ("right_toe",), "right_toe_left_heel": ("right_toe", "left_heel", "right_knee"),
+    "both_flat_knees": ("right_toe", "right_heel", "left_toe", "left_heel", "right_knee", "left_knee"),
+}
+
+
+def _items_rows(items):
+    return sorted({r for k in items for r in {"right_toe": (0, 1), "right_heel": (2, 3), "left_toe": (4, 5),
+                                               "left_heel": (6, 7), "right_knee": (8,), "left_knee": (9,)}[k]})
+
+
+def test_affine_maps_reproduce_the_eq7_motion(model):
+    """gauss_affine (the real motion as a function of u) gives gauss_dynamics' q_dd, lambda and
+    row accelerations at eq. (7)'s u, and eq. (7)'s u solves its normal equations G u = rhs."""
+    rng = np.random.default_rng(21)
+    for items in FEASIBLE_SETS.values():
+        rows = _items_rows(items)
+        for _ in range(5):
+            q, qd = state_in_mode(model, rng, rows)
+            m = row_mask(items)
+            d = gauss(model, q, qd, rows)
+            G, _, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, _, _ = (
+                o.copy() for o in model.functions["gauss_affine"](q, qd, model.p, C_TABLE, m))
+            u = d["u"]
+            for got, want in ((qdd0[:, 0] + qdd_u @ u, d["qdd"]), (lam0[:, 0] + lam_u @ u, d["lam"]),
+                              (acc0[:, 0] + acc_u @ u, d["row_acc"]), (G @ u, rhs[:, 0])):
+                np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(want).max()))
+
+
+def _feasible_system(model):
+    system, _ = _system(model, contact_release="feasible")
+    return system
+
+
+def test_feasible_torques_are_eq7_where_its_forces_push(model):
+    """Eq. (7) is the feasible reading's QP without its bounds: where eq. (7)'s real forces all
+    push, the feasible torques are eq. (7)'s."""
+    system, rng, checked = _feasible_system(model), np.random.default_rng(22), 0
+    for items in FEASIBLE_SETS.values():
+        rows = _items_rows(items)
+        for _ in range(40):
+            q, qd = state_in_mode(model, rng, rows)
+            d = gauss(model, q, qd, rows)
+            if min(d["lam"][ITEM_ROW[k]] for k in items) <= 1.0:
+                continue
+            f = system.feasible_motion(q, qd, model.p, C_TABLE, frozenset(items))
+            np.testing.assert_allclose(f["u"], d["u"], rtol=1e-7, atol=1e-7 * np.abs(d["u"]).max())
+            checked += 1
+    assert checked >= 10
+
+
+def test_feasible_torques_never_pull_and_minimize_the_weighted_error(model):
+    """Where eq. (7) would pull: the feasible torques' real forces (recomputed here with numpy, not
+    the compiled maps) push on every active item, and no torque with pushing forces gets closer
+    to the desired acceleration in eq. (5)'s M-weighted error (random feasible perturbations);
+    the QP's KKT conditions hold."""
+    system, rng, binding = _feasible_system(model), np.random.default_rng(23), 0
+    for name, items in FEASIBLE_SETS.items():
+        rows = _items_rows(items)
+        indep = independent_rows(items)
+        for _ in range(8):
+            q, qd = state_in_mode(model, rng, rows)
+            d = gauss(model, q, qd, rows)
+            M, h, E = model.mass_matrix(q), model.bias_forces(q, qd), model.input_matrix(q)
+            A, b = d["A"][indep], d["b"][indep]
+            Minv_AT = np.linalg.solve(M, A.T)
+            uni = [indep.index(ITEM_ROW[k]) for k in items]
+
+            def motion(u):
+                a = np.linalg.solve(M, E @ u - h)
+                lam = np.linalg.solve(A @ Minv_AT, b - A @ a)
+                return a + Minv_AT @ lam, lam[uni]
+
+            def cost(u):
+                e = motion(u)[0] - d["qdd_d"]
+                return e @ M @ e
+
+            f = system.feasible_motion(q, qd, model.p, C_TABLE, frozenset(items))
+            qdd, lam = motion(f["u"])
+            np.testing.assert_allclose(qdd, f["qdd"], atol=1e-8 * max(1, np.abs(qdd).max()))
+            assert lam.min() >= -1e-8 * max(1, np.abs(lam).max()), (name, lam)
+            if f["qp"].active:
+                binding += 1
+            J = cost(f["u"])
+            for _ in range(200):
+                u = f["u"] + rng.normal(0, 1, 6) * rng.choice([1e-3, 1e-1, 10.0])
+                if motion(u)[1].min() >= 0:  # up to the tie-break's 1e-6 weight on G's null space (1e-9 seen)
+                    assert cost(u) >= J - 1e-7 * max(1.0, J), name
+            H, rhs, C, dd = f["qp_problem"]
+            W = list(f["qp"].active)
+            grad = H @ f["u"] - rhs - C[W].T @ f["qp"].multipliers
+            assert np.abs(grad).max() < 1e-8 * max(1.0, np.abs(rhs).max())
+            assert f["qp"].multipliers.min(initial=0.0) >= 0
+    assert binding >= 10  # eq. (7) pulls in many random states, so the bounds bind there
+
+
 def _integrate(model, x, c, rows, T, h=1e-3):
     m = np.zeros(10)
     m[rows] = 1
@@ -439,6 +536,37 @@ def test_same_inputs_give_the_same_numbers():
     a = run("braun-slow", s, mp, steps=None, duration=2.0)
     b = run("braun-slow", s, mp, steps=None, duration=2.0)
     assert np.array_equal(a.x, b.x) and np.array_equal(a.torques, b.torques)
+
+
+def test_feasible_reading_walks_from_the_cycle_without_a_pulling_force():
+    """The physically consistent variant: started on the walking cycle it walks, and no real
+    normal force, knee-stop moment or normal impulse pulls (measured: 0 over 30 s in all three
+    gaits); the stance-knee latch's impulses at impacts are reported (-0.13 N m s measured)."""
+    s, mp = _resolve("braun-nominal", contact_release="feasible", init_from="cycle")
+    r = run("braun-nominal", s, mp, steps=None, duration=4.0)
+    e = r.extra
+    assert r.status == "walking", r.reason
+    assert e["initial_state_source"]["from"] == "cycle" and e["initial_state_source"]["t"] > 9.0
+    assert e["pulling_force_share"] == 0.0 and e["worst_pulling_force"] >= -1e-6
+    assert e["worst_pulling_knee_moment"] >= -1e-6 and e["worst_pulling_normal_impulse"] >= -1e-9
+    assert -1.0 < e["worst_pulling_knee_impulse"] <= 0.0
+    assert e["qp_infeasible_calls"] == 0 and e["inconsistent_contact_events"] == 0
+    assert len(r.steps) >= 4 and 0.6 < e["mean_speed"] < 1.0
+    # the reported torques are the feasible ones: the real forces they give push at every sample
+    lam, active = e["lambda"], e["active"]
+    for k in ITEMS:
+        assert lam[active[:, ITEMS.index(k)], ITEM_ROW[k]].min(initial=0.0) >= -1e-6
+
+
+@pytest.mark.parametrize("case", ["braun-nominal", "braun-fast", "braun-slow"])
+def test_feasible_reading_falls_backwards_from_rest(case):
+    """From the printed rest states the mass centre lies behind the stance foot, and forces that
+    only push cannot carry it forward: the feasible reading falls backwards (measured 0.8-2.0 s)."""
+    s, mp = _resolve(case, contact_release="feasible")
+    r = run(case, s, mp, steps=None, duration=4.0)
+    assert r.status == "fell" and r.t[-1] < 2.5
+    assert r.x[-1, 0] < r.x[0, 0] - 0.1  # the upper body went backwards
+    assert r.extra["pulling_force_share"] == 0.0
 
 
 def test_physical_reading_reports_its_fall_with_time_and_cause():

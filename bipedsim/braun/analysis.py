@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..walking import StepRecord, WalkResult
-from .system import ITEM_ROW, ITEMS, SIDES, row_mask
+from .system import ITEM_ROW, ITEMS, ROWS as ROW_NAMES, SIDES, row_mask
 
 
 def sample_outputs(walk, res):
@@ -69,6 +69,12 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     cot = w_pos / (weight * distance) if distance > 0 else float("inf")
     cot_abs = w_abs / (weight * distance) if distance > 0 else float("inf")
     steps = step_records(walk, res, lam, active)
+    # impulses at the impacts (N s; N m s at a knee stop): a pulling one needs the ground to pull or a
+    # knee latch (the stance knee's lock in state 1 holds through impacts under the locked readings)
+    imp = [ev.info.get("impulses", {}) for ev in res.events]
+    normal_rows = [r for r in ROW_NAMES if r.endswith("_z")]
+    worst_normal_impulse = min([v for d in imp for r, v in d.items() if r in normal_rows], default=0.0)
+    worst_knee_impulse = min([v for d in imp for r, v in d.items() if r.endswith("_knee")], default=0.0)
     # upper-body angle to the inertial horizontal (the slope of each sample's mode: a slope change)
     theta = x[:, 2] + np.array([walk.slope_of(walk.modes[name]) for name in res.phase])
     extra = {
@@ -78,6 +84,10 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "pulling_knee_share": float(w[knee.any(axis=1)].sum() / contact_time) if contact_time else 0.0,
         "worst_pulling_force": min(worst_normal, 0.0),
         "worst_pulling_knee_moment": min(worst_knee, 0.0),
+        "worst_pulling_normal_impulse": min(worst_normal_impulse, 0.0),
+        "worst_pulling_knee_impulse": min(worst_knee_impulse, 0.0),
+        "qp_infeasible_calls": walk.system.qp_infeasible_calls,
+        "qp_worst_violation": walk.system.qp_worst_violation,
         "mean_speed": mean_speed,
         "paper_mean_speed": paper_speed,
         "speed_error_vs_paper": (mean_speed / paper_speed - 1.0) if paper_speed else None,
@@ -106,6 +116,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     extra["strikes"] = _strikes(walk, res, steps)
     extra["summary"] = {k: extra[k] for k in (
         "contact_release", "pulling_force_share", "worst_pulling_force", "worst_pulling_knee_moment",
+        "worst_pulling_normal_impulse", "worst_pulling_knee_impulse", "qp_infeasible_calls",
         "cost_of_transport", "cost_of_transport_abs", "paper_mean_speed", "speed_error_vs_paper",
         "initial_state_correction", "inconsistent_contact_events")}
     # the compiled functions' inputs of each mode used (the benchmark evaluates them at samples)

@@ -91,6 +91,12 @@ SETTINGS = [
     *[Setting(f"init_{name}", 0.0, unit, f"printed q(0): {name}", "real", INIT)
       for name, unit in (("x", "m"), ("y", "m"), ("theta", "rad"), ("theta1", "rad"), ("theta2", "rad"),
                          ("theta3", "rad"), ("theta4", "rad"), ("theta5", "rad"), ("theta6", "rad"))],
+    Setting("init_from", "rest", "-", "'rest': the printed q(0) at rest (the paper); 'cycle': the state just after "
+            "the last right heel strike before init_cycle_time of the same gait and settings walked under "
+            "contact_release=desired on flat ground without the push (a start on the walking cycle: from rest the feasible reading "
+            "falls backwards, see docs/modelling.md)", "rest|cycle", INIT),
+    Setting("init_cycle_time", 10.0, "s", "under init_from=cycle, how long the desired-reading walk runs before "
+            "its state is taken", "positive", INIT),
     Setting("init_contacts", "right_flat", "-", "the contacts the printed q(0) is corrected onto",
             "|".join(INIT_CONTACTS), INIT),
     Setting("init_state_right", "1", "-", "right leg's state at t = 0 (Fig. 3)", STATE_CHOICES, INIT),

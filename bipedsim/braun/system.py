@@ -139,7 +139,7 @@ class BraunSystem:
             self.qp_worst_violation = max(self.qp_worst_violation, res.violation)
         u = res.u
         return {"u": u, "qdd": qdd0[:, 0] + qdd_u @ u, "lam": lam0[:, 0] + lam_u @ u,
-                "row_acc": acc0[:, 0] + acc_u @ u}
+                "row_acc": acc0[:, 0] + acc_u @ u, "qp": res, "qp_problem": (H, rhs, C, d)}
 
     def rows(self, q, qd):
         d = self.dynamics(q, qd, self.control_vector((1, 1), 0.0), ())
