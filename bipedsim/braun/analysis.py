@@ -16,17 +16,20 @@ from .system import ITEM_ROW, ITEMS, ROWS as ROW_NAMES, SIDES, row_mask
 
 
 def sample_outputs(walk, res):
-    """u, lambda (real) and lambda_d at every sample, with the active item masks."""
-    n = walk.n
+    """u, lambda (real), lambda_d, eq. (7)'s torques and whether the feasible reading's bounds
+    bind, at every sample, with the active item masks."""
     N = len(res.t)
-    u = np.zeros((N, 6))
+    u, u_eq7 = np.zeros((N, 6)), np.zeros((N, 6))
     lam = np.zeros((N, 10))
     lam_d = np.zeros((N, 10))
     active = np.zeros((N, len(ITEMS)), dtype=bool)
+    binding = np.zeros(N, dtype=bool)
     for i in range(N):
-        u[i], lam[i], lam_d[i] = walk.outputs(res.phase[i], res.x[i])
+        d = walk.outputs(res.phase[i], res.x[i])
+        u[i], lam[i], lam_d[i], u_eq7[i] = d["u"], d["lam"], d["lam_d"], d["u_eq7"]
+        binding[i] = bool(d["qp"].active) if "qp" in d else False
         active[i] = [k in walk.modes[res.phase[i]].items for k in ITEMS]
-    return u, lam, lam_d, active
+    return u, lam, lam_d, active, u_eq7, binding
 
 
 def _dt_weights(t):
@@ -42,7 +45,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     n = walk.n
     model = walk.model
     t, x = res.t, res.x
-    u, lam, lam_d, active = sample_outputs(walk, res)
+    u, lam, lam_d, active, u_eq7, binding = sample_outputs(walk, res)
     forces = np.column_stack([lam[:, 4] + lam[:, 6], lam[:, 5] + lam[:, 7], lam[:, 0] + lam[:, 2],
                               lam[:, 1] + lam[:, 3]])
     w = _dt_weights(t)
@@ -87,6 +90,12 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "worst_pulling_normal_impulse": min(worst_normal_impulse, 0.0),
         "worst_pulling_knee_impulse": min(worst_knee_impulse, 0.0),
         "qp_infeasible_calls": walk.system.qp_infeasible_calls,
+        # how far the torques depart from eq. (7): the time share in which the feasible reading's
+        # bounds bind, and the RMS of u - u_eq7 over the RMS of u_eq7 (both 0 under the other readings)
+        "qp_binding_share": float(w[binding].sum() / T) if T > 0 else 0.0,
+        "torque_departure_from_eq7": (float(np.sqrt((((u - u_eq7) ** 2).sum(axis=1) * w).sum()
+                                                    / ((u_eq7**2).sum(axis=1) * w).sum()))
+                                      if (u_eq7**2).sum() > 0 else 0.0),
         "qp_worst_violation": walk.system.qp_worst_violation,
         "mean_speed": mean_speed,
         "paper_mean_speed": paper_speed,
@@ -116,7 +125,8 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     extra["strikes"] = _strikes(walk, res, steps)
     extra["summary"] = {k: extra[k] for k in (
         "contact_release", "pulling_force_share", "worst_pulling_force", "worst_pulling_knee_moment",
-        "worst_pulling_normal_impulse", "worst_pulling_knee_impulse", "qp_infeasible_calls",
+        "worst_pulling_normal_impulse", "worst_pulling_knee_impulse", "qp_infeasible_calls", "qp_binding_share",
+        "torque_departure_from_eq7",
         "cost_of_transport", "cost_of_transport_abs", "paper_mean_speed", "speed_error_vs_paper",
         "initial_state_correction", "inconsistent_contact_events")}
     # the compiled functions' inputs of each mode used (the benchmark evaluates them at samples)
@@ -249,7 +259,7 @@ def _outputs(walk, x, phases):
     lam = np.zeros((len(x), 10))
     active = np.zeros((len(x), len(ITEMS)), dtype=bool)
     for i, name in enumerate(phases):
-        lam[i] = walk.outputs(name, x[i])[1]
+        lam[i] = walk.outputs(name, x[i])["lam"]
         active[i] = [k in walk.modes[name].items for k in ITEMS]
     return lam, active
 

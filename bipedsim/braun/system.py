@@ -110,6 +110,7 @@ class BraunSystem:
         out = self.f["gauss_dynamics"](q, qd, self.p, c, row_mask(items))
         names = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
         d = {k: out[i][:, 0].copy() for i, k in enumerate(names)} | {"A": out[10].copy(), "b": out[11][:, 0].copy()}
+        d["u_eq7"] = d["u"]
         if self.feasible:
             d |= self.feasible_motion(q, qd, self.p, c, items, watch)
         return d

@@ -275,12 +275,12 @@ class BraunWalk:
 
         return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
 
-    def outputs(self, name: str, x: np.ndarray):
-        """u, the real lambda and lambda_d at a state x of the mode `name` (the reading's torques)."""
+    def outputs(self, name: str, x: np.ndarray) -> dict:
+        """BraunSystem.dynamics at a state x of the mode `name`: the reading's torques u (and eq.
+        (7)'s, u_eq7), the real lambda, lambda_d, ..."""
         mode, n = self.modes[name], self.n
         self.system.p = self.p_of(mode)
-        d = self.system.dynamics(x[:n], x[n:], self.control_vector(mode), mode.items, mode.watch)
-        return d["u"], d["lam"], d["lam_d"]
+        return self.system.dynamics(x[:n], x[n:], self.control_vector(mode), mode.items, mode.watch)
 
     def _mode_loop(self, inputs) -> "ModeLoop | None":
         """The engine's C inner loop for a mode, when the model is compiled."""
