@@ -126,7 +126,19 @@ def main(argv=None) -> int:
     p = sub.add_parser("summary", help="coordinates, points and parameters of the generated models")
     p.add_argument("models", nargs="*", help="model names (default: all)")
     p.set_defaults(func=_summary)
-    p = sub.add_parser("run", help="walk a case: case1..case7 (olensek8), braun-nominal/fast/slow (braun7)")
+    from .braun.cases import DEFAULT_RELEASE, RELEASE_READINGS
+
+    p = sub.add_parser(
+        "run", help="walk a case: case1..case7 (olensek8), braun-nominal/fast/slow (braun7)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=f"braun7 contact release (--set contact_release=..., one of {', '.join(RELEASE_READINGS)}):\n"
+               f"  {DEFAULT_RELEASE} (default) reproduces the paper's gaits best: release judged on the forces of\n"
+               "    the desired motion; its real contact forces would pull about 56-59% of the contact time\n"
+               "    (pulling_force_share in the JSON)\n"
+               "  feasible: the physically consistent variant (no pulling force): eq. (7) torques bounded by a\n"
+               "    QP; it falls from rest, so start it on the walking cycle: --set init_from=cycle\n"
+               "  physical, physical_locked: release on the real forces of eq. (7); they fall in the first step\n"
+               "docs/modelling.md gives each reading and what it measured.")
     p.add_argument("case")
     p.add_argument("--steps", type=int, help="steps to walk (olensek8 default: 60)")
     p.add_argument("--duration", type=float, help="simulated seconds to walk")

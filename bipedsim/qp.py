@@ -37,21 +37,24 @@ def _kkt(H, f, C, d, W):
     if k > n:
         return None
     Cw = C[list(W)]
+    # H is positive definite, so K is nonsingular exactly when the rows C_W are independent
+    if k > 1 and np.linalg.cond(Cw @ Cw.T) > 1e12:
+        return None
     K = np.zeros((n + k, n + k))
     K[:n, :n], K[:n, n:], K[n:, :n] = H, -Cw.T, Cw
     try:
         sol = np.linalg.solve(K, np.concatenate([f, d[list(W)]]))
     except np.linalg.LinAlgError:
         return None
-    if np.linalg.cond(K) > 1e12:
-        return None
     return sol[:n], sol[n:]
 
 
-def solve_qp(H, f, C, d, tol: float = 1e-9, max_iter: int = 50) -> QPResult:
+def solve_qp(H, f, C, d, tol: float = 1e-9, max_iter: int = 50, start: tuple[int, ...] = ()) -> QPResult:
     """The exact minimizer of 1/2 u'Hu - f'u subject to C u >= d (see the module doc).
 
-    Constraint rows are normalized, so `tol` is in the units of d / |C_i|."""
+    Constraint rows are normalized, so `tol` is in the units of d / |C_i|.  `start`: a first
+    working set (the previous solution's, in a sequence of nearby problems); the optimum does
+    not depend on it, only the number of iterations does."""
     H, f = np.asarray(H, float), np.asarray(f, float)
     C, d = np.asarray(C, float).reshape(-1, H.shape[0]), np.asarray(d, float).ravel()
     m = C.shape[0]
@@ -65,7 +68,7 @@ def solve_qp(H, f, C, d, tol: float = 1e-9, max_iter: int = 50) -> QPResult:
         u, mu = sol
         return bool((mu >= -tol).all() and (Cn @ u - dn >= -tol).all())
 
-    W: list[int] = []
+    W: list[int] = [i for i in start if 0 <= i < m]
     for _ in range(max_iter):  # primal-dual active set from the unconstrained minimum
         sol = _kkt(H, f, Cn, dn, W)
         if sol is None:

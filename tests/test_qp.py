@@ -54,3 +54,16 @@ def test_infeasible_constraints_give_the_least_violation_and_say_so():
     r = solve_qp(np.eye(1), np.zeros(1), np.array([[1.0], [-1.0]]), np.array([1.0, 0.0]))
     assert not r.exact
     assert r.violation == pytest.approx(0.5, abs=1e-6) and abs(r.u[0] - 0.5) < 1e-6
+
+
+def test_a_warm_start_changes_nothing_but_the_iterations():
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        A = rng.normal(size=(6, 6))
+        H, f, C = A @ A.T + 1e-2 * np.eye(6), rng.normal(size=6), rng.normal(size=(5, 6))
+        d = C @ rng.normal(size=6) - np.abs(rng.normal(size=5))
+        cold = solve_qp(H, f, C, d)
+        for start in ((), cold.active, tuple(rng.choice(5, size=3, replace=False))):
+            warm = solve_qp(H, f, C, d, start=start)
+            np.testing.assert_allclose(warm.u, cold.u, rtol=1e-10, atol=1e-10)
+            assert warm.active == cold.active

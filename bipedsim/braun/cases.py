@@ -57,6 +57,9 @@ SETTINGS = [
             "'feasible' (release as 'desired', torques of eq. (7) made physically feasible: the least eq. (5) error "
             "with no pulling real force and no sinking of a just-released item, a QP)",
             "|".join(RELEASE_READINGS), CONTACT),
+    Setting("knee_latch", "1", "-", "under contact_release=feasible, '1': the stance knee's lock (knee_lock_states) "
+            "holds through impacts, a mechanical latch that takes the impulse (reported: worst_pulling_knee_impulse); "
+            "'0': in an impact the knee stop is unilateral like the ground", "1|0", CONTACT),
     Setting("watch_omega", 50.0, "1/s", "under contact_release=feasible, an item released at rest may not come "
             "back faster than gap acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap: no sinking)", "positive",
             CONTACT),

@@ -77,8 +77,10 @@ class BraunSystem:
         self.use_desired = 1.0 if self.reading in ("desired", "feasible") else 0.0
         self.locked_knee = self.reading in ("desired", "physical_locked", "feasible")
         self.watch_omega = float(settings["watch_omega"])
+        self.knee_latch = settings["knee_latch"] == "1"
         self.qp_worst_violation = 0.0  # the feasible reading's worst infeasible QP (N, N m or m/s^2)
         self.qp_infeasible_calls = 0
+        self._qp_start: dict = {}  # the last working set of each contact set (a warm start only)
         self.lock_states = tuple(int(k) for k in str(settings["knee_lock_states"]).split(","))
         self.gap_tol = float(settings["gap_tol"])
         self.n = model.n
@@ -134,7 +136,9 @@ class BraunSystem:
         d = np.concatenate([-lam0[act, 0], -acc0[wat, 0] - w * w * rows[wat, 0] - 2 * w * rates[wat, 0]])
         scale = np.max(np.diag(null))
         H = G + (1e-6 * np.max(np.diag(G)) / scale) * null if scale > 0 else G
-        res = solve_qp(H, rhs, C, d)
+        key = (frozenset(items), frozenset(watch))
+        res = solve_qp(H, rhs, C, d, start=self._qp_start.get(key, ()))
+        self._qp_start[key] = res.active
         if not res.exact:
             self.qp_infeasible_calls += 1
             self.qp_worst_violation = max(self.qp_worst_violation, res.violation)
@@ -172,7 +176,9 @@ class BraunSystem:
         cand = sorted(set(touch) | set(items) | set(new_items), key=ITEMS.index)
         M = self.model.mass_matrix(q)
         _, _, A = self.rows(q, qd)
-        if self.use_desired and not self.feasible:  # no release at an impact: the desired forces decide after it
+        if self.feasible and not self.knee_latch:
+            locked = ()  # the knee stop is unilateral in impacts too: a pulling knee impulse releases it
+        elif self.use_desired and not self.feasible:  # no release at an impact: the desired forces decide after it
             keep = sorted(set(items) | set(new_items) | {k for k in cand if vel[k] < 0}, key=ITEMS.index)
             rows = independent_rows(keep)
             qd_plus, imp = impact_map(M, A[rows], qd)
