@@ -552,10 +552,21 @@ def test_feasible_reading_walks_from_the_cycle_without_a_pulling_force():
     assert -1.0 < e["worst_pulling_knee_impulse"] <= 0.0
     assert e["qp_infeasible_calls"] == 0 and e["inconsistent_contact_events"] == 0
     assert len(r.steps) >= 4 and 0.6 < e["mean_speed"] < 1.0
-    # the reported torques are the feasible ones: the real forces they give push at every sample
+    # the reported torques are the feasible ones: the real forces they give push at every sample,
+    # and the active items stay on their constraints (the numpy integration of the QP's motion)
     lam, active = e["lambda"], e["active"]
+    model = bipedsim.load_model("braun7", **r.params)
     for k in ITEMS:
-        assert lam[active[:, ITEMS.index(k)], ITEM_ROW[k]].min(initial=0.0) >= -1e-6
+        on = active[:, ITEMS.index(k)]
+        assert lam[on, ITEM_ROW[k]].min(initial=0.0) >= -1e-6
+        side, part = k.split("_")
+        if part == "knee":
+            i = 3 if side == "right" else 6
+            gaps = r.x[on, i] - r.x[on, i + 1]
+        else:
+            gaps = np.array([model.point_position(k, x[:9])[1] for x in r.x[on][::10]])
+        # an impact takes place gap_allowance (1e-6 m) below the ground; the rows then hold there
+        assert np.abs(gaps).max(initial=0.0) < float(s["gap_allowance"]) + 1e-9, k
 
 
 @pytest.mark.parametrize("case", ["braun-nominal", "braun-fast", "braun-slow"])
