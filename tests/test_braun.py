@@ -153,7 +153,8 @@ def test_torque_map_minimizes_the_weighted_acceleration_error_when_underactuated
 
 
 FEASIBLE_SETS = {  # contact sets for the feasible-torque reading's tests (items, as the walker holds them)
-    "right_flat_knee": ("right_toe", "right_heel", "right_knee"), "right_heel_knee": ("right_heel", "right_knee"),
+    "right_flat": ("right_toe", "right_heel"), "right_flat_knee": ("right_toe", "right_heel", "right_knee"),
+    "right_heel_knee": ("right_heel", "right_knee"),
     "right_toe": ("right_toe",), "right_toe_left_heel": ("right_toe", "left_heel", "right_knee"),
     "both_flat_knees": ("right_toe", "right_heel", "left_toe", "left_heel", "right_knee", "left_knee"),
 }
@@ -236,11 +237,11 @@ def test_feasible_torques_never_pull_and_minimize_the_weighted_error(model):
             assert lam.min() >= -1e-8 * max(1, np.abs(lam).max()), (name, lam)
             if f["qp"].active:
                 binding += 1
-            J = cost(f["u"])
+            J, scale = cost(f["u"]), cost(np.zeros(6))  # the error without torques sets the scale
             for _ in range(200):
                 u = f["u"] + rng.normal(0, 1, 6) * rng.choice([1e-3, 1e-1, 10.0])
-                if motion(u)[1].min() >= 0:  # up to the tie-break's 1e-6 weight on G's null space (1e-9 seen)
-                    assert cost(u) >= J - 1e-7 * max(1.0, J), name
+                if motion(u)[1].min() >= 0:  # up to the tie-break's 1e-6 weight on G's null space
+                    assert cost(u) >= J - 1e-8 * scale, name
             H, rhs, C, dd = f["qp_problem"]
             W = list(f["qp"].active)
             grad = H @ f["u"] - rhs - C[W].T @ f["qp"].multipliers

@@ -121,9 +121,7 @@ class BraunSystem:
         """The feasible reading's torques and the real motion they give (eqs. 4, 5).
 
         u minimizes 1/2 u'Gu - rhs'u (eq. 5's M-weighted error to the desired acceleration;
-        G singular along torques that only load the constraints: a tiny multiple of eq.
-        (7)'s null-space penalty makes the optimum unique, and the minimum-norm one when no
-        bound is reached) subject to lambda_i >= 0 on the active unilateral items and, on
+        on G's null space a tiny tie-break, _split_null_space) subject to lambda_i >= 0 on the active unilateral items and, on
         the watched items (inactive, resting on their constraint when the mode began), a gap
         acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap and rate: no sinking)."""
         G, null, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, rows, rates = (
@@ -134,17 +132,39 @@ class BraunSystem:
         w = self.watch_omega
         C = np.vstack([lam_u[act], acc_u[wat]])
         d = np.concatenate([-lam0[act, 0], -acc0[wat, 0] - w * w * rows[wat, 0] - 2 * w * rates[wat, 0]])
-        scale = np.max(np.diag(null))
-        H = G + (1e-6 * np.max(np.diag(G)) / scale) * null if scale > 0 else G
+        H, f, T = self._split_null_space(G, null, rhs)
         key = (frozenset(items), frozenset(watch))
-        res = solve_qp(H, rhs, C, d, start=self._qp_start.get(key, ()))
+        res = solve_qp(H, f, C @ T, d, start=self._qp_start.get(key, ()))
         self._qp_start[key] = res.active
         if not res.exact:
             self.qp_infeasible_calls += 1
             self.qp_worst_violation = max(self.qp_worst_violation, res.violation)
-        u = res.u
+        u = T @ res.u
         return {"u": u, "qdd": qdd0[:, 0] + qdd_u @ u, "lam": lam0[:, 0] + lam_u @ u,
-                "row_acc": acc0[:, 0] + acc_u @ u, "qp": res, "qp_problem": (H, rhs, C, d)}
+                "row_acc": acc0[:, 0] + acc_u @ u, "qp": res, "qp_problem": (T @ H @ T.T, T @ f, C, d)}
+
+    @staticmethod
+    def _split_null_space(G, null, rhs):
+        """The QP's objective in coordinates v = T^T u that split off G's null space.
+
+        G is singular exactly on range(Z) (torques that only load the constraints), where eq.
+        (7)'s penalty Z Z^T is positive; elsewhere Z Z^T is zero, and in a mode without such
+        torques it is round-off (1e-28).  T = [R N] (eigenvectors of Z Z^T: N with eigenvalues
+        above 1e-12, its entries being O(0.01-1) m^2 where it exists, R the rest); on R the
+        objective is G's, on N (where G and rhs are round-off, dropped) the tie-break
+        1e-6 max(G_ii) Z Z^T / max eig: nearly free, so that the bounds use these torques
+        first, and zero when no bound binds (eq. (7)'s minimum-norm u).  Returns (H, f, T)."""
+        ev, V = np.linalg.eigh(null)
+        on_null = ev > 1e-12
+        if not on_null.any():
+            return G, rhs, np.eye(G.shape[0])
+        R, N = V[:, ~on_null], V[:, on_null]
+        T = np.hstack([R, N])
+        k = R.shape[1]
+        H = np.zeros_like(G)
+        H[:k, :k] = R.T @ G @ R
+        H[k:, k:] = np.diag(1e-6 * np.max(np.diag(G)) * ev[on_null] / ev[on_null].max())
+        return H, np.concatenate([R.T @ rhs, np.zeros(N.shape[1])]), T
 
     def rows(self, q, qd):
         d = self.dynamics(q, qd, self.control_vector((1, 1), 0.0), ())
