@@ -154,10 +154,10 @@ class BraunSystem:
         objective is G's, on N (where G and rhs are round-off, dropped) the tie-break
         1e-6 max(G_ii) Z Z^T / max eig: nearly free, so that the bounds use these torques
         first, and zero when no bound binds (eq. (7)'s minimum-norm u).  Returns (H, f, T)."""
+        if np.trace(null) <= 1e-12:  # Z Z^T is positive semidefinite: no eigenvalue above this
+            return G, rhs, np.eye(G.shape[0])
         ev, V = np.linalg.eigh(null)
         on_null = ev > 1e-12
-        if not on_null.any():
-            return G, rhs, np.eye(G.shape[0])
         R, N = V[:, ~on_null], V[:, on_null]
         T = np.hstack([R, N])
         k = R.shape[1]
