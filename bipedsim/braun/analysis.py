@@ -78,6 +78,15 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     normal_rows = [r for r in ROW_NAMES if r.endswith("_z")]
     worst_normal_impulse = min([v for d in imp for r, v in d.items() if r in normal_rows], default=0.0)
     worst_knee_impulse = min([v for d in imp for r, v in d.items() if r.endswith("_knee")], default=0.0)
+    # the friction an impact needs: |tangential| / normal impulse of each foot (its toe and heel
+    # summed) where the foot takes at least 1 N s; the feet that take less (the trailing foot at a
+    # heel strike) by their largest tangential impulse
+    impulse_ratios, small_tangential = [], []
+    for d in imp:
+        for side in SIDES:
+            px = sum(d.get(f"{side}_{p}_x", 0.0) for p in ("toe", "heel"))
+            pz = sum(d.get(f"{side}_{p}_z", 0.0) for p in ("toe", "heel"))
+            (impulse_ratios if pz >= 1.0 else small_tangential).append(abs(px) / pz if pz >= 1.0 else abs(px))
     # upper-body angle to the inertial horizontal (the slope of each sample's mode: a slope change)
     theta = x[:, 2] + np.array([walk.slope_of(walk.modes[name]) for name in res.phase])
     extra = {
@@ -89,6 +98,8 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "worst_pulling_knee_moment": min(worst_knee, 0.0),
         "worst_pulling_normal_impulse": min(worst_normal_impulse, 0.0),
         "worst_pulling_knee_impulse": min(worst_knee_impulse, 0.0),
+        "max_impulse_friction_ratio": max(impulse_ratios, default=0.0),
+        "max_tangential_impulse_light_foot": max(small_tangential, default=0.0),
         "qp_infeasible_calls": walk.system.qp_infeasible_calls,
         # how far the torques depart from eq. (7): the time share in which the feasible reading's
         # bounds bind, and the RMS of u - u_eq7 over the RMS of u_eq7 (both 0 under the other readings)
@@ -125,7 +136,9 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     extra["strikes"] = _strikes(walk, res, steps)
     extra["summary"] = {k: extra[k] for k in (
         "contact_release", "pulling_force_share", "worst_pulling_force", "worst_pulling_knee_moment",
-        "worst_pulling_normal_impulse", "worst_pulling_knee_impulse", "qp_infeasible_calls", "qp_binding_share",
+        "worst_pulling_normal_impulse", "worst_pulling_knee_impulse", "max_impulse_friction_ratio",
+        "max_tangential_impulse_light_foot",
+        "qp_infeasible_calls", "qp_binding_share",
         "torque_departure_from_eq7",
         "cost_of_transport", "cost_of_transport_abs", "paper_mean_speed", "speed_error_vs_paper",
         "initial_state_correction", "inconsistent_contact_events")}

@@ -60,6 +60,9 @@ SETTINGS = [
     Setting("knee_latch", "1", "-", "under contact_release=feasible, '1': the stance knee's lock (knee_lock_states) "
             "holds through impacts, a mechanical latch that takes the impulse (reported: worst_pulling_knee_impulse); "
             "'0': in an impact the knee stop is unilateral like the ground", "1|0", CONTACT),
+    Setting("friction_limit", 0.0, "-", "under contact_release=feasible, a Coulomb friction coefficient the "
+            "torques respect on each foot (|F_x| <= mu F_z); 0: none (the paper's no-slip contacts)", "nonnegative",
+            CONTACT),
     Setting("watch_omega", 50.0, "1/s", "under contact_release=feasible, an item released at rest may not come "
             "back faster than gap acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap: no sinking)", "positive",
             CONTACT),

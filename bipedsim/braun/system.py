@@ -78,6 +78,7 @@ class BraunSystem:
         self.locked_knee = self.reading in ("desired", "physical_locked", "feasible")
         self.watch_omega = float(settings["watch_omega"])
         self.knee_latch = settings["knee_latch"] == "1"
+        self.friction_limit = float(settings["friction_limit"])
         self.qp_worst_violation = 0.0  # the feasible reading's worst infeasible QP (N, N m or m/s^2)
         self.qp_infeasible_calls = 0
         self._qp_start: dict = {}  # the last working set of each contact set (a warm start only)
@@ -130,8 +131,19 @@ class BraunSystem:
         act = [ITEM_ROW[k] for k in ITEMS if k in items]
         wat = [ITEM_ROW[k] for k in ITEMS if k in watch]
         w = self.watch_omega
-        C = np.vstack([lam_u[act], acc_u[wat]])
-        d = np.concatenate([-lam0[act, 0], -acc0[wat, 0] - w * w * rows[wat, 0] - 2 * w * rates[wat, 0]])
+        C = [lam_u[act], acc_u[wat]]
+        d = [-lam0[act, 0], -acc0[wat, 0] - w * w * rows[wat, 0] - 2 * w * rates[wat, 0]]
+        if self.friction_limit > 0:  # Coulomb: |F_x| <= mu F_z on each foot (its toe and heel summed)
+            mu = self.friction_limit
+            for side in SIDES:
+                pts = [ITEM_ROWS[k] for k in (f"{side}_toe", f"{side}_heel") if k in items]
+                if pts:
+                    x, z = [r[0] for r in pts], [r[1] for r in pts]
+                    Fx_u, Fz_u = lam_u[x].sum(axis=0), lam_u[z].sum(axis=0)
+                    Fx0, Fz0 = lam0[x, 0].sum(), lam0[z, 0].sum()
+                    C.append(np.array([mu * Fz_u - Fx_u, mu * Fz_u + Fx_u]))
+                    d.append(np.array([Fx0 - mu * Fz0, -Fx0 - mu * Fz0]))
+        C, d = np.vstack(C), np.concatenate(d)
         H, f, T = self._split_null_space(G, null, rhs)
         key = (frozenset(items), frozenset(watch))
         res = solve_qp(H, f, C @ T, d, start=self._qp_start.get(key, ()))
