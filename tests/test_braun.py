@@ -209,8 +209,8 @@ def test_feasible_torques_never_pull_and_minimize_the_weighted_error(model):
     """Where eq. (7) would pull: the feasible torques' real forces (recomputed here with numpy, not
     the compiled maps) push on every active item, and no torque with pushing forces gets closer
     to the desired acceleration in eq. (5)'s M-weighted error (random feasible perturbations);
-    the QP's KKT conditions hold."""
-    system, rng, binding = _feasible_system(model), np.random.default_rng(23), 0
+    the QP's KKT conditions hold; with friction_limit each foot's force stays in its cone."""
+    system, rng, binding, coned = _feasible_system(model), np.random.default_rng(23), 0, 0
     for name, items in FEASIBLE_SETS.items():
         rows = _items_rows(items)
         indep = independent_rows(items)
@@ -233,6 +233,16 @@ def test_feasible_torques_never_pull_and_minimize_the_weighted_error(model):
 
             f = system.feasible_motion(q, qd, model.p, C_TABLE, frozenset(items))
             qdd, lam = motion(f["u"])
+            system.friction_limit = 0.5  # and with a Coulomb cone on each foot
+            fc = system.feasible_motion(q, qd, model.p, C_TABLE, frozenset(items))
+            system.friction_limit = 0.0
+            lam_c = fc["lam"]
+            if fc["qp"].exact:  # at a random state the cone and the bounds may admit no torque at all
+                coned += 1
+                for side, (tx, tz, hx, hz) in (("right", (0, 1, 2, 3)), ("left", (4, 5, 6, 7))):
+                    Fx, Fz = lam_c[tx] + lam_c[hx], lam_c[tz] + lam_c[hz]
+                    assert abs(Fx) <= 0.5 * Fz + 1e-7 * max(1.0, abs(Fz)), (name, Fx, Fz)
+                assert min(lam_c[ITEM_ROW[k]] for k in items) >= -1e-7 * max(1, np.abs(lam_c).max())
             np.testing.assert_allclose(qdd, f["qdd"], atol=1e-8 * max(1, np.abs(qdd).max()))
             assert lam.min() >= -1e-8 * max(1, np.abs(lam).max()), (name, lam)
             if f["qp"].active:
@@ -248,6 +258,7 @@ def test_feasible_torques_never_pull_and_minimize_the_weighted_error(model):
             assert np.abs(grad).max() < 1e-8 * max(1.0, np.abs(rhs).max())
             assert f["qp"].multipliers.min(initial=0.0) >= 0
     assert binding >= 10  # eq. (7) pulls in many random states, so the bounds bind there
+    assert coned >= 20
 
 
 def _integrate(model, x, c, rows, T, h=1e-3):
@@ -542,11 +553,14 @@ def test_same_inputs_give_the_same_numbers():
 def test_feasible_reading_walks_from_the_cycle_without_a_pulling_force():
     """The physically consistent variant: started on the walking cycle it walks, and no real
     normal force, knee-stop moment or normal impulse pulls (measured: 0 over 30 s in all three
-    gaits); the stance-knee latch's impulses at impacts are reported (-0.13 N m s measured)."""
-    s, mp = _resolve("braun-nominal", contact_release="feasible", init_from="cycle")
+    gaits), here with a friction cone of 0.6 on each foot; the stance-knee latch's impulses at
+    impacts are reported (-0.13 N m s measured)."""
+    s, mp = _resolve("braun-nominal", contact_release="feasible", init_from="cycle", friction_limit=0.6)
     r = run("braun-nominal", s, mp, steps=None, duration=4.0)
     e = r.extra
     assert r.status == "walking", r.reason
+    Fx, Fz = r.forces[:, [0, 2]], r.forces[:, [1, 3]]
+    assert np.all(np.abs(Fx) <= 0.6 * Fz + 1e-6)  # a foot in the air carries nothing: 0 <= 0
     assert e["initial_state_source"]["from"] == "cycle" and e["initial_state_source"]["t"] > 9.0
     assert e["pulling_force_share"] == 0.0 and e["worst_pulling_force"] >= -1e-6
     assert e["worst_pulling_knee_moment"] >= -1e-6 and e["worst_pulling_normal_impulse"] >= -1e-9
