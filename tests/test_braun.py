@@ -543,10 +543,11 @@ def test_live_steps_equal_the_final_ones_and_partial_steps_are_left_out():
     assert part["t_start"] == r.steps[-1].t_end and part["t_end"] == 4.0
 
 
-def test_same_inputs_give_the_same_numbers():
-    s, mp = _resolve("braun-slow")
-    a = run("braun-slow", s, mp, steps=None, duration=2.0)
-    b = run("braun-slow", s, mp, steps=None, duration=2.0)
+@pytest.mark.parametrize("reading", ["desired", "feasible"])
+def test_same_inputs_give_the_same_numbers(reading):
+    s, mp = _resolve("braun-slow", contact_release=reading, init_from="rest" if reading == "desired" else "cycle")
+    a = run("braun-slow", s, mp, steps=None, duration=1.5)
+    b = run("braun-slow", s, mp, steps=None, duration=1.5)
     assert np.array_equal(a.x, b.x) and np.array_equal(a.torques, b.torques)
 
 
