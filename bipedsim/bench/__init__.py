@@ -6,7 +6,8 @@
    extended-precision reference (precision.py), finite-difference errors over steps.
 2. Per-call costs of the main compiled functions, in a C loop (harness.c) and from
    Python (ctypes, the checked API, casadi.external, CasADi's virtual machine).
-3. Whole runs: case3 for 60 steps, braun-nominal for 10 s (simulation alone).
+3. Whole runs: case3 for 60 steps, braun-nominal for 10 s (and under its feasible reading, from the
+   walking cycle; simulation alone).
 4. Codegen: derivation, SX/CSE, writing and compilation per model, C size, and the
    derivation time of a generic planar chain of 3..15 links with its fitted exponent.
 5. The stride (Poincare) map of the settled case3 gait: its Jacobian and multipliers from
@@ -120,10 +121,14 @@ def whole_runs() -> dict:
     from ..cases import settings_table, walker_for
 
     out = {}
-    for case, kw in (("case3", {"steps": 60, "duration": None}), ("braun-nominal", {"steps": None, "duration": 10.0})):
-        settings, params = settings_table(case).resolve(case, {})
+    # the braun7 feasible reading (its QP in numpy, not on the C loop) from the walking cycle
+    feasible = {"contact_release": "feasible", "init_from": "cycle"}
+    for name, case, over, kw in (("case3", "case3", {}, {"steps": 60, "duration": None}),
+                                 ("braun-nominal", "braun-nominal", {}, {"steps": None, "duration": 10.0}),
+                                 ("braun-nominal/feasible", "braun-nominal", feasible, {"steps": None, "duration": 10.0})):
+        settings, params = settings_table(case).resolve(case, over)
         result = walker_for(case).run(case, settings, params, **kw)
-        out[case] = {"status": result.status, "simulated_s": result.simulated_time, "wall_s": result.wall_time,
+        out[name] = {"status": result.status, "simulated_s": result.simulated_time, "wall_s": result.wall_time,
                      "setup_s": result.setup_time, "realtime_factor": result.simulated_time / result.wall_time,
                      "numeric_jacobian": "not used: the integrator is explicit (DOPRI5), no run uses a Jacobian"}
     return out
@@ -299,7 +304,7 @@ def render(r: dict) -> str:
     L.append("")
     L.append("3. whole runs (simulation alone)")
     for case, row in r["runs"].items():
-        L.append(f"{case:<14} {row['status']:<8} {row['simulated_s']:7.2f} s simulated in {row['wall_s']:.3f} s: "
+        L.append(f"{case:<22} {row['status']:<8} {row['simulated_s']:7.2f} s simulated in {row['wall_s']:.3f} s: "
                  f"{row['realtime_factor']:.0f}x real time ({_mark(row['realtime_factor'] >= T['realtime_factor'])} "
                  f">= {T['realtime_factor']:.0f}x); start-up {row['setup_s']:.3f} s")
     L.append("")
