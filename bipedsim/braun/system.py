@@ -179,8 +179,9 @@ class BraunSystem:
         return H, np.concatenate([R.T @ rhs, np.zeros(N.shape[1])]), T
 
     def rows(self, q, qd):
-        d = self.dynamics(q, qd, self.control_vector((1, 1), 0.0), ())
-        return d["rows"], d["row_rates"], d["A"]
+        """Every row's value (gap), rate and gradient A (they depend on the state only)."""
+        out = self.f["gauss_dynamics"](q, qd, self.p, self.control_vector((1, 1), 0.0), row_mask(()))
+        return out[7][:, 0].copy(), out[8][:, 0].copy(), out[10].copy()
 
     def touching(self, q, qd) -> tuple[list[str], dict, dict]:
         """Items at zero gap (within gap_tol), with their gap rates."""
