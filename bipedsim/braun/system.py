@@ -121,10 +121,11 @@ class BraunSystem:
     def feasible_motion(self, q, qd, p, c, items, watch=()) -> dict:
         """The feasible reading's torques and the real motion they give (eqs. 4, 5).
 
-        u minimizes 1/2 u'Gu - rhs'u (eq. 5's M-weighted error to the desired acceleration;
-        on G's null space a tiny tie-break, _split_null_space) subject to lambda_i >= 0 on the active unilateral items and, on
-        the watched items (inactive, resting on their constraint when the mode began), a gap
-        acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap and rate: no sinking)."""
+        u minimizes 1/2 u'Gu - rhs'u (eq. 5's M-weighted error to the desired acceleration; on
+        G's null space a tiny tie-break, _split_null_space) subject to lambda_i >= 0 on the
+        active unilateral items; on the watched items (inactive, resting on their constraint
+        when the mode began) a gap acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap and
+        rate: no sinking); with friction_limit mu > 0, |F_x| <= mu F_z on each foot in contact."""
         G, null, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, rows, rates = (
             o.copy() for o in self.f["gauss_affine"](q, qd, p, c, row_mask(items)))
         rhs = rhs[:, 0]
