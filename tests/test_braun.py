@@ -621,6 +621,15 @@ def test_bad_input_names_the_value():
         run("braun-nominal", s, mp, steps=0, duration=None)
     with pytest.raises(ValueError, match="duration"):
         run("braun-nominal", s, mp, steps=None, duration=float("nan"))
+    with pytest.raises(ValueError, match=r"start\['x'\] must be 18 finite numbers"):
+        run("braun-nominal", s, mp, duration=1.0, start={"x": [0.0] * 9, "states": (1, 3)})
+    with pytest.raises(ValueError, match=r"start\['states'\]"):
+        run("braun-nominal", s, mp, duration=1.0, start={"x": np.zeros(18), "states": (1, 5)})
+    with pytest.raises(ValueError, match="init_from"):
+        _resolve("braun-nominal", init_from="standing")
+    s, mp = _resolve("braun-nominal", init_from="cycle", init_cycle_time=0.2)  # no right heel strike yet
+    with pytest.raises(ValueError, match="init_from=cycle: .* gave no right heel strike"):
+        run("braun-nominal", s, mp, duration=1.0)
 
 
 def test_initial_state_correction_is_small_and_consistent(model):
