@@ -104,13 +104,15 @@ def _build(args) -> int:
     names = model_names()
     for name in names:
         check_current(name)
+    from .braun.feasible_loop import library as feasible_library
     from .steploop import library
 
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # one compiler per core
-        loop = pool.submit(library)
+        loops = [pool.submit(library), pool.submit(feasible_library)]  # the inner loop, braun7's feasible step
         for name, lib in zip(names, pool.map(shared_library, names)):
             print(f"{name}: {lib}")
-        loop.result()
+        for loop in loops:
+            loop.result()
     return 0
 
 

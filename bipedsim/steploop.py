@@ -18,26 +18,26 @@ from .backend import compile_source
 
 SOURCE = Path(__file__).with_name("steploop.c")
 CAPACITY = 4096  # samples per call; a fuller buffer only costs one more call
-_dp = ctypes.POINTER(ctypes.c_double)
+DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 CODES = {0: "done", 1: "crossed", 2: "full", 3: "max_steps", -1: "nonfinite", -2: "too_small", -3: "guard_nonfinite",
          -4: "step_failed"}
 
 
-class _Fn(ctypes.Structure):
-    _fields_ = [("f", ctypes.c_void_p), ("arg", ctypes.POINTER(_dp)), ("res", ctypes.POINTER(_dp)),
-                ("iw", ctypes.POINTER(ctypes.c_longlong)), ("w", _dp)]
+class FnStruct(ctypes.Structure):  # fn_t: a function with the CasADi calling convention and its buffers
+    _fields_ = [("f", ctypes.c_void_p), ("arg", ctypes.POINTER(DOUBLE_P)), ("res", ctypes.POINTER(DOUBLE_P)),
+                ("iw", ctypes.POINTER(ctypes.c_longlong)), ("w", DOUBLE_P)]
 
 
 class _Options(ctypes.Structure):
     _fields_ = [("nx", ctypes.c_int), ("ng", ctypes.c_int), ("t_end", ctypes.c_double),
                 ("h_max", ctypes.c_double), ("h_min", ctypes.c_double), ("rtol", ctypes.c_double),
-                ("guard_tol", ctypes.c_double), ("atol", _dp), ("dirs", _dp), ("margin", _dp),
+                ("guard_tol", ctypes.c_double), ("atol", DOUBLE_P), ("dirs", DOUBLE_P), ("margin", DOUBLE_P),
                 ("max_steps", ctypes.c_longlong), ("k1_arg", ctypes.c_int), ("watch", ctypes.c_int)]
 
 
 class _State(ctypes.Structure):
-    _fields_ = [("x", _dp), ("t", ctypes.c_double), ("h", ctypes.c_double), ("fac_max", ctypes.c_double),
-                ("g", _dp), ("ref", _dp), ("x_prev", _dp), ("t_prev", ctypes.c_double), ("g_prev", _dp),
+    _fields_ = [("x", DOUBLE_P), ("t", ctypes.c_double), ("h", ctypes.c_double), ("fac_max", ctypes.c_double),
+                ("g", DOUBLE_P), ("ref", DOUBLE_P), ("x_prev", DOUBLE_P), ("t_prev", ctypes.c_double), ("g_prev", DOUBLE_P),
                 ("h_step", ctypes.c_double), ("n_steps", ctypes.c_longlong), ("n_rejected", ctypes.c_longlong),
                 ("n_step_calls", ctypes.c_longlong), ("n_guard_evals", ctypes.c_longlong),
                 ("watch_min", ctypes.c_double)]
@@ -59,14 +59,15 @@ def _library():
     return _lib
 
 
-def _fn(cf) -> _Fn:
-    return _Fn(ctypes.cast(cf._f, ctypes.c_void_p).value, ctypes.cast(cf._arg, ctypes.POINTER(_dp)),
-               ctypes.cast(cf._res, ctypes.POINTER(_dp)), ctypes.cast(cf._iw, ctypes.POINTER(ctypes.c_longlong)),
-               ctypes.cast(cf._w, _dp))
+def fn_struct(cf) -> FnStruct:
+    """The fn_t of a compiled function (anything with _f, _arg, _res, _iw, _w: bipedsim.backend.CompiledFunction)."""
+    return FnStruct(ctypes.cast(cf._f, ctypes.c_void_p).value, ctypes.cast(cf._arg, ctypes.POINTER(DOUBLE_P)),
+               ctypes.cast(cf._res, ctypes.POINTER(DOUBLE_P)), ctypes.cast(cf._iw, ctypes.POINTER(ctypes.c_longlong)),
+               ctypes.cast(cf._w, DOUBLE_P))
 
 
 def _ptr(a: np.ndarray):
-    return a.ctypes.data_as(_dp)
+    return a.ctypes.data_as(DOUBLE_P)
 
 
 class StepLoop:
@@ -74,7 +75,7 @@ class StepLoop:
 
     def __init__(self, step, step_fsal, margin, watch: int = -1):
         _library()  # compiled (once) now, not inside a timed run
-        self.step_fn, self.fsal_fn = _fn(step), _fn(step_fsal)
+        self.step_fn, self.fsal_fn = fn_struct(step), fn_struct(step_fsal)
         self._keep = (step, step_fsal)
         self.k1_arg = len(step_fsal.inputs) - 1
         self.nx = step.inputs[0].size
@@ -106,8 +107,9 @@ class StepLoop:
                         _ptr(self.margin), max_steps, self.k1_arg, self.watch)
         st = _State(_ptr(self.x), t, h, fac_max, _ptr(self.g), _ptr(ref), _ptr(self.x_prev), 0.0, _ptr(self.g_prev),
                     0.0, 0, 0, 0, 0, self.watch_min)
-        code = _library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts), ctypes.byref(st), _ptr(self.samples_t),
-                                           _ptr(self.samples_x), CAPACITY, ctypes.byref(self.n))
+        code = _library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts),
+                                           ctypes.byref(st), _ptr(self.samples_t), _ptr(self.samples_x), CAPACITY,
+                                           ctypes.byref(self.n))
         k = self.n.value
         self.watch_min = st.watch_min
         return CODES[code], st, self.samples_t[:k].copy(), self.samples_x[:k].copy()

@@ -10,6 +10,7 @@ import pytest
 import bipedsim
 from bipedsim.braun import CASES, SETTINGS, run
 from bipedsim.braun.system import ITEM_ROW, ITEMS, BraunSystem, independent_rows, row_mask
+from bipedsim.braun.walker import Mode
 from bipedsim.contact import energy_loss, impact_map
 from bipedsim.settings import SettingsTable
 
@@ -583,6 +584,51 @@ def test_feasible_reading_walks_from_the_cycle_without_a_pulling_force():
             gaps = np.array([model.point_position(k, x[:9])[1] for x in r.x[on][::10]])
         # an impact takes place gap_allowance (1e-6 m) below the ground; the rows then hold there
         assert np.abs(gaps).max(initial=0.0) < float(s["gap_allowance"]) + 1e-9, k
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.6])
+def test_feasible_c_step_solves_the_same_qp_as_numpy(mu):
+    """feasible.c (the QP, the null-space split, the bounds in C) gives the numpy path's state
+    derivative at the states of a feasible walk (measured 8e-14 relative)."""
+    from bipedsim.braun.feasible_loop import FeasibleSteps
+    from bipedsim.braun.walker import BraunWalk
+
+    s, mp = _resolve("braun-nominal", contact_release="feasible", init_from="cycle", friction_limit=mu)
+    r = run("braun-nominal", s, mp, steps=None, duration=2.0, in_c=False)
+    walk = BraunWalk(s, mp)
+    steps = FeasibleSteps(walk.model, float(s["watch_omega"]), mu)
+    modes = {}
+    for name in set(r.phase):  # the modes by name, as the run made them
+        bits, states = name[1:7], (int(name[9]), int(name[11]))
+        watch = name.split("-w")[1] if "-w" in name else "000000"
+        modes[name] = Mode(frozenset(k for k, b in zip(ITEMS, bits) if b == "1"), states, 0, 0,
+                           frozenset(k for k, b in zip(ITEMS, watch) if b == "1"))
+        assert modes[name].name == name
+    worst = 0.0
+    for i in range(0, len(r.t), 3):
+        mode, x = modes[r.phase[i]], r.x[i]
+        p, c = walk.p_of(mode), walk.control_vector(mode)
+        ref = walk.system.feasible_motion(x[:9], x[9:], p, c, mode.items, mode.watch)["qdd"]
+        got = steps.rhs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch))
+        np.testing.assert_array_equal(got[:9], x[9:])
+        worst = max(worst, np.abs(got[9:] - ref).max() / max(1.0, np.abs(ref).max()))
+    assert worst < 1e-11
+
+
+@pytest.mark.parametrize("reading", ["desired", "feasible"])
+def test_c_inner_loop_agrees_with_the_python_engine(reading):
+    """The C inner loop (and, under the feasible reading, its C step) against every step in
+    Python: the same events at the same times and states (measured: 2e-10 s, 3e-9 at the end).
+    The feasible torques are piecewise smooth (the QP's working set changes), so round-off
+    can move a step size at a kink: sample times may drift apart by ~4e-7 s between events."""
+    s, mp = _resolve("braun-nominal", contact_release=reading, init_from="rest" if reading == "desired" else "cycle")
+    a = run("braun-nominal", s, mp, steps=None, duration=2.0, in_c=True)
+    b = run("braun-nominal", s, mp, steps=None, duration=2.0, in_c=False)
+    assert a.status == b.status == "walking" and len(a.events) == len(b.events)
+    assert [e.name for e in a.events] == [e.name for e in b.events]
+    assert max(abs(ea.t - eb.t) for ea, eb in zip(a.events, b.events)) < 1e-8
+    assert max(np.abs(ea.x_plus - eb.x_plus).max() for ea, eb in zip(a.events, b.events)) < 1e-6
+    assert np.abs(a.x[-1] - b.x[-1]).max() < 1e-6
 
 
 @pytest.mark.parametrize("case", ["braun-nominal", "braun-fast", "braun-slow"])

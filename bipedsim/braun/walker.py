@@ -183,8 +183,9 @@ class ModeLoop:
 class BraunWalk:
     """One run: the model, its system, its modes and the reset map."""
 
-    def __init__(self, settings: dict, model_params: dict):
+    def __init__(self, settings: dict, model_params: dict, in_c: bool = True):
         self.settings = settings
+        self.in_c = in_c  # False: every step in Python (the reference for the C paths)
         self.params = model_parameters(settings, model_params)
         self.model = load_model("braun7", **self.params)
         self.system = BraunSystem(self.model, settings)
@@ -202,6 +203,8 @@ class BraunWalk:
         self.transitions: list[dict] = []
         self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
         self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
+        self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loop
+        self._feasible_loop: StepLoop | None = None
         self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
         self.stall_time = float(settings["stall_time"])
         self.stall_deadline = self.stall_time  # the "stalled" guard fires at this time
@@ -260,14 +263,22 @@ class BraunWalk:
         def guards(x, t):
             return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
 
-        if self.system.feasible:  # the QP's torques: the step in numpy on the compiled affine maps
-            n, system = self.n, self.system
+        if self.system.feasible:  # the QP's torques: steps in C (feasible.c); numpy (the reference)
+            n, system = self.n, self.system  # without a compiler
 
             def rhs(t, x):
                 motion = system.feasible_motion(x[:n], x[n:], p, c, mode.items, mode.watch)
                 return np.concatenate([x[n:], motion["qdd"]])
 
-            return Phase(name, dopri5_step(rhs), guards, GUARD_SPECS)
+            loop = self._feasible_mode_loop(mode, (p, c, m, o))
+            if loop is None:
+                return Phase(name, dopri5_step(rhs), guards, GUARD_SPECS)
+            steps, inputs = self._feasible_steps, loop.inputs
+
+            def step_c(x, t, h):
+                return steps.step_once(x, t, h, inputs)
+
+            return Phase(name, step_c, guards, GUARD_SPECS, loop=loop)
 
         def step(x, t, h):
             x_new, err = f_step(x, t, h, p, c, m)
@@ -282,10 +293,24 @@ class BraunWalk:
         self.system.p = self.p_of(mode)
         return self.system.dynamics(x[:n], x[n:], self.control_vector(mode), mode.items, mode.watch)
 
+    def _feasible_mode_loop(self, mode: Mode, inputs) -> "ModeLoop | None":
+        """The C inner loop on the feasible reading's C step, when the model is compiled."""
+        fns = self.model.functions["gauss_affine"], self.model.functions["gauss_guards"]
+        if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
+            return None
+        if self._feasible_steps is None:
+            from .feasible_loop import FeasibleSteps
+
+            self._feasible_steps = FeasibleSteps(self.model, self.system.watch_omega, self.system.friction_limit)
+            self._feasible_loop = StepLoop(self._feasible_steps.step, self._feasible_steps.fsal,
+                                           margin=np.zeros(len(GUARD_SPECS)))
+        steps = self._feasible_steps
+        return ModeLoop(self._feasible_loop, (steps.step, steps.fsal), (*inputs, steps.spec(mode.items, mode.watch)))
+
     def _mode_loop(self, inputs) -> "ModeLoop | None":
         """The engine's C inner loop for a mode, when the model is compiled."""
         fns = self.model.functions["gauss_loop_step"], self.model.functions["gauss_loop_step_fsal"]
-        if not all(isinstance(f, CompiledFunction) for f in fns):
+        if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
             return None
         if self._loop is None:
             self._loop = StepLoop(*fns, margin=np.zeros(len(GUARD_SPECS)))
@@ -348,12 +373,14 @@ class BraunWalk:
 
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
-        on_step: Callable[[StepRecord], None] | None = None, start: dict | None = None) -> WalkResult:
+        on_step: Callable[[StepRecord], None] | None = None, start: dict | None = None,
+        in_c: bool = True) -> WalkResult:
     """Simulate braun7 walking: the case's settings (resolved), physical parameters by name.
 
     start: {"x": state, "states": (right, left)} to start from a state of a walk (a heel
     strike of another run, say) instead of the case's q(0) at rest; its contacts are the
-    items touching there."""
+    items touching there.  in_c=False runs every step in Python (the reference the C inner
+    loop and the feasible reading's C step are tested against)."""
     t_setup = time.perf_counter()
     if steps is not None and (int(steps) != steps or steps < 1):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
@@ -365,7 +392,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
         start, source = cycle_state(case, settings, model_params)
     elif start is not None:
         source = {"from": "given state"}
-    walk = BraunWalk(settings, model_params)
+    walk = BraunWalk(settings, model_params, in_c)
     system = walk.system
     system.p = walk.p_of(Mode(frozenset(), (1, 1), 0))  # the ground at the start (flat before a slope change)
     if start is None:
@@ -416,6 +443,9 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
                    rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event,
                    on_sample=live.sample if live is not None else None)
     wall = time.perf_counter() - t0
+    if walk._feasible_steps is not None:  # the QPs solved in C count too
+        system.qp_infeasible_calls += walk._feasible_steps.infeasible_calls
+        system.qp_worst_violation = max(system.qp_worst_violation, walk._feasible_steps.worst_violation)
     if res.status in ("completed", "walking"):
         status, reason = "walking", (res.reason if res.status == "walking" else f"walked to t={t_end:g} s")
     elif res.status == "fell":
