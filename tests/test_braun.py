@@ -460,6 +460,35 @@ def test_keeps_walking_ten_seconds_after_a_disturbance(case, what):
     assert r.steps[-1].t_end > end - 1.5  # still stepping at the end
 
 
+FEASIBLE_ROBUSTNESS = {  # docs/modelling.md, the feasible reading's robustness: None walks, else the fall time
+    "push +200 N at 3 s": (dict(push_force=200, push_start=3.0), (None, None, None)),
+    "push +200 N at 5.3 s": (dict(push_force=200, push_start=5.3), (None, None, 9.16)),
+    "push -200 N at 3 s": (dict(push_force=-200, push_start=3.0), (6.01, 4.87, 4.96)),
+    "push -200 N at 5.3 s": (dict(push_force=-200, push_start=5.3), (8.11, None, 6.50)),
+    "slope +5": (dict(slope_deg=5), (1.40, 1.77, 1.85)), "slope -5": (dict(slope_deg=-5), (None, None, None)),
+    "mass +10%": (dict(mass_scale=1.1), (None, None, None)), "mass -10%": (dict(mass_scale=0.9), (2.17, None, 1.44)),
+    "length +10%": (dict(length_scale=1.1), (None, None, None)),
+    "length -10%": (dict(length_scale=0.9), (1.88, None, 3.06)),
+}
+
+
+@pytest.mark.parametrize("what", FEASIBLE_ROBUSTNESS)
+def test_feasible_reading_robustness_as_reported(what):
+    """The feasible reading from the walking cycle: each gait walks to 15 s after a push (9.5 s
+    or more after it) or 10 s on a slope or a scaled model, or falls when the table says
+    (to 0.01 s), and never pulls."""
+    over, outcomes = FEASIBLE_ROBUSTNESS[what]
+    for case, fall in zip(("braun-nominal", "braun-fast", "braun-slow"), outcomes):
+        s, mp = _resolve(case, contact_release="feasible", init_from="cycle", **{k: str(v) for k, v in over.items()})
+        end = 15.0 if "push_start" in over else 10.0
+        r = run(case, s, mp, steps=None, duration=end)
+        if fall is None:
+            assert r.status == "walking", (case, r.reason)
+        else:
+            assert r.status == "fell" and abs(r.t[-1] - fall) < 0.01, (case, r.reason)
+        assert r.extra["pulling_force_share"] == 0.0
+
+
 @pytest.mark.parametrize("case,walks", [("braun-nominal", False), ("braun-fast", False), ("braun-slow", True)])
 def test_uphill_five_degrees_from_rest(case, walks):
     """+5 deg: only the slow gait walks 10 s from rest (nominal falls at 3.9 s, fast at 4.5 s;
