@@ -92,6 +92,21 @@ def _trends(args) -> int:
     return 0
 
 
+def _readings(args) -> int:
+    from .braun import readings
+    from .settings import parse_assignments
+
+    rows = readings.measure(duration=args.duration, overrides=parse_assignments(args.set))
+    print(readings.report(rows, args.duration))
+    if args.json:
+        from pathlib import Path
+
+        from .output import write_json
+
+        write_json(Path(args.json), {"duration_s": args.duration, "runs": rows})
+    return 0
+
+
 def _build(args) -> int:
     from concurrent.futures import ThreadPoolExecutor
 
@@ -155,6 +170,12 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=60)
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=_trends)
+    p = sub.add_parser("readings", help="braun7: every contact-release reading on every gait, side by side")
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting for every run (repeatable), e.g. friction_limit=0.6")
+    p.add_argument("--json", metavar="FILE")
+    p.set_defaults(func=_readings)
     p = sub.add_parser("params", help="list the settings of a case, or the parameters of a model")
     p.add_argument("name", help="a case (case3, braun-nominal, ...) or a model (olensek8, braun7)")
     p.set_defaults(func=_params)

@@ -671,6 +671,24 @@ def test_feasible_reading_falls_backwards_from_rest(case):
     assert r.extra["pulling_force_share"] == 0.0
 
 
+def test_readings_command_compares_every_reading_on_every_gait(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "bipedsim", "readings", "--duration", "1.5", "--json",
+                          str(tmp_path / "r.json")], capture_output=True, text=True, check=True)
+    rows = json.loads((tmp_path / "r.json").read_text())["runs"]
+    assert len(rows) == 15 and {r["reading"] for r in rows} >= {"desired", "physical", "feasible, from the cycle"}
+    by = {(r["case"], r["reading"]): r for r in rows}
+    for case in CASES:
+        assert by[case, "desired"]["status"] == "walking" and by[case, "desired"]["pulling_force_share"] > 0.3
+        assert by[case, "physical"]["status"] == "fell"
+        assert by[case, "feasible, from the cycle"]["status"] == "walking"
+        assert by[case, "feasible, from the cycle"]["pulling_force_share"] == 0.0
+        assert case in out.stdout
+
+
 def test_physical_reading_reports_its_fall_with_time_and_cause():
     s, mp = _resolve("braun-nominal", contact_release="physical")
     r = run("braun-nominal", s, mp, steps=None, duration=10.0)
