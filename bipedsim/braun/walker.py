@@ -263,22 +263,8 @@ class BraunWalk:
         def guards(x, t):
             return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
 
-        if self.system.feasible:  # the QP's torques: steps in C (feasible.c); numpy (the reference)
-            n, system = self.n, self.system  # without a compiler
-
-            def rhs(t, x):
-                motion = system.feasible_motion(x[:n], x[n:], p, c, mode.items, mode.watch)
-                return np.concatenate([x[n:], motion["qdd"]])
-
-            loop = self._feasible_mode_loop(mode, (p, c, m, o))
-            if loop is None:
-                return Phase(name, dopri5_step(rhs), guards, GUARD_SPECS)
-            steps, inputs = self._feasible_steps, loop.inputs
-
-            def step_c(x, t, h):
-                return steps.step_once(x, t, h, inputs)
-
-            return Phase(name, step_c, guards, GUARD_SPECS, loop=loop)
+        if self.system.feasible:
+            return self._feasible_phase(name, mode, (p, c, m, o), guards)
 
         def step(x, t, h):
             x_new, err = f_step(x, t, h, p, c, m)
@@ -292,6 +278,25 @@ class BraunWalk:
         mode, n = self.modes[name], self.n
         self.system.p = self.p_of(mode)
         return self.system.dynamics(x[:n], x[n:], self.control_vector(mode), mode.items, mode.watch)
+
+    def _feasible_phase(self, name: str, mode: Mode, inputs, guards) -> Phase:
+        """A mode under the feasible reading: its steps in C (feasible.c) on the C inner loop, or,
+        without a compiler (or in_c=False), numpy stages of BraunSystem.feasible_motion (the reference)."""
+        loop = self._feasible_mode_loop(mode, inputs)
+        if loop is None:
+            n, system, (p, c, _, _) = self.n, self.system, inputs
+
+            def rhs(t, x):
+                motion = system.feasible_motion(x[:n], x[n:], p, c, mode.items, mode.watch)
+                return np.concatenate([x[n:], motion["qdd"]])
+
+            return Phase(name, dopri5_step(rhs), guards, GUARD_SPECS)
+        steps, loop_inputs = self._feasible_steps, loop.inputs
+
+        def step(x, t, h):  # one step from Python: for locating events
+            return steps.step_once(x, t, h, loop_inputs)
+
+        return Phase(name, step, guards, GUARD_SPECS, loop=loop)
 
     def _feasible_mode_loop(self, mode: Mode, inputs) -> "ModeLoop | None":
         """The C inner loop on the feasible reading's C step, when the model is compiled."""
