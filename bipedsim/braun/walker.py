@@ -1,9 +1,11 @@
 """braun7 walking: the hybrid system of one model for all phases, on the shared engine.
 
-A *mode* is (active items, leg states, push stage).  Each mode is one engine Phase whose
-step is one compiled DOPRI5 step of the closed loop (eqs. 4, 7, 8 with the mode's row
-mask and controller vector) and whose guards are compiled too: an inactive item's gap,
-an active item's force (release), the fall conditions and the push's start and end.
+A *mode* is (active items, leg states, push stage, slope stage; under the feasible reading
+also the watched items).  Each mode is one engine Phase whose step is one compiled DOPRI5
+step of the closed loop (eqs. 4, 7, 8 with the mode's row mask and controller vector; under
+the feasible reading the QP torques of feasible.c) and whose guards are compiled too: an
+inactive item's gap, an active item's force (release), the fall conditions and the push's
+start and end.
 Modes are made on first use.  A reset applies the impact map and the contact logic of
 bipedsim/braun/system.py, then the per-leg state machine of Fig. 3:
 
