@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..walking import StepRecord, WalkResult
-from .system import ITEM_ROW, ITEMS, ROWS as ROW_NAMES, SIDES, row_mask
+from .system import ITEM_ROW, ITEMS, SIDES, row_mask
 
 
 def sample_outputs(walk, res):
@@ -30,6 +30,30 @@ def sample_outputs(walk, res):
         binding[i] = bool(d["qp"].active) if "qp" in d else False
         active[i] = [k in walk.modes[res.phase[i]].items for k in ITEMS]
     return u, lam, lam_d, active, u_eq7, binding
+
+
+def impact_measures(events) -> dict:
+    """What the impacts ask of the contacts (impulses in N s, N m s at a knee stop).
+
+    A pulling normal impulse needs the ground to pull; a pulling knee impulse a latch (the
+    stance knee's lock in state 1 holds through impacts under the locked readings).  The
+    friction an impact needs is |tangential| / normal impulse of each foot (toe and heel
+    summed) where the foot takes at least 1 N s; a foot that takes less (the trailing foot at
+    a heel strike) is reported by its largest tangential impulse."""
+    normal, knee, ratios, light = [0.0], [0.0], [0.0], [0.0]
+    for ev in events:
+        imp = ev.info.get("impulses", {})
+        normal += [v for r, v in imp.items() if r.endswith("_z")]
+        knee += [v for r, v in imp.items() if r.endswith("_knee")]
+        for side in SIDES:
+            px = sum(imp.get(f"{side}_{p}_x", 0.0) for p in ("toe", "heel"))
+            pz = sum(imp.get(f"{side}_{p}_z", 0.0) for p in ("toe", "heel"))
+            if pz >= 1.0:
+                ratios.append(abs(px) / pz)
+            else:
+                light.append(abs(px))
+    return {"worst_pulling_normal_impulse": min(normal), "worst_pulling_knee_impulse": min(knee),
+            "max_impulse_friction_ratio": max(ratios), "max_tangential_impulse_light_foot": max(light)}
 
 
 def _dt_weights(t):
@@ -72,21 +96,6 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     cot = w_pos / (weight * distance) if distance > 0 else float("inf")
     cot_abs = w_abs / (weight * distance) if distance > 0 else float("inf")
     steps = step_records(walk, res, lam, active)
-    # impulses at the impacts (N s; N m s at a knee stop): a pulling one needs the ground to pull or a
-    # knee latch (the stance knee's lock in state 1 holds through impacts under the locked readings)
-    imp = [ev.info.get("impulses", {}) for ev in res.events]
-    normal_rows = [r for r in ROW_NAMES if r.endswith("_z")]
-    worst_normal_impulse = min([v for d in imp for r, v in d.items() if r in normal_rows], default=0.0)
-    worst_knee_impulse = min([v for d in imp for r, v in d.items() if r.endswith("_knee")], default=0.0)
-    # the friction an impact needs: |tangential| / normal impulse of each foot (its toe and heel
-    # summed) where the foot takes at least 1 N s; the feet that take less (the trailing foot at a
-    # heel strike) by their largest tangential impulse
-    impulse_ratios, small_tangential = [], []
-    for d in imp:
-        for side in SIDES:
-            px = sum(d.get(f"{side}_{p}_x", 0.0) for p in ("toe", "heel"))
-            pz = sum(d.get(f"{side}_{p}_z", 0.0) for p in ("toe", "heel"))
-            (impulse_ratios if pz >= 1.0 else small_tangential).append(abs(px) / pz if pz >= 1.0 else abs(px))
     # upper-body angle to the inertial horizontal (the slope of each sample's mode: a slope change)
     theta = x[:, 2] + np.array([walk.slope_of(walk.modes[name]) for name in res.phase])
     extra = {
@@ -96,10 +105,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "pulling_knee_share": float(w[knee.any(axis=1)].sum() / contact_time) if contact_time else 0.0,
         "worst_pulling_force": min(worst_normal, 0.0),
         "worst_pulling_knee_moment": min(worst_knee, 0.0),
-        "worst_pulling_normal_impulse": min(worst_normal_impulse, 0.0),
-        "worst_pulling_knee_impulse": min(worst_knee_impulse, 0.0),
-        "max_impulse_friction_ratio": max(impulse_ratios, default=0.0),
-        "max_tangential_impulse_light_foot": max(small_tangential, default=0.0),
+        **impact_measures(res.events),
         "qp_infeasible_calls": walk.system.qp_infeasible_calls,
         # how far the torques depart from eq. (7): the time share in which the feasible reading's
         # bounds bind, and the RMS of u - u_eq7 over the RMS of u_eq7 (both 0 under the other readings)
