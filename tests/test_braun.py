@@ -642,6 +642,12 @@ def test_feasible_c_step_solves_the_same_qp_as_numpy(mu):
         np.testing.assert_array_equal(got[:9], x[9:])
         worst = max(worst, np.abs(got[9:] - ref).max() / max(1.0, np.abs(ref).max()))
     assert worst < 1e-11
+    # a non-finite state gives a non-finite derivative (the engine then stops with "non-finite
+    # state"), never a finite guess
+    mode = next(iter(modes.values()))
+    bad = steps.rhs(np.full(18, np.nan), walk.p_of(mode), walk.control_vector(mode), row_mask(mode.items),
+                    steps.spec(mode.items, mode.watch))
+    assert np.isnan(bad).all() and steps.infeasible_calls >= 1
 
 
 @pytest.mark.parametrize("reading", ["desired", "feasible"])

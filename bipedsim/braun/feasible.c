@@ -229,6 +229,8 @@ static int solve_qp(qp_t *Q, double *v, int *W, int *k) {
     double A[NU * NU], b[NU];
     memcpy(A, Q->H, sizeof A);
     memcpy(b, Q->f, sizeof b);
+    *k = 0;
+    for (int i = 0; i < NU; i++) v[i] = NAN;  /* a singular or non-finite problem: no torques, said so */
     if (solve(NU, A, b)) return 0;
     memcpy(v, b, sizeof b);
     for (int it = 0; it < 100; it++) {
@@ -246,10 +248,12 @@ static int solve_qp(qp_t *Q, double *v, int *W, int *k) {
                 b[r] += rho * Q->C[i * NU + r] * Q->d[i];
             }
         }
-        if (solve(NU, A, b)) return 0;
+        if (solve(NU, A, b)) {
+            for (int i = 0; i < NU; i++) v[i] = NAN;
+            return 0;
+        }
         memcpy(v, b, sizeof b);
     }
-    *k = 0;
     return 0;
 }
 
@@ -257,7 +261,7 @@ static int solve_qp(qp_t *Q, double *v, int *W, int *k) {
 
 #define AT(M, rows, i, j) ((M)[(i) + (ci)(j) * (rows)])  /* generated outputs are column-major */
 
-/* xdot = (qd, qdd(u)) with u the QP's torques at x. Returns 0, or 1 on a failed evaluation. */
+/* xdot = (qd, qdd(u)) with u the QP's torques at x. Returns 0, or 1 when the generated function fails. */
 static int rhs(ctx_t *X, const double *x, const double *spec, double *xdot) {
     fn_t *A = &X->affine;
     memcpy(A->arg[0], x, sizeof(double) * NQ);
@@ -365,9 +369,7 @@ static int rhs(ctx_t *X, const double *x, const double *spec, double *xdot) {
         for (int j = 0; j < NU; j++) s += AT(qdd_u, NQ, i, j) * u[j];
         xdot[NQ + i] = s;
     }
-    for (int i = 0; i < NX; i++)
-        if (!isfinite(xdot[i])) return 1;
-    return 0;
+    return 0;  /* a non-finite derivative goes on: the loop reports a non-finite state, as for a generated step */
 }
 
 /* The step, with the generated step's signature: arg = x, t, h, p, c, m, o, spec[, k1];

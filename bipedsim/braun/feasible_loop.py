@@ -102,8 +102,8 @@ class FeasibleSteps:
         for buf, value in zip(st.inputs[3:], inputs, strict=True):
             buf[:] = value
         if st._f(st._arg, st._res, st._iw, st._w, 0):
-            raise FloatingPointError(f"the feasible step failed at t={t:.6g} (non-finite state derivative)")
-        return st.outputs[0][:, 0].copy(), st.outputs[1][:, 0].copy()
+            raise RuntimeError(f"the feasible step's generated functions failed at t={t:.6g}")
+        return st.outputs[0][:, 0].copy(), st.outputs[1][:, 0].copy()  # non-finite: the engine says so
 
     def rhs(self, x, p, c, m, spec) -> np.ndarray:
         """The state derivative at x (for tests)."""
@@ -112,7 +112,7 @@ class FeasibleSteps:
         code = library().braun_feasible_rhs(ctypes.cast(self._ptr, DOUBLE_P), *[a.ctypes.data_as(DOUBLE_P) for a in args],
                                             out.ctypes.data_as(DOUBLE_P))
         if code:
-            raise FloatingPointError("the feasible step's state derivative failed (non-finite)")
+            raise RuntimeError("the feasible step's generated functions failed")
         return out
 
     @property
