@@ -618,7 +618,8 @@ def test_feasible_reading_walks_from_the_cycle_without_a_pulling_force():
 @pytest.mark.parametrize("mu", [0.0, 0.6])
 def test_feasible_c_step_solves_the_same_qp_as_numpy(mu):
     """feasible.c (the QP, the null-space split, the bounds in C) gives the numpy path's state
-    derivative at the states of a feasible walk (measured 8e-14 relative)."""
+    derivative, torques, forces and binding bounds at the states of a feasible walk (measured
+    8e-14 relative)."""
     from bipedsim.braun.feasible_loop import FeasibleSteps
     from bipedsim.braun.walker import BraunWalk
 
@@ -637,10 +638,12 @@ def test_feasible_c_step_solves_the_same_qp_as_numpy(mu):
     for i in range(0, len(r.t), 3):
         mode, x = modes[r.phase[i]], r.x[i]
         p, c = walk.p_of(mode), walk.control_vector(mode)
-        ref = walk.system.feasible_motion(x[:9], x[9:], p, c, mode.items, mode.watch)["qdd"]
-        got = steps.rhs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch))
-        np.testing.assert_array_equal(got[:9], x[9:])
-        worst = max(worst, np.abs(got[9:] - ref).max() / max(1.0, np.abs(ref).max()))
+        ref = walk.system.feasible_motion(x[:9], x[9:], p, c, mode.items, mode.watch)
+        got = steps.outputs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch))
+        np.testing.assert_array_equal(got["xdot"][:9], x[9:])
+        for a, b in ((got["xdot"][9:], ref["qdd"]), (got["u"], ref["u"]), (got["lam"], ref["lam"])):
+            worst = max(worst, np.abs(a - b).max() / max(1.0, np.abs(b).max()))
+        assert got["qp_binding"] == bool(ref["qp"].active)
     assert worst < 1e-11
     # a non-finite state gives a non-finite derivative (the engine then stops with "non-finite
     # state"), never a finite guess

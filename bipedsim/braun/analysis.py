@@ -27,7 +27,7 @@ def sample_outputs(walk, res):
     for i in range(N):
         d = walk.outputs(res.phase[i], res.x[i])
         u[i], lam[i], lam_d[i], u_eq7[i] = d["u"], d["lam"], d["lam_d"], d["u_eq7"]
-        binding[i] = bool(d["qp"].active) if "qp" in d else False
+        binding[i] = d["qp_binding"]
         active[i] = [k in walk.modes[res.phase[i]].items for k in ITEMS]
     return u, lam, lam_d, active, u_eq7, binding
 

@@ -32,7 +32,7 @@ typedef struct {
     fn_t affine;               /* braun7_gauss_affine(q, qd, p, c, m) */
     fn_t guards;               /* braun7_gauss_guards(x, t, p, c, m, o) */
     int np, nc, nm, no, ng;
-    double a[7][7], cst[7], e[7];  /* the tableau of bipedsim.hybrid (row 6 of a is B5) */
+    double a[7][7], e[7];      /* the tableau of bipedsim.hybrid (row 6 of a is B5; the loop is autonomous) */
     long long infeasible_calls;
     double worst_violation;
     int start[MAXC], n_start;  /* the last working set: a warm start only */
@@ -262,7 +262,8 @@ static int solve_qp(qp_t *Q, double *v, int *W, int *k) {
 #define AT(M, rows, i, j) ((M)[(i) + (ci)(j) * (rows)])  /* generated outputs are column-major */
 
 /* xdot = (qd, qdd(u)) with u the QP's torques at x. Returns 0, or 1 when the generated function fails. */
-static int rhs(ctx_t *X, const double *x, const double *spec, double *xdot) {
+static int rhs(ctx_t *X, const double *x, const double *spec, double *xdot, double *u_out, double *lam_out,
+               int *n_binding) {
     fn_t *A = &X->affine;
     memcpy(A->arg[0], x, sizeof(double) * NQ);
     memcpy(A->arg[1], x + NQ, sizeof(double) * NQ);
@@ -363,6 +364,14 @@ static int rhs(ctx_t *X, const double *x, const double *spec, double *xdot) {
         u[i] = 0;
         for (int j = 0; j < NU; j++) u[i] += T[i * NU + j] * v[j];
     }
+    if (u_out) memcpy(u_out, u, sizeof u);
+    if (lam_out)
+        for (int i = 0; i < NROW; i++) {
+            double s = lam0[i];
+            for (int j = 0; j < NU; j++) s += AT(lam_u, NROW, i, j) * u[j];
+            lam_out[i] = s;
+        }
+    if (n_binding) *n_binding = k;
     memcpy(xdot, x + NQ, sizeof(double) * NQ);
     for (int i = 0; i < NQ; i++) {
         double s = qdd0[i];
@@ -383,14 +392,14 @@ static int step(const double **arg, double **res, double *w, int fsal) {
     memcpy(A->arg[4], arg[5], sizeof(double) * X->nm);
     double k[7][NX], xi[NX];
     if (fsal) memcpy(k[0], arg[8], sizeof(double) * NX);
-    else if (rhs(X, x, spec, k[0])) return 1;
+    else if (rhs(X, x, spec, k[0], NULL, NULL, NULL)) return 1;
     for (int s = 1; s < 7; s++) {
         for (int i = 0; i < NX; i++) {
             double acc = 0;
             for (int j = 0; j < s; j++) acc += X->a[s][j] * k[j][i];
             xi[i] = x[i] + h * acc;
         }
-        if (rhs(X, xi, spec, k[s])) return 1;
+        if (rhs(X, xi, spec, k[s], NULL, NULL, NULL)) return 1;
     }
     (void)t;
     for (int i = 0; i < NX; i++) {  /* the last stage point is y5 (first same as last) */
@@ -421,12 +430,13 @@ int braun_feasible_step_fsal(const double **arg, double **res, ci *iw, double *w
     return step(arg, res, w, 1);
 }
 
-/* The state derivative alone (for tests against the numpy path): xdot = f(x). */
-int braun_feasible_rhs(double *w, const double *p, const double *c, const double *m, const double *spec,
-                       const double *x, double *xdot) {
+/* The state derivative at x and what the run reports there: the torques u, the real forces
+ * lambda (10 rows) and the number of bounds the QP holds (its working set). */
+int braun_feasible_outputs(double *w, const double *p, const double *c, const double *m, const double *spec,
+                           const double *x, double *xdot, double *u, double *lam, int *n_binding) {
     ctx_t *X = (ctx_t *)w;
     memcpy(X->affine.arg[2], p, sizeof(double) * X->np);
     memcpy(X->affine.arg[3], c, sizeof(double) * X->nc);
     memcpy(X->affine.arg[4], m, sizeof(double) * X->nm);
-    return rhs(X, x, spec, xdot);
+    return rhs(X, x, spec, xdot, u, lam, n_binding);
 }

@@ -4,8 +4,9 @@
 bipedsim.steploop.StepLoop (a C function with the CasADi calling convention, its argument and
 result buffers): `step(x, t, h, p, c, m, o, spec) -> (x_new, err, g_new, k_last)` and `fsal`,
 the same given k1.  Each Dormand-Prince stage solves the QP of BraunSystem.feasible_motion in C
-on the compiled affine maps; `spec(items, watch)` encodes a mode's bounds.  `rhs` evaluates the
-state derivative alone, for the tests against the numpy path.
+on the compiled affine maps; `spec(items, watch)` encodes a mode's bounds.  `outputs` gives
+the state derivative, torques and forces at one state (the run's samples; the tests against
+the numpy path).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..backend import compile_source
-from ..hybrid import DOPRI5_A, DOPRI5_C, DOPRI5_E
+from ..hybrid import DOPRI5_A, DOPRI5_E
 from ..steploop import DOUBLE_P, FnStruct, fn_struct
 from .system import ITEM_ROW, ITEM_ROWS, ITEMS, SIDES
 
@@ -28,7 +29,7 @@ MAX_BOUNDS = 10
 class _Ctx(ctypes.Structure):
     _fields_ = [("affine", FnStruct), ("guards", FnStruct), ("np", ctypes.c_int), ("nc", ctypes.c_int), ("nm", ctypes.c_int),
                 ("no", ctypes.c_int), ("ng", ctypes.c_int), ("a", (ctypes.c_double * 7) * 7),
-                ("cst", ctypes.c_double * 7), ("e", ctypes.c_double * 7), ("infeasible_calls", ctypes.c_longlong),
+                ("e", ctypes.c_double * 7), ("infeasible_calls", ctypes.c_longlong),
                 ("worst_violation", ctypes.c_double), ("start", ctypes.c_int * MAX_BOUNDS), ("n_start", ctypes.c_int)]
 
 
@@ -39,7 +40,7 @@ def library():
     global _lib
     if _lib is None:
         _lib = ctypes.CDLL(str(compile_source(SOURCE)))
-        for name in ("braun_feasible_step", "braun_feasible_step_fsal", "braun_feasible_rhs"):
+        for name in ("braun_feasible_step", "braun_feasible_step_fsal", "braun_feasible_outputs"):
             getattr(_lib, name).restype = ctypes.c_int
     return _lib
 
@@ -70,7 +71,7 @@ class FeasibleSteps:
             for j, v in enumerate(row):
                 self.ctx.a[i][j] = v
         for i in range(7):
-            self.ctx.cst[i], self.ctx.e[i] = DOPRI5_C[i], DOPRI5_E[i]
+            self.ctx.e[i] = DOPRI5_E[i]
         ptr = ctypes.pointer(self.ctx)
         nx = sizes[0]
         step_in = [nx, 1, 1, *sizes[2:], SPEC_SIZE]
@@ -105,15 +106,20 @@ class FeasibleSteps:
             raise RuntimeError(f"the feasible step's generated functions failed at t={t:.6g}")
         return st.outputs[0][:, 0].copy(), st.outputs[1][:, 0].copy()  # non-finite: the engine says so
 
-    def rhs(self, x, p, c, m, spec) -> np.ndarray:
-        """The state derivative at x (for tests)."""
-        out = np.zeros(x.size)
+    def outputs(self, x, p, c, m, spec) -> dict:
+        """At a state x: the state derivative, the torques u, the real lambda and whether a bound
+        of the QP holds (what the run reports at each sample)."""
+        xdot, u, lam, k = np.zeros(x.size), np.zeros(6), np.zeros(10), ctypes.c_int(0)
         args = [np.ascontiguousarray(a, dtype=float) for a in (p, c, m, spec, x)]
-        code = library().braun_feasible_rhs(ctypes.cast(self._ptr, DOUBLE_P), *[a.ctypes.data_as(DOUBLE_P) for a in args],
-                                            out.ctypes.data_as(DOUBLE_P))
+        code = library().braun_feasible_outputs(ctypes.cast(self._ptr, DOUBLE_P), *[a.ctypes.data_as(DOUBLE_P) for a in args],
+                                                *[a.ctypes.data_as(DOUBLE_P) for a in (xdot, u, lam)], ctypes.byref(k))
         if code:
             raise RuntimeError("the feasible step's generated functions failed")
-        return out
+        return {"xdot": xdot, "u": u, "lam": lam, "qp_binding": k.value > 0}
+
+    def rhs(self, x, p, c, m, spec) -> np.ndarray:
+        """The state derivative at x."""
+        return self.outputs(x, p, c, m, spec)["xdot"]
 
     @property
     def infeasible_calls(self) -> int:

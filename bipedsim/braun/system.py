@@ -107,14 +107,15 @@ class BraunSystem:
         return {f"{side}_knee" for side, k in zip(SIDES, states) if self.locked_knee and k in self.lock_states}
 
     # --- evaluations ----------------------------------------------------------------
-    def dynamics(self, q, qd, c, items, watch=()) -> dict:
+    def dynamics(self, q, qd, c, items, watch=(), feasible: bool | None = None) -> dict:
         """Accelerations, torques and forces (real and desired) in the set `items`; under the
-        feasible reading u, q_dd, lambda and the row accelerations are those of its QP."""
+        feasible reading (or feasible=True) u, q_dd, lambda and the row accelerations are those
+        of its QP, else eq. (7)'s."""
         out = self.f["gauss_dynamics"](q, qd, self.p, c, row_mask(items))
         names = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
         d = {k: out[i][:, 0].copy() for i, k in enumerate(names)} | {"A": out[10].copy(), "b": out[11][:, 0].copy()}
         d["u_eq7"] = d["u"]
-        if self.feasible:
+        if self.feasible if feasible is None else feasible:
             d |= self.feasible_motion(q, qd, self.p, c, items, watch)
         return d
 

@@ -207,6 +207,7 @@ class BraunWalk:
         self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
         self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loop
         self._feasible_loop: StepLoop | None = None
+        self._outputs: dict = {}  # outputs() by (mode, state)
         self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
         self.stall_time = float(settings["stall_time"])
         self.stall_deadline = self.stall_time  # the "stalled" guard fires at this time
@@ -275,11 +276,28 @@ class BraunWalk:
         return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
 
     def outputs(self, name: str, x: np.ndarray) -> dict:
-        """BraunSystem.dynamics at a state x of the mode `name`: the reading's torques u (and eq.
-        (7)'s, u_eq7), the real lambda, lambda_d, ..."""
+        """What a run reports at a state x of the mode `name`: the reading's torques u (and eq.
+        (7)'s, u_eq7), the real lambda, lambda_d and whether the feasible QP holds a bound.
+
+        Under the feasible reading the torques come from feasible.c when it is built (the
+        numpy QP is the reference).  Memoized: the live step table and the summary ask for
+        the same samples."""
+        key = (name, x.tobytes())
+        if key in self._outputs:
+            return self._outputs[key]
         mode, n = self.modes[name], self.n
-        self.system.p = self.p_of(mode)
-        return self.system.dynamics(x[:n], x[n:], self.control_vector(mode), mode.items, mode.watch)
+        self.system.p = p = self.p_of(mode)
+        c = self.control_vector(mode)
+        fast = self._feasible_steps is not None
+        d = self.system.dynamics(x[:n], x[n:], c, mode.items, mode.watch, feasible=self.system.feasible and not fast)
+        out = {k: d[k] for k in ("u", "u_eq7", "lam", "lam_d")} | {"qp_binding": bool(d["qp"].active) if "qp" in d
+                                                                    else False}
+        if fast:
+            steps = self._feasible_steps
+            out |= {k: v for k, v in steps.outputs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch)
+                                                   ).items() if k != "xdot"}
+        self._outputs[key] = out
+        return out
 
     def _feasible_phase(self, name: str, mode: Mode, inputs, guards) -> Phase:
         """A mode under the feasible reading: its steps in C (feasible.c) on the C inner loop, or,
