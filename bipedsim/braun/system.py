@@ -33,18 +33,22 @@ import math
 import numpy as np
 
 from ..contact import impact_map
+from ..generated import model_entry
 from ..qp import solve_qp
 
-ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
-        "left_toe_x", "left_toe_z", "left_heel_x", "left_heel_z", "right_knee", "left_knee")
-ITEMS = ("right_toe", "right_heel", "left_toe", "left_heel", "right_knee", "left_knee")
-ITEM_ROWS = {"right_toe": (0, 1), "right_heel": (2, 3), "left_toe": (4, 5), "left_heel": (6, 7),
-             "right_knee": (8,), "left_knee": (9,)}
-ITEM_ROW = {k: v[-1] for k, v in ITEM_ROWS.items()}  # the unilateral row of each item
-LEG_PARAMS = ("k_hip", "b_hip", "theta_l", "k_knee", "b_knee", "k_ankle", "b_ankle", "theta_a", "hip_rel")
-# index of each controller entry in c (codegen/models/braun7_control.py CONTROL_PARAMS)
-C_INDEX = {name: i for i, name in enumerate(("k_body", "b_body", "theta_b", *(f"{s}_{k}" for s in ("right", "left")
-                                                                            for k in LEG_PARAMS), "push_force"))}
+# The layout of the generated functions' rows, items, controller vector c and guards, as
+# codegen/models/braun7_control.py wrote it into the manifest (one source, not a copy).
+LAYOUT = model_entry("braun7")["gauss"]
+ROWS = tuple(LAYOUT["rows"])
+ITEMS = tuple(LAYOUT["unilateral"])  # toe and heel of each foot, each knee stop
+ITEM_ROW = dict(zip(ITEMS, LAYOUT["unilateral_rows"]))  # the unilateral row of each item
+# an active toe or heel holds its point's x (no-slip) and z (non-penetration) rows, a knee its stop row
+ITEM_ROWS = {k: tuple(ROWS.index(r) for r in (f"{k}_x", f"{k}_z")) if "knee" not in k else (ITEM_ROW[k],)
+             for k in ITEMS}
+C_INDEX = {name: i for i, name in enumerate(LAYOUT["control_params"])}  # each controller entry's index in c
+LEG_PARAMS = tuple(name.removeprefix("right_") for name in LAYOUT["control_params"] if name.startswith("right_"))
+GUARD_NAMES = tuple(LAYOUT["guards"])
+GUARD_OPTIONS = tuple(LAYOUT["guard_options"])
 SIDES = ("right", "left")
 
 
@@ -94,13 +98,15 @@ class BraunSystem:
     def control_vector(self, states: tuple[int, int], push: float) -> np.ndarray:
         """c for leg states (right, left) and a push force (N)."""
         s = self.s
-        c = [s["k_body"], s["b_body"], math.radians(s["theta_b"])]
-        for k in states:
+        c = np.zeros(len(C_INDEX))
+        c[C_INDEX["k_body"]], c[C_INDEX["b_body"]] = s["k_body"], s["b_body"]
+        c[C_INDEX["theta_b"]] = math.radians(s["theta_b"])
+        for side, k in zip(SIDES, states):
             for name in LEG_PARAMS:
                 v = s[f"{name}_s{k}"]
-                c.append(math.radians(v) if name.startswith("theta") else float(v))
-        c.append(push)
-        return np.array(c, dtype=float)
+                c[C_INDEX[f"{side}_{name}"]] = math.radians(v) if name.startswith("theta") else float(v)
+        c[C_INDEX["push_force"]] = push
+        return c
 
     def locked(self, states: tuple[int, int]) -> set[str]:
         """Items that may not release: the stance knee in state 1 under the locked readings."""

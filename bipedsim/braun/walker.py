@@ -29,11 +29,10 @@ from ..model import load_model
 from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult
 from .cases import PAPER_SPEED
-from .system import C_INDEX, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
+from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
-GUARD_NAMES = (*ITEMS, "upper_body_low", "right_knee_ground", "left_knee_ground", "hip_ground",
-               "upper_body_top_ground", "stalled", "push_on", "push_off")
 GUARD_SPECS = tuple(Guard(name, +1 if name.startswith("push") else -1) for name in GUARD_NAMES)
+STALL_DEADLINE = GUARD_OPTIONS.index("stall_deadline")
 FALLS = {"upper_body_low": "the upper body's mass centre fell below y_fall",
          "right_knee_ground": "the right knee hit the ground", "left_knee_ground": "the left knee hit the ground",
          "hip_ground": "the hip hit the ground", "upper_body_top_ground": "the upper body hit the ground",
@@ -218,7 +217,7 @@ class BraunWalk:
         self.heel_strikes.append(t)
         self.stall_deadline = t + self.stall_time
         for o in self.options:
-            o[-1] = self.stall_deadline
+            o[STALL_DEADLINE] = self.stall_deadline
 
     def transition(self, states, before, after) -> tuple[int, int]:
         return transition(states, before, after, self.strike_from)
@@ -258,9 +257,13 @@ class BraunWalk:
         window = {0: self.push_window, 1: (-big, self.push_window[1]), 2: (-big, -big)}[mode.push]
         if self.push_force == 0.0:
             window = (big, big)
-        o = np.array([*(0.0 if k in lock else 1.0 for k in ITEMS), self.system.use_desired,
-                      float(self.settings["y_fall"]), *window, float(self.settings["gap_allowance"]),
-                      *(self.system.threshold[k] for k in ITEMS), self.stall_deadline])
+        options = {"use_desired": self.system.use_desired, "y_fall": float(self.settings["y_fall"]),
+                   "push_start": window[0], "push_end": window[1],
+                   "gap_allowance": float(self.settings["gap_allowance"]), "stall_deadline": self.stall_deadline}
+        for k in ITEMS:
+            options[f"release_{k}"] = 0.0 if k in lock else 1.0
+            options[f"threshold_{k}"] = self.system.threshold[k]
+        o = np.array([options[name] for name in GUARD_OPTIONS])
         self.options.append(o)  # its stall deadline moves with every heel strike
 
         def guards(x, t):
