@@ -15,20 +15,19 @@ from ..walking import StepRecord, WalkResult
 from .system import ITEM_ROW, ITEMS, SIDES, row_mask
 
 
-def sample_outputs(walk, res):
-    """u, lambda (real), lambda_d, eq. (7)'s torques and whether the feasible reading's bounds
-    bind, at every sample, with the active item masks."""
-    N = len(res.t)
+def sample_outputs(walk, phases, x):
+    """u, lambda (real), lambda_d, the active item masks, eq. (7)'s torques and whether the
+    feasible reading's bounds bind, at the samples x (one row each) in their phases."""
+    N = len(x)
     u, u_eq7 = np.zeros((N, 6)), np.zeros((N, 6))
     lam = np.zeros((N, 10))
     lam_d = np.zeros((N, 10))
     active = np.zeros((N, len(ITEMS)), dtype=bool)
     binding = np.zeros(N, dtype=bool)
-    for i in range(N):
-        d = walk.outputs(res.phase[i], res.x[i])
-        u[i], lam[i], lam_d[i], u_eq7[i] = d["u"], d["lam"], d["lam_d"], d["u_eq7"]
-        binding[i] = d["qp_binding"]
-        active[i] = [k in walk.modes[res.phase[i]].items for k in ITEMS]
+    for i, name in enumerate(phases):
+        d = walk.outputs(name, x[i])
+        u[i], lam[i], lam_d[i], u_eq7[i], binding[i] = d["u"], d["lam"], d["lam_d"], d["u_eq7"], d["qp_binding"]
+        active[i] = [k in walk.modes[name].items for k in ITEMS]
     return u, lam, lam_d, active, u_eq7, binding
 
 
@@ -69,7 +68,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     n = walk.n
     model = walk.model
     t, x = res.t, res.x
-    u, lam, lam_d, active, u_eq7, binding = sample_outputs(walk, res)
+    u, lam, lam_d, active, u_eq7, binding = sample_outputs(walk, res.phase, res.x)
     forces = np.column_stack([lam[:, 4] + lam[:, 6], lam[:, 5] + lam[:, 7], lam[:, 0] + lam[:, 2],
                               lam[:, 1] + lam[:, 3]])
     w = _dt_weights(t)
@@ -265,22 +264,12 @@ class LiveSteps:
             j0 = int(np.searchsorted(t, t0, side="left"))  # every sample at t >= t0, as step_records
             t = t[j0:]
             x = np.array(self.x[j0:])
-            lam, active = _outputs(self.walk, x, self.phase[j0:])
+            _, lam, _, active, _, _ = sample_outputs(self.walk, self.phase[j0:], x)
             i0 = int(np.searchsorted(t, t0, side="right") - 1)
             self.on_step(one_step(self.walk, self.k, t, x, lam, active, t0, t1, i0, len(t) - 1, leg, strike_leg))
             self.k += 1
             del self.t[:j0], self.x[:j0], self.phase[:j0]
         self.start = (t1, strike_leg)
-
-
-def _outputs(walk, x, phases):
-    """Real lambda and the active masks at the samples x (one row each) in their phases."""
-    lam = np.zeros((len(x), 10))
-    active = np.zeros((len(x), len(ITEMS)), dtype=bool)
-    for i, name in enumerate(phases):
-        lam[i] = walk.outputs(name, x[i])["lam"]
-        active[i] = [k in walk.modes[name].items for k in ITEMS]
-    return lam, active
 
 
 def _stance_at_start(walk, res) -> str:
