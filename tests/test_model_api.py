@@ -35,7 +35,9 @@ def test_shapes_and_types(model):
 def test_results_are_not_shared_buffers(model):
     q, _ = random_state(model, np.random.default_rng(1))
     M1 = model.mass_matrix(q)
-    model.mass_matrix(q + 0.1)
+    M1_saved = M1.copy()
+    model.mass_matrix(q + 0.1)  # a shared output buffer would now hold M(q + 0.1) in M1
+    np.testing.assert_array_equal(M1, M1_saved)
     np.testing.assert_array_equal(M1, model.mass_matrix(q))
 
 

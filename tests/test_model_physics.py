@@ -39,11 +39,17 @@ def test_mdot_minus_2c_is_skew_symmetric(model):
 
 
 def test_bias_forces_are_c_qd_plus_g(model):
+    """h = C q_dot + G with its velocity part quadratic in q_dot (Coriolis and centrifugal forces):
+    h(q, s q_dot) - G(q) = s^2 (h(q, q_dot) - G(q)), and C's own q_dot-linearity agrees."""
     rng = np.random.default_rng(5)
     for _ in range(N_STATES):
         q, qd = random_state(model, rng)
         expected = model.coriolis_matrix(q, qd) @ qd + model.gravity_forces(q)
         np.testing.assert_allclose(model.bias_forces(q, qd), expected, rtol=1e-12, atol=1e-10)
+        G = model.gravity_forces(q)
+        np.testing.assert_allclose(model.bias_forces(q, 3 * qd) - G, 9 * (model.bias_forces(q, qd) - G),
+                                   rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(model.bias_forces(q, np.zeros(model.n)), G, atol=1e-12)
 
 
 def test_gravity_is_gradient_of_potential(model):
@@ -56,10 +62,38 @@ def test_gravity_is_gradient_of_potential(model):
         np.testing.assert_allclose(m.gravity_forces(q), grad, rtol=1e-7, atol=1e-6)
 
 
-def test_kinetic_energy_is_quadratic_form(model):
+# each body: its mass, its inertia about the mass centre, its mass-centre point and the
+# coordinate that is its absolute angle (a point mass has none), read from the papers' layouts
+BODIES = {
+    "olensek8": [(f"{side}_{seg}_mass", f"{seg}_inertia", f"{side}_{seg}_com", f"q{side[0].upper()}{k}")
+                 for side in ("left", "right") for k, seg in ((1, "foot"), (2, "shank"), (3, "thigh"))]
+    + [("pelvis_mass", "pelvis_inertia", "pelvis_com", "qP"), ("torso_mass", "torso_inertia", "torso_com", "qT"),
+       ("hip_mass", None, "hip", None)],
+    "braun7": [("upper_body_mass", "upper_body_inertia", "upper_body_com", "theta")]
+    + [(f"{side}_{seg}_mass", f"{seg}_inertia", f"{side}_{seg}_com", f"theta{k + 3 * j}")
+       for j, side in enumerate(("right", "left")) for k, seg in ((1, "thigh"), (2, "shank"), (3, "foot"))],
+}
+
+
+CCW = {"olensek8": -1.0, "braun7": 1.0}  # the sense of each model's absolute angles (docs/modelling.md)
+
+
+def test_kinetic_energy_is_that_of_the_bodies(model):
+    """T = 1/2 q_dot^T M q_dot equals the sum over the bodies of 1/2 m |v_c|^2 + 1/2 I omega^2,
+    computed from the mass-centre velocities and the absolute angle rates (not from M)."""
     rng = np.random.default_rng(7)
-    q, qd = random_state(model, rng)
-    assert model.kinetic_energy(q, qd) == pytest.approx(0.5 * qd @ model.mass_matrix(q) @ qd, rel=1e-12)
+    p = model.params
+    for _ in range(10):
+        q, qd = random_state(model, rng)
+        T = 0.0
+        for mass, inertia, point, angle in BODIES[model.name]:
+            m = p[mass.removeprefix("left_").removeprefix("right_")]
+            v = model.point_velocity(point, q, qd)
+            T += 0.5 * m * v @ v
+            if inertia is not None:
+                T += 0.5 * p[inertia] * qd[model.coordinates.index(angle)] ** 2
+        assert model.kinetic_energy(q, qd) == pytest.approx(T, rel=1e-12)
+        assert model.kinetic_energy(q, qd) == pytest.approx(0.5 * qd @ model.mass_matrix(q) @ qd, rel=1e-12)
 
 
 def test_passive_flight_conserves_energy(model):
@@ -153,11 +187,32 @@ def test_left_right_symmetry(model):
 
 
 def test_input_matrix_maps_joint_torques(model):
-    """A joint torque does no net work on the whole body's rotation: its column sums to 0."""
+    """Joint torques are internal: in flight, at rest and without gravity, they neither move the
+    mass centre nor change the angular momentum about it (Newton and Euler for the whole body,
+    from the bodies' accelerations, not from B's construction); each column sums to 0."""
     B = model.input_matrix(np.zeros(model.n))
     assert B.shape == (model.n, model.m)
     np.testing.assert_array_equal(B.sum(axis=0), 0.0)
     np.testing.assert_array_equal(np.abs(B).sum(axis=0), 2.0)
+    m0 = model.with_params(gravity=0.0)
+    p = m0.params
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        q, _ = random_state(m0, rng)
+        u = rng.normal(0, 50, m0.m)
+        qdd = m0.forward_dynamics(q, np.zeros(m0.n), u)  # at rest: accelerations are J q_dd
+        r_c = m0.point_position("com", q)
+        force, moment = np.zeros(2), 0.0
+        for mass, inertia, point, angle in BODIES[m0.name]:
+            m = p[mass.removeprefix("left_").removeprefix("right_")]
+            a = m0.point_jacobian(point, q) @ qdd
+            r = m0.point_position(point, q) - r_c
+            force += m * a
+            moment += m * (r[0] * a[1] - r[1] * a[0])
+            if inertia is not None:  # counter-clockwise: olensek8's angles turn clockwise, braun7's the other way
+                moment += CCW[m0.name] * p[inertia] * qdd[m0.coordinates.index(angle)]
+        scale = np.abs(u).max()
+        assert np.abs(force).max() < 1e-9 * scale and abs(moment) < 1e-9 * scale
 
 
 @pytest.mark.parametrize("name", ["olensek8", "braun7"])

@@ -120,7 +120,13 @@ def test_normal_forces_and_heel(case3, model):
     contact = case3.extra["in_contact"]
     assert np.all(case3.forces[:, 1][contact[:, 0]] > -1e-5)
     assert np.all(case3.forces[:, 3][contact[:, 1]] > -1e-5)
-    assert np.all(case3.forces[:, [1, 3]][~contact] == 0)
+    # a toe off the ground (by its height, not by the phase names the forces were written from)
+    # carries no force and is not labelled in contact
+    rows = np.arange(0, len(case3.t), 5)
+    toe_z = np.array([[model.point_position(f"{s}_toe", case3.q[i])[1] for s in ("left", "right")] for i in rows])
+    off = toe_z > 1e-6
+    assert off.any() and not contact[rows][off].any()
+    assert np.all(case3.forces[rows][:, [1, 3]][off] == 0)
     heels = np.array([[model.point_position(f"{s}_heel", q)[1] for s in ("left", "right")] for q in case3.q[::5]])
     assert heels.min() > 0.01  # the heel (the ankle end of the foot) never comes near the ground
 
