@@ -230,8 +230,9 @@ def _error_norm(err, x, x_new, atol, rtol, w1, w2) -> float:
 
 
 def _guarded(fn, what: str, t: float, *args):
-    """fn(*args); an exception other than Stop ends the run with status "error" naming it
-    (the trajectory so far is kept) instead of escaping simulate."""
+    """fn(*args) for a phase's step, guards or projection, a reset or a callback: an exception
+    other than Stop ends the run with status "error" naming it (the trajectory so far is kept)
+    instead of escaping simulate."""
     try:
         return fn(*args)
     except Stop:
@@ -338,7 +339,7 @@ class _Simulation:
             last = t + h >= t_end
             if last:
                 h = t_end - t
-            x_new, err = step(x, t, h)
+            x_new, err = _guarded(step, f"the step of phase {name!r}", t, x, t, h)
             self.n_step_calls += 1
             norm = _error_norm(err, x, x_new, atol, rtol, w1, w2)
             if not (math.isfinite(norm) and math.isfinite(x_new.dot(x_new))):  # one call; flags |x| > 1e154 too
@@ -358,7 +359,7 @@ class _Simulation:
             fac_max = _FAC_MAX
             t_new = t_end if last else t + h
             if project is not None:
-                x_new = project(x_new, t_new)
+                x_new = _guarded(project, f"the projection of phase {name!r}", t_new, x_new, t_new)
             g_new = self._guards(ph, x_new, t_new)
             if arm.check(g_new):
                 tau, x_new, g_new = self._locate(ph, arm, x, t, g, h, x_new, g_new)
@@ -421,7 +422,7 @@ class _Simulation:
 
     def _guards(self, ph: Phase, x: np.ndarray, t: float, check_shape: bool = False) -> np.ndarray:
         """Guard values at (t, x); Stop("error") if one is not finite."""
-        g = ph.guards(x, t)
+        g = _guarded(ph.guards, f"the guards of phase {ph.name!r}", t, x, t)
         self.n_guard_evals += 1
         if check_shape and (not isinstance(g, np.ndarray) or g.shape != (len(ph.guard_specs),)):
             raise ValueError(f"phase {ph.name!r}: guards must return a 1-D numpy array of {len(ph.guard_specs)} "
@@ -452,10 +453,10 @@ class _Simulation:
             else:
                 m = min(max(b - fb * width / (fb - fa), a + 0.5 * tol), b - 0.5 * tol)
             widths = (widths[1], width)
-            xm = ph.step(x, t, m)[0]
+            xm = _guarded(ph.step, f"the step of phase {ph.name!r}", t, x, t, m)[0]
             self.n_step_calls += 1
             if ph.project is not None:
-                xm = ph.project(xm, t + m)
+                xm = _guarded(ph.project, f"the projection of phase {ph.name!r}", t + m, xm, t + m)
             gm = self._guards(ph, xm, t + m)
             fm = arm.phi(gm)
             if fm <= 0:

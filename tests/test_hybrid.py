@@ -347,6 +347,24 @@ def test_an_exception_in_a_reset_map_ends_the_run_and_keeps_it():
     assert res.t[-1] == pytest.approx(math.sqrt(2 / 9.81), abs=1e-9)  # kept up to the impact
 
 
+@pytest.mark.parametrize("where", ["step", "guards"])
+def test_an_exception_in_a_step_or_guard_ends_the_run_and_keeps_it(where):
+    def f(t, x):
+        if where == "step" and t > 0.3:
+            raise RuntimeError("compiled call failed")
+        return np.array([x[1], -9.81])
+
+    def guards(x, t):
+        if where == "guards" and t > 0.3:
+            raise RuntimeError("compiled guard failed")
+        return x[:1].copy()
+
+    flight = Phase("flight", dopri5_step(f), guards, (Guard("ground"),))
+    res = simulate({"flight": flight}, bounce(0.8), "flight", [1.0, 0.0], 0.0, 2.0, h_max=0.05)
+    assert res.status == "error" and f"the {where} of phase 'flight' failed" in res.reason
+    assert "RuntimeError" in res.reason and 0.25 < res.t[-1] <= 0.3 + 1e-12
+
+
 def test_the_code_generator_uses_the_same_tableau():
     """codegen/integrators.py (exact rationals, for the compiled step) and the numpy one agree."""
     from codegen import integrators
