@@ -53,19 +53,30 @@ def _file_key(library: str, kind: str) -> str:
     return kind if library == MAIN else f"{library}_{kind}"
 
 
+def generated_source(name: str, library: str = MAIN) -> Path:
+    """generated/<name>.c (or <name>_derivatives.c)."""
+    return generated_dir() / model_entry(name)["files"][_file_key(library, "c_source")]["path"]
+
+
 def shared_library(name: str, cc: str | None = None, library: str = MAIN) -> Path:
     """Compile generated/<name>.c (or <name>_derivatives.c) once; return the library's path."""
-    return compile_source(generated_dir() / model_entry(name)["files"][_file_key(library, "c_source")]["path"], cc)
+    return compile_source(generated_source(name, library), cc)
 
 
-def compile_source(src: Path, cc: str | None = None) -> Path:
-    """Compile one C file into a shared library under build/lib/ (once: keyed by source,
-    flags and compiler) and return its path."""
+def library_path(src: Path, cc: str | None = None) -> Path:
+    """Where compile_source puts (or has put) the library of one C file: keyed by source,
+    flags and compiler."""
     cc = cc or compiler()
     if cc is None:
         raise BuildError("no C compiler found (set CC)")
     key = hashlib.sha256(src.read_bytes() + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()
-    lib = build_dir() / "lib" / f"{src.stem}-{key[:16]}.so"
+    return build_dir() / "lib" / f"{src.stem}-{key[:16]}.so"
+
+
+def compile_source(src: Path, cc: str | None = None) -> Path:
+    """Compile one C file into a shared library under build/lib/ (once) and return its path."""
+    cc = cc or compiler()
+    lib = library_path(src, cc)
     if lib.exists():
         return lib
     lib.parent.mkdir(parents=True, exist_ok=True)

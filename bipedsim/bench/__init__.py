@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..backend import CFLAGS, DERIVATIVES, compiler, load_functions, shared_library
+from ..backend import CFLAGS, DERIVATIVES, compiler, generated_source, library_path, load_functions, shared_library
 from ..generated import ROOT, model_entry, model_names
 from . import jacobians
 from .timing import build_harness, c_loop_ns, median_time
@@ -184,10 +184,12 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         tmp = Path(tmpdir)
         exe = build_harness(tmp)
         costs = codegen_costs(tmp, chain_max=9 if quick else 15)
+        # the benchmark's derivatives library: its build time only when this run built it
+        cached = all(library_path(generated_source(name, DERIVATIVES)).exists() for name in model_names())
         t0 = time.perf_counter()
         for name in model_names():
             shared_library(name, library=DERIVATIVES)
-        derivatives_build = time.perf_counter() - t0
+        derivatives_build = None if cached else time.perf_counter() - t0
         o8 = load_model("olensek8")
         closed = {"olensek8": jacobians.closed_loop(o8, exe, quick),
                   "braun7": jacobians.braun_closed_loop(load_model("braun7"), exe, quick)}
@@ -312,7 +314,9 @@ def render(r: dict) -> str:
     L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling (in parallel) "
              f"{c['compile_wall_s']:.1f} s = "
              f"{r['codegen_seconds']:.1f} s ({_mark(r['codegen_seconds'] <= T['codegen_seconds'])} <= "
-             f"{T['codegen_seconds']:.0f} s); benchmark derivatives library: {r['derivatives_library_build_s']:.1f} s")
+             f"{T['codegen_seconds']:.0f} s); benchmark derivatives library: "
+             + (f"{r['derivatives_library_build_s']:.1f} s" if r["derivatives_library_build_s"] is not None
+                else "already built (build/lib), not timed"))
     L.append(f"{'model':<10} {'derive s':>9} {'SX+CSE s':>9} {'write s':>8} {'compile s':>10} {'C kB':>7} "
              f"{'deriv. C kB':>12}")
     for name, m in c["models"].items():

@@ -91,11 +91,12 @@ def _jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt:
     ref = reference_jacobian(vm_main[rhs_name]._f, inputs, wrt=n_wrt)
     J_ad = jac(*inputs)[0].copy()
     nx = ref.shape[1]
+    # from Python every method is called the same way, with its arguments (as the differences do)
     row = {
         "rhs_c_us": c_loop_ns(exe, lib, entry[rhs_name]["symbol"], inputs, reps * 10)[0] / 1e3,
-        "rhs_python_us": median_time(rhs.call, reps * 5) * 1e6,
+        "rhs_python_us": median_time(lambda: rhs(*inputs), reps * 5) * 1e6,
         "jacobian_c_us": c_loop_ns(exe, dlib, entry[jac_name]["symbol"], inputs, reps)[0] / 1e3,
-        "jacobian_python_us": median_time(jac.call, reps) * 1e6,
+        "jacobian_python_us": median_time(lambda: jac(*inputs), reps) * 1e6,
         "jacobian_vm_us": median_time(lambda: vm[jac_name](*inputs), max(reps // 20, 10)) * 1e6,
         "jacobian_max_error": rel_err(J_ad, ref),
     }
@@ -190,7 +191,7 @@ def lie_derivatives(model, quick: bool) -> dict:
             f, g = _numeric_f_g(model, phase, q, qd)
             return H @ g, dLfh[:, :n] @ qd + H @ f + dLfh[:, 2 * n]
 
-        row = {"compiled_python_us": median_time(lie.call, reps) * 1e6,
+        row = {"compiled_python_us": median_time(lambda: lie(*inputs), reps) * 1e6,
                "compiled_LgLfh_error": rel_err(LgLfh, ref_LgLfh), "compiled_Lf2h_error": rel_err(Lf2h[:, 0], ref_Lf2h)}
         for key, method in (("frost", frost), ("fd", finite_differences)):
             A, b = method()
@@ -222,15 +223,17 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
     Tinv = np.linalg.inv(T)
     tau_pin = Tinv.T @ (model.input_matrix(q) @ u)
     pm, pd = ref_model.model, ref_model.data
+    q_pin, v_pin = T @ q, T @ qd
 
-    def aba():
-        pin.computeABADerivatives(pm, pd, T @ q, T @ qd, tau_pin)
-        return np.hstack([Tinv @ pd.ddq_dq @ T, Tinv @ pd.ddq_dv @ T])
+    def aba():  # timed alone: the change to our coordinates is not Pinocchio's cost
+        pin.computeABADerivatives(pm, pd, q_pin, v_pin, tau_pin)
 
+    aba()
+    J_pin = np.hstack([Tinv @ pd.ddq_dq @ T, Tinv @ pd.ddq_dv @ T])
     reps = 200 if quick else 2000
     return _compiled_jacobian(model, exe, "forward_dynamics_jacobian", inputs, ref, reps) | {
         "pinocchio_python_us": median_time(aba, reps) * 1e6,
-        "pinocchio_max_error": rel_err(aba(), ref),
+        "pinocchio_max_error": rel_err(J_pin, ref),
     }
 
 
@@ -242,7 +245,7 @@ def _compiled_jacobian(model, exe, fname: str, inputs: list, ref: np.ndarray, re
     return {
         "compiled_c_us": c_loop_ns(exe, shared_library(model.name, library=DERIVATIVES), symbol, inputs,
                                    reps * 5)[0] / 1e3,
-        "compiled_python_us": median_time(jac.call, reps) * 1e6,
+        "compiled_python_us": median_time(lambda: jac(*inputs), reps) * 1e6,
         "compiled_max_error": rel_err(jac(*inputs)[0], ref),
     }
 
