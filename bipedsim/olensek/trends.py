@@ -18,6 +18,7 @@ import numpy as np
 
 from ..analysis import clinical_angles, last_cycle
 from ..cases import settings_table
+from ..model import load_model
 from . import run
 
 CLAIMS = (
@@ -35,8 +36,9 @@ def cycle_measures(result) -> dict[str, float]:
     c = {k: i for i, k in enumerate(result.coordinates)}
     stance = np.flatnonzero(phase == "ss_left")
     hip_x = result.q[cyc, c["xH"]]
-    toe_x = result.extra["left_toe_x"][cyc]
-    mid = stance[np.argmin(np.abs(hip_x[stance] - toe_x[stance]))]
+    # the left toe stands still through ss_left: its x at the stance's first sample
+    toe_x = load_model("olensek8", **result.params).point_position("left_toe", result.q[cyc][stance[0]])[0]
+    mid = stance[np.argmin(np.abs(hip_x[stance] - toe_x))]
     rear_ds = np.flatnonzero(phase == "ds_left")
     push = np.arange(mid, (rear_ds[-1] if rear_ds.size else stance[-1]) + 1)
     return {

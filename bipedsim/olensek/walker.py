@@ -313,7 +313,7 @@ class OlensekWalker:
             status = "fell"
         elif status not in ("walking", "fell"):
             status = "error"
-        torques, forces, cond, toes = self._loads(res)
+        torques, forces, cond = self._loads(res)
         in_contact = np.array([[p.startswith("ds") or p == f"ss_{side}" for side in SIDES] for p in res.phase])
         weight = self.model.total_mass() * self.model.params["gravity"]
         xH = res.x[:, self.model.coordinates.index("xH")]
@@ -323,7 +323,7 @@ class OlensekWalker:
             events=res.events, steps=self.steps, settings=dict(s), params=dict(self.model.params),
             wall_time=wall, setup_time=self.setup_time,
             extra={"impacts": self.impacts, "decoupling_condition": cond, "stats": res.stats,
-                   "strikes": self.strikes, "reference_x": xH, "left_toe_x": toes[:, 0], "right_toe_x": toes[:, 1], "in_contact": in_contact, "weight": weight,
+                   "strikes": self.strikes, "reference_x": xH, "in_contact": in_contact, "weight": weight,
                    "summary": self._summary_extras(cond)},
         )
 
@@ -342,10 +342,6 @@ class OlensekWalker:
         """Torques, ground reaction forces and decoupling conditioning at every sample."""
         N = len(res.t)
         torques, forces, cond = np.zeros((N, self.model.m)), np.zeros((N, 4)), np.ones(N)
-        toes = np.zeros((N, 2))  # x of the left and right toes
-        positions = self.model.functions["point_positions"]
-        positions.inputs[1][:] = self.model.p
-        k_toe = [self.model.points.index(f"{side}_toe") for side in SIDES]
         j, instance = -1, None
         for i in range(N):
             if i == 0 or res.phase[i] != res.phase[i - 1]:
@@ -354,11 +350,9 @@ class OlensekWalker:
                 self.phases[instance[0]].set_controller(instance[1])
             name = instance[0]
             out = self.phases[name].closed_loop(res.x[i], res.t[i])
-            positions.inputs[0][:] = res.x[i, : self.model.n]
-            toes[i] = positions.call()[0][0, k_toe]
             torques[i], cond[i] = out["u"], out["cond"]
             if name.startswith("ss"):
                 forces[i, (0, 1) if name.endswith("left") else (2, 3)] = out["lam"]
             else:
                 forces[i] = out["lam"]
-        return torques, forces, cond, toes
+        return torques, forces, cond
