@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi
 import sympy
 
-from .export import build_functions, write_manifest, write_model
+from .export import build_functions, sha256, write_manifest, write_model
 from .lagrangian import derive
 from .models import MODELS
 
@@ -29,12 +29,11 @@ FORMAT = 2
 
 def fingerprints() -> tuple[dict[str, str], dict[str, dict]]:
     """sha256 of each generic codegen source, and of each model's spec files."""
-    digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()  # noqa: E731
     specs = {name: [Path(m.__file__).resolve() for m in spec.modules] for name, spec in MODELS.items()}
     spec_files = {p for files in specs.values() for p in files}
-    sources = {str(p.relative_to(ROOT)): digest(p)
+    sources = {str(p.relative_to(ROOT)): sha256(p)
                for p in sorted((ROOT / "codegen").rglob("*.py")) if p.resolve() not in spec_files}
-    return sources, {name: {str(p.relative_to(ROOT)): digest(p) for p in files} for name, files in specs.items()}
+    return sources, {name: {str(p.relative_to(ROOT)): sha256(p) for p in files} for name, files in specs.items()}
 
 
 def extensions(spec) -> list:
@@ -58,8 +57,6 @@ def main(argv=None) -> int:
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     sources, specs = fingerprints()
     manifest.update({"format": FORMAT})
-    for key in ("codegen_sources", "codegen_hash", "versions"):  # format 1 kept them for all models at once
-        manifest.pop(key, None)
     manifest.setdefault("models", {})
     timings = {}
     for name in args.models or sorted(MODELS):

@@ -52,11 +52,6 @@ class ControlledPhase:
     guards: tuple[tuple[str, sp.Expr], ...] = ()  # in q, qd, t, c, lambda_j, CONDITION
     monitors: tuple[tuple[str, sp.Expr], ...] = ()  # functions of q the runtime reads (and their rates)
 
-    def symbol(self, name: str) -> sp.Symbol:
-        if name not in self.params:
-            raise KeyError(f"{self.name}: no controller parameter {name!r}")
-        return sp.Symbol(name, real=True)
-
 
 def param_symbols(names) -> dict[str, sp.Symbol]:
     return {k: sp.Symbol(k, real=True) for k in names}
