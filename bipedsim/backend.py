@@ -94,6 +94,16 @@ def compile_source(src: Path, cc: str | None = None) -> Path:
     return lib
 
 
+@cache
+def c_library(src: Path, *int_functions: str) -> ctypes.CDLL:
+    """A runtime C file (bipedsim's own, not generated) compiled once and loaded; the named
+    functions return int."""
+    lib = ctypes.CDLL(str(compile_source(src)))
+    for name in int_functions:
+        getattr(lib, name).restype = ctypes.c_int
+    return lib
+
+
 class CompiledFunction:
     """One generated function called through ctypes with preallocated buffers.
 

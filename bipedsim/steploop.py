@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .backend import compile_source
+from .backend import c_library
 
 SOURCE = Path(__file__).with_name("steploop.c")
 CAPACITY = 4096  # samples per call; a fuller buffer only costs one more call
@@ -43,20 +43,9 @@ class _State(ctypes.Structure):
                 ("watch_min", ctypes.c_double)]
 
 
-_lib = None
-
-
-def library():
+def library() -> ctypes.CDLL:
     """The compiled inner loop (built once under build/lib/)."""
-    return _library()
-
-
-def _library():
-    global _lib
-    if _lib is None:
-        _lib = ctypes.CDLL(str(compile_source(SOURCE)))
-        _lib.bipedsim_advance.restype = ctypes.c_int
-    return _lib
+    return c_library(SOURCE, "bipedsim_advance")
 
 
 def fn_struct(cf) -> FnStruct:
@@ -74,7 +63,7 @@ class StepLoop:
     """watch: index of a guard whose smallest accepted value (less margin) is kept in watch_min."""
 
     def __init__(self, step, step_fsal, margin, watch: int = -1):
-        _library()  # compiled (once) now, not inside a timed run
+        library()  # compiled (once) now, not inside a timed run
         self.step_fn, self.fsal_fn = fn_struct(step), fn_struct(step_fsal)
         self._keep = (step, step_fsal)
         self.k1_arg = len(step_fsal.inputs) - 1
@@ -107,7 +96,7 @@ class StepLoop:
                         _ptr(self.margin), max_steps, self.k1_arg, self.watch)
         st = _State(_ptr(self.x), t, h, fac_max, _ptr(self.g), _ptr(ref), _ptr(self.x_prev), 0.0, _ptr(self.g_prev),
                     0.0, 0, 0, 0, 0, self.watch_min)
-        code = _library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts),
+        code = library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts),
                                            ctypes.byref(st), _ptr(self.samples_t), _ptr(self.samples_x), CAPACITY,
                                            ctypes.byref(self.n))
         k = self.n.value

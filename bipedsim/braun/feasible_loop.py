@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..backend import compile_source
+from ..backend import c_library
 from ..hybrid import DOPRI5_A, DOPRI5_E
 from ..steploop import DOUBLE_P, FnStruct, fn_struct
 from .system import ITEM_ROW, ITEM_ROWS, ITEMS, SIDES
@@ -33,16 +33,9 @@ class _Ctx(ctypes.Structure):
                 ("worst_violation", ctypes.c_double), ("start", ctypes.c_int * MAX_BOUNDS), ("n_start", ctypes.c_int)]
 
 
-_lib = None
-
-
-def library():
-    global _lib
-    if _lib is None:
-        _lib = ctypes.CDLL(str(compile_source(SOURCE)))
-        for name in ("braun_feasible_step", "braun_feasible_step_fsal", "braun_feasible_outputs"):
-            getattr(_lib, name).restype = ctypes.c_int
-    return _lib
+def library() -> ctypes.CDLL:
+    """The compiled feasible step (built once under build/lib/)."""
+    return c_library(SOURCE, "braun_feasible_step", "braun_feasible_step_fsal", "braun_feasible_outputs")
 
 
 class _Step:
