@@ -226,8 +226,7 @@ class StrideSensitivity:
                 continue
             # take-off: eqs. (31), (30), then eq. (9) and the next SS
             xs0, ts0, dXs0, dTs0 = ss_start
-            gx_e = numeric_jacobian(lambda u: [x_hip(cph, u)], x_e)[0]
-            gx_s = numeric_jacobian(lambda u: [x_hip(cph, u)], xs0)[0]
+            gx_e = gx_s = np.eye(2 * n)[sm.ix]  # the hip's x is the coordinate xH: its gradient is a unit vector
             T = t_e - ts0
             v = gait_speed(x_hip(cph, xs0), x_hip(cph, x_e), ts0, t_e)
             dv = (gx_e @ dX - gx_s @ dXs0) / T - v * (dT - dTs0) / T
