@@ -153,7 +153,7 @@ def fd_error_sweep(rhs, inputs, ref, n_wrt: int = 2) -> dict:
 def _numeric_f_g(model, phase, q, qd):
     """f, g of q_dd = f + g u under the phase's contacts, from compiled M, h, B, J (numpy)."""
     M, h, B = model.mass_matrix(q), model.bias_forces(q, qd), model.input_matrix(q)
-    rows = model.constraint_sets["left_stance" if phase.startswith("ss") else "double_support"]
+    rows = model.constraint_sets[model_entry(model.name)["phases"][phase]["constraint_set"]]  # as the phase holds
     J = np.array([model.point_jacobian(p, q)["xz".index(a)] for p, a in rows])
     jd = np.array([model.point_jacobian_dot_qd(p, q, qd)["xz".index(a)] for p, a in rows])
     Minv = np.linalg.solve(M, np.column_stack([-h, B, J.T]))
