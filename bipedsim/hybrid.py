@@ -250,27 +250,29 @@ class _Arming:
     """
 
     def __init__(self, specs: tuple[Guard, ...], g: np.ndarray, tol: float):
-        self._dirs = np.array([s.direction for s in specs], dtype=float)
+        self.dirs = np.array([s.direction for s in specs], dtype=float)
         self._tol = tol
-        self._n = len(specs)
         self.ref = np.zeros(len(specs))
-        self.live = np.zeros(len(specs), dtype=bool)
         self.update(g)
+
+    def refresh(self):
+        """live from ref (after ref changed: here, or in place by the C inner loop)."""
+        self.live = (self.ref != 0) & (self.dirs != self.ref)
 
     def update(self, g: np.ndarray):
         """Take the guard values g of an accepted point as the new references."""
         away = np.abs(g) > self._tol
         self.ref[away] = np.sign(g[away])
-        self.live = (self.ref != 0) & (self._dirs != self.ref)
+        self.refresh()
 
     def disarm(self, idx):
         """Guards idx are on zero: they must leave it before they can fire again."""
         self.ref[idx] = 0.0
-        self.live[idx] = False
+        self.refresh()
 
     def check(self, g: np.ndarray) -> bool:
         """True if a live guard has crossed at g; otherwise update the references to g."""
-        if not self._n:
+        if not self.ref.size:
             return False
         rel = self.ref * g
         if rel.min() > self._tol:  # every guard clearly on its reference side
@@ -382,7 +384,7 @@ class _Simulation:
         fac_max = _FAC_MAX
         while True:
             code, st, ts, xs = ph.loop.advance(
-                x, t, h, fac_max, g, arm.ref, arm._dirs, t_end=self.t_end, h_max=self.h_max, h_min=self.h_min, rtol=self.rtol,
+                x, t, h, fac_max, g, arm.ref, arm.dirs, t_end=self.t_end, h_max=self.h_max, h_min=self.h_min, rtol=self.rtol,
                 atol=atol, guard_tol=self.guard_tol, max_steps=self.max_steps - self.n_steps)
             self.n_steps += st.n_steps
             self.n_rejected += st.n_rejected
@@ -396,7 +398,7 @@ class _Simulation:
                     self._record(name, float(t_k), x_k)
             t, h, fac_max = st.t, st.h, st.fac_max
             x, g = ph.loop.x.copy(), ph.loop.g.copy()
-            arm.live = (arm.ref != 0) & (arm._dirs != arm.ref)
+            arm.refresh()
             if code == "done":
                 return t, x, h, None, g
             if code == "full":
