@@ -34,6 +34,16 @@ def impact_map(M: np.ndarray, J: np.ndarray, qd_minus: np.ndarray) -> tuple[np.n
     return qd_minus + MinvJT @ impulse, impulse
 
 
+def hold_points(model, x: np.ndarray, points) -> tuple[np.ndarray, np.ndarray]:
+    """The state x with its velocity projected (eq. 6) onto the named points held at rest:
+    (x_plus, impulses: x and z of each point, in order)."""
+    n = model.n
+    q = x[:n]
+    J = np.vstack([model.point_jacobian(p, q) for p in points])
+    qd_plus, impulse = impact_map(model.mass_matrix(q), J, x[n:])
+    return np.concatenate([q, qd_plus]), impulse
+
+
 def energy_loss(M: np.ndarray, qd_minus: np.ndarray, qd_plus: np.ndarray) -> float:
     """Kinetic energy lost in a velocity jump, 1/2 qd-^T M qd- - 1/2 qd+^T M qd+."""
     return 0.5 * (qd_minus @ M @ qd_minus - qd_plus @ M @ qd_plus)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import null_space
 
-from ..contact import impact_map
+from ..contact import hold_points
 from .walker import OlensekWalker
 
 
@@ -34,10 +34,7 @@ class StrideMap:
 
     def consistent(self, x: np.ndarray) -> np.ndarray:
         """x with its velocity projected (M-orthogonally) onto the stance toe held at rest."""
-        n = self.n
-        q = x[:n]
-        qd, _ = impact_map(self.model.mass_matrix(q), self.model.point_jacobian("left_toe", q), x[n:])
-        return np.concatenate([q, qd])
+        return hold_points(self.model, x, ("left_toe",))[0]
 
     def __call__(self, z: np.ndarray) -> tuple[np.ndarray, str]:
         """z = (x, Ldot, v_prev) at a left SS start -> the same two steps later, and the status.

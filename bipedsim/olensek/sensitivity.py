@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..backend import DERIVATIVES, load_functions
-from ..contact import impact_map
+from ..contact import hold_points
 from ..hybrid import DOPRI5_A, DOPRI5_C
 from . import references
 from .between_step import gait_speed
@@ -246,17 +246,11 @@ class StrideSensitivity:
         Jac = B.T @ dz
         return np.linalg.eigvals(Jac), Jac
 
-    def _strike(self, x):
-        n = self.model.n
-        q = x[:n]
-        J = np.vstack([self.model.point_jacobian("left_toe", q), self.model.point_jacobian("right_toe", q)])
-        return np.concatenate([q, impact_map(self.model.mass_matrix(q), J, x[n:])[0]])
+    def _strike(self, x):  # eq. (6), as the walker's toe strike
+        return hold_points(self.model, x, ("left_toe", "right_toe"))[0]
 
-    def _lift(self, x, stance):
-        n = self.model.n
-        q = x[:n]
-        J = self.model.point_jacobian(f"{stance}_toe", q)
-        return np.concatenate([q, impact_map(self.model.mass_matrix(q), J, x[n:])[0]])
+    def _lift(self, x, stance):  # eq. (9), as the walker's take-off
+        return hold_points(self.model, x, (f"{stance}_toe",))[0]
 
 
 def mirror_error(model, x: np.ndarray, t: float, c_ss: np.ndarray, c_ds: np.ndarray) -> float:

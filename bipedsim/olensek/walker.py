@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..contact import energy_loss, impact_map
+from ..contact import energy_loss, hold_points
 from ..hybrid import NON_FINITE, Guard, Phase, Result, Stop, simulate
 from ..backend import CompiledFunction
 from ..model import load_model
@@ -241,16 +241,13 @@ class OlensekWalker:
             raise Stop("fell", f"t = {t:.4f} s, step {k}: the swing toe touched the ground "
                                f"{m['x_st_toe'] - m['x_sw_toe']:.3f} m behind the stance toe")
         n = self.model.n
-        q, qd = x[:n], x[n:]
-        M = self.model.mass_matrix(q)
-        J = np.vstack([self.model.point_jacobian("left_toe", q), self.model.point_jacobian("right_toe", q)])
-        qd_plus, impulse = impact_map(M, J, qd)  # eq. (6); impulse: left x, z, right x, z
+        x_plus, impulse = hold_points(self.model, x, ("left_toe", "right_toe"))  # eq. (6); left x, z, right x, z
         side = {"left": slice(0, 2), "right": slice(2, 4)}
         self.impacts.append({
             "t": t, "k": k, "striking": other(stance), "striking_impulse": impulse[side[other(stance)]].tolist(),
-            "rear_impulse": impulse[side[stance]].tolist(), "energy_loss": energy_loss(M, qd, qd_plus),
+            "rear_impulse": impulse[side[stance]].tolist(),
+            "energy_loss": energy_loss(self.model.mass_matrix(x[:n]), x[n:], x_plus[n:]),
         })
-        x_plus = np.concatenate([q, qd_plus])
         invariant = x.copy()
         invariant[self.model.coordinates.index("xH")] -= m["x_sw_toe"]
         self.strikes.append({"t": t, "k": k, "leg": other(stance), "state": invariant.tolist()})
@@ -261,12 +258,8 @@ class OlensekWalker:
         return ds.name, x_plus, {"impulse": impulse.tolist()}
 
     def _take_off(self, stance: str, t: float, x: np.ndarray):
-        n = self.model.n
-        q, qd = x[:n], x[n:]
         new_stance = other(stance)  # the front leg
-        M = self.model.mass_matrix(q)
-        qd_plus, _ = impact_map(M, self.model.point_jacobian(f"{new_stance}_toe", q), qd)  # eq. (9)
-        x_plus = np.concatenate([q, qd_plus])
+        x_plus, _ = hold_points(self.model, x, (f"{new_stance}_toe",))  # eq. (9)
         st = self.step_start
         ds = self.phases[f"ds_{stance}"]
         min_force = self.phases[f"ss_{stance}"].min_normal_force
