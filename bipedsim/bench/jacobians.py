@@ -47,12 +47,7 @@ def settled_states(walk_steps: int = 12) -> dict:
     w = OlensekWalker("case3", settings, params)
     res = w.run(steps=walk_steps)
     out = {}
-    runs, start = [], 0
-    for i in range(1, len(res.t) + 1):
-        if i == len(res.t) or res.phase[i] != res.phase[i - 1]:
-            runs.append((start, i))
-            start = i
-    for (a, b), (name, c) in zip(runs, w.instances):
+    for name, c, a, b in w.segments(res):
         if name in PHASES:
             mid = (a + b) // 2
             out[name] = (res.x[mid].copy(), float(res.t[mid]), c.copy())

@@ -189,10 +189,7 @@ class StrideSensitivity:
         if res.status != "walking":
             raise RuntimeError(f"the stride from z does not walk: {res.reason}")
         kp, kd = s["kp_step"], s["kd_step"]
-        # segments of the record: (phase, first index, end index)
-        change = [0] + [i for i in range(1, len(res.t)) if res.phase[i] != res.phase[i - 1]] + [len(res.t)]
-        segments = [(res.phase[a], a, b) for a, b in zip(change[:-1], change[1:])]
-        assert [p for p, _, _ in segments] == [name for name, _ in w.instances], "segments and phase entries"
+        segments = [(name, a, b) for name, _, a, b in w.segments(res)]  # (phase, first index, end index)
         wp = w.phases
         # the start: x0 = consistent(z_x), c = C_ss(x0, 0, Ldot)
         dX = numeric_jacobian(sm.consistent, z[:-2]) @ B[:2 * n]

@@ -331,21 +331,25 @@ class OlensekWalker:
             "ds_design": "load_share_ramp",
         }
 
+    def segments(self, res) -> list[tuple[str, np.ndarray, int, int]]:
+        """The run's phase entries as (phase, controller vector c, first sample, end sample)."""
+        change = [0] + [i for i in range(1, len(res.t)) if res.phase[i] != res.phase[i - 1]] + [len(res.t)]
+        out = [(name, c, a, b) for (name, c), a, b in zip(self.instances, change[:-1], change[1:])]
+        assert len(out) == len(self.instances) and all(res.phase[a] == name for name, _, a, _ in out), \
+            "the record's phases and the phase entries differ"
+        return out
+
     def _loads(self, res):
         """Torques, ground reaction forces and decoupling conditioning at every sample."""
         N = len(res.t)
         torques, forces, cond = np.zeros((N, self.model.m)), np.zeros((N, 4)), np.ones(N)
-        j, instance = -1, None
-        for i in range(N):
-            if i == 0 or res.phase[i] != res.phase[i - 1]:
-                j += 1
-                instance = self.instances[j]
-                self.phases[instance[0]].set_controller(instance[1])
-            name = instance[0]
-            out = self.phases[name].closed_loop(res.x[i], res.t[i])
-            torques[i], cond[i] = out["u"], out["cond"]
-            if name.startswith("ss"):
-                forces[i, (0, 1) if name.endswith("left") else (2, 3)] = out["lam"]
-            else:
-                forces[i] = out["lam"]
+        for name, c, a, b in self.segments(res):
+            self.phases[name].set_controller(c)
+            for i in range(a, b):
+                out = self.phases[name].closed_loop(res.x[i], res.t[i])
+                torques[i], cond[i] = out["u"], out["cond"]
+                if name.startswith("ss"):
+                    forces[i, (0, 1) if name.endswith("left") else (2, 3)] = out["lam"]
+                else:
+                    forces[i] = out["lam"]
         return torques, forces, cond
