@@ -85,7 +85,7 @@ def test_lie_derivative_methods_agree(phase_states, derivatives_vm):
 
 @pytest.mark.parametrize("name", ["olensek8", "braun7"])
 def test_pinocchio_aba_derivatives_agree_with_compiled(name):
-    pin = pytest.importorskip("pinocchio")
+    pytest.importorskip("pinocchio")
     from bipedsim.backend import DERIVATIVES, load_functions
     from bipedsim.bench.pinocchio_models import BUILDERS
 
@@ -94,10 +94,7 @@ def test_pinocchio_aba_derivatives_agree_with_compiled(name):
     jac = load_functions(name, "casadi", DERIVATIVES)[1]["forward_dynamics_jacobian"]
     rng = np.random.default_rng(5)
     q, qd, u = rng.uniform(-0.5, 0.5, model.n), rng.normal(0, 1, model.n), rng.normal(0, 10, model.m)
-    T = ref.T
-    Tinv = np.linalg.inv(T)
-    pin.computeABADerivatives(ref.model, ref.data, T @ q, T @ qd, Tinv.T @ (model.input_matrix(q) @ u))
-    J_pin = np.hstack([Tinv @ ref.data.ddq_dq @ T, Tinv @ ref.data.ddq_dv @ T])
+    J_pin = ref.aba_derivatives(q, qd, model.input_matrix(q) @ u)
     J = jac(q, qd, u, model.p)[0]
     assert np.max(np.abs(J - J_pin)) < 1e-9 * max(1.0, np.max(np.abs(J_pin)))
 
@@ -133,22 +130,13 @@ def test_braun_closed_loop_jacobians_agree():
 
 
 def test_lambdify_agrees_with_compiled():
-    import json
-    import os
-    import subprocess
-    import sys
-
     from bipedsim.backend import DERIVATIVES, load_functions
-    from bipedsim.bench.jacobians import rel_err
-    from bipedsim.generated import ROOT
+    from bipedsim.bench.jacobians import rel_err, run_lambdify
 
     model = bipedsim.load_model("olensek8")
     rng = np.random.default_rng(2)
     q, qd = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n)
-    data = {"q": q.tolist(), "qd": qd.tolist(), "p": model.p.tolist(), "reps": 2}
-    out = json.loads(subprocess.run([sys.executable, "-m", "codegen.lambdify_bench", "olensek8"], cwd=ROOT,
-                                    input=json.dumps(data), capture_output=True, text=True, check=True,
-                                    env=dict(os.environ, PYTHONHASHSEED="0")).stdout)
+    out = run_lambdify("olensek8", q, qd, model.p, 2)
     compiled = load_functions("olensek8", "casadi", DERIVATIVES)[1]["bias_forces_jacobian"](q, qd, model.p)[0]
     assert rel_err(np.array(out["value"]), compiled) < 1e-12
 

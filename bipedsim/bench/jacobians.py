@@ -214,17 +214,14 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
     qd, u = rng.normal(0, 1, n), rng.normal(0, 10, model.m)
     inputs = [q, qd, u, model.p]
     ref = reference_jacobian(vm_main["forward_dynamics"]._f, inputs)
-    T = ref_model.T
-    Tinv = np.linalg.inv(T)
-    tau_pin = Tinv.T @ (model.input_matrix(q) @ u)
+    Q = model.input_matrix(q) @ u
+    J_pin = ref_model.aba_derivatives(q, qd, Q)
     pm, pd = ref_model.model, ref_model.data
-    q_pin, v_pin = T @ q, T @ qd
+    q_pin, v_pin, tau_pin = ref_model.q_pin(q), ref_model.T @ qd, ref_model.generalized_force_pin(Q)
 
     def aba():  # timed alone: the change to our coordinates is not Pinocchio's cost
         pin.computeABADerivatives(pm, pd, q_pin, v_pin, tau_pin)
 
-    aba()
-    J_pin = np.hstack([Tinv @ pd.ddq_dq @ T, Tinv @ pd.ddq_dv @ T])
     reps = 200 if quick else 2000
     return _compiled_jacobian(model, exe, "forward_dynamics_jacobian", inputs, ref, reps) | {
         "pinocchio_python_us": median_time(aba, reps) * 1e6,
@@ -245,6 +242,15 @@ def _compiled_jacobian(model, exe, fname: str, inputs: list, ref: np.ndarray, re
     }
 
 
+def run_lambdify(name: str, q, qd, p, reps: int) -> dict:
+    """codegen.lambdify_bench in its own process (the symbolic side): sympy's lambdify of
+    d(C qd + G)/d(q, qd) at (q, qd, p), its value, call time and derivation cost."""
+    data = {"q": list(map(float, q)), "qd": list(map(float, qd)), "p": list(map(float, p)), "reps": reps}
+    return json.loads(subprocess.run([sys.executable, "-m", "codegen.lambdify_bench", name], cwd=ROOT,
+                                     input=json.dumps(data), capture_output=True, text=True, check=True,
+                                     env=dict(os.environ, PYTHONHASHSEED="0")).stdout)
+
+
 def lambdify_comparison(model, exe, quick: bool) -> dict:
     """d(C qd + G)/d(q, qd): compiled AD against sympy lambdify (run on the symbolic side)."""
     rng = np.random.default_rng(4)
@@ -253,10 +259,7 @@ def lambdify_comparison(model, exe, quick: bool) -> dict:
     _, vm_main = load_functions(model.name, "casadi")
     ref = reference_jacobian(vm_main["bias_forces"]._f, inputs)
     reps = 200 if quick else 2000
-    data = {"q": q.tolist(), "qd": qd.tolist(), "p": model.p.tolist(), "reps": max(reps // 10, 20)}
-    out = json.loads(subprocess.run([sys.executable, "-m", "codegen.lambdify_bench", model.name], cwd=ROOT,
-                                    input=json.dumps(data), capture_output=True, text=True, check=True,
-                                    env=dict(os.environ, PYTHONHASHSEED="0")).stdout)
+    out = run_lambdify(model.name, q, qd, model.p, max(reps // 10, 20))
     return _compiled_jacobian(model, exe, "bias_forces_jacobian", inputs, ref, reps) | {
         "lambdify_python_us": out["call_us"],
         "lambdify_setup_s": out["derivation_s"] + out["lambdify_s"],

@@ -35,6 +35,17 @@ class PinModel:
     def bias_forces(self, q, qd):
         return self.T.T @ pin.nonLinearEffects(self.model, self.data, self.q_pin(q), self.T @ qd)
 
+    def generalized_force_pin(self, Q):
+        """Our generalized force Q as Pinocchio's (the same power: tau_pin = T^-T Q)."""
+        return np.linalg.solve(self.T.T, Q)
+
+    def aba_derivatives(self, q, qd, Q):
+        """d qdd / d (q, qd) of the unconstrained dynamics under the generalized force Q, by
+        Pinocchio's computeABADerivatives, in our coordinates."""
+        Tinv = np.linalg.inv(self.T)
+        pin.computeABADerivatives(self.model, self.data, self.q_pin(q), self.T @ qd, self.generalized_force_pin(Q))
+        return np.hstack([Tinv @ self.data.ddq_dq @ self.T, Tinv @ self.data.ddq_dv @ self.T])
+
     def point_position(self, name, q):
         pin.framesForwardKinematics(self.model, self.data, self.q_pin(q))
         return self.data.oMf[self.frames[name]].translation[list(self.plane)]
