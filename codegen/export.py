@@ -96,9 +96,9 @@ def to_sx_matrix(tr: SympyToSX, m: sp.Matrix) -> cs.SX:
     return out
 
 
-def mass_matrix_solver(M: cs.SX):
-    """A solve with the sparse LDL^T of M (structural zeros dropped, AMD ordering)."""
-    D, LT, perm = cs.ldl(cs.sparsify(M), True)
+def ldl_solver(A: cs.SX):
+    """A solve with the sparse LDL^T of the symmetric A (structural zeros dropped, AMD ordering)."""
+    D, LT, perm = cs.ldl(cs.sparsify(A), True)
     return lambda rhs: cs.ldl_solve(rhs, D, LT, perm)
 
 
@@ -123,7 +123,7 @@ class SXModel:
         self.h = self.C @ self.qd + self.G
         self.J_all = self.sx(sp.Matrix.vstack(*d.point_jacobians))
         self.Jdqd = self.sx(jacobian_dot_qd(d))
-        self.solve = mass_matrix_solver(self.M)
+        self.solve = ldl_solver(self.M)
 
     def sx(self, e, translate: SympyToSX | None = None) -> cs.SX:
         return to_sx_matrix(translate or self.translate, e if isinstance(e, sp.MatrixBase) else sp.Matrix([e]))
@@ -144,8 +144,7 @@ class SXModel:
         """J, J_dot qd, M^-1 J^T and a solve with S = J M^-1 J^T (LDL^T) for a set's rows."""
         J, jd = self.constraint_rows(set_name)
         MinvJT = self.solve(J.T)
-        D, LT, perm = cs.ldl(cs.sparsify(J @ MinvJT), True)
-        return J, jd, MinvJT, lambda rhs: cs.ldl_solve(rhs, D, LT, perm)
+        return J, jd, MinvJT, ldl_solver(J @ MinvJT)
 
     def accelerations(self, set_name: str | None, tau: cs.SX):
         """q_dd and lambda for generalized force tau with the set's rows held.

@@ -45,7 +45,7 @@ from __future__ import annotations
 import casadi as cs
 import numpy as np
 
-from ..export import DERIVATIVES, FUNCTION_OPTIONS
+from ..export import DERIVATIVES, FUNCTION_OPTIONS, ldl_solver
 
 ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
         "left_toe_x", "left_toe_z", "left_heel_x", "left_heel_z", "right_knee", "left_knee")
@@ -131,8 +131,7 @@ def gauss_dynamics(sxm, c, m):
     MinvAT = sxm.solve(A.T)  # M^-1 A^T, n x 10
     S = A @ MinvAT
     S_tilde = Dm @ S @ Dm + cs.diag(1 - D)  # eq. (4)'s C^+ on the active rows, unit entries elsewhere
-    LD, LT, perm = cs.ldl(S_tilde, True)
-    solve_S = lambda rhs: cs.ldl_solve(rhs, LD, LT, perm)  # noqa: E731
+    solve_S = ldl_solver(S_tilde)
 
     def constrained(Q):  # eq. (4): q_dd and lambda for generalized force Q (h = C qd + G)
         a = sxm.solve(Q - sxm.h)
@@ -163,8 +162,7 @@ def gauss_dynamics(sxm, c, m):
     Pi = cs.diag(cs.vertcat(cs.SX.zeros(8), D[8], D[9])) + delta * Pi_c
     Z = E_pinv @ A.T @ Pi
     GH = G + Z @ Z.T
-    LD2, LT2, perm2 = cs.ldl(GH, True)
-    u = cs.ldl_solve(rhs, LD2, LT2, perm2)  # eq. (7)
+    u = ldl_solver(GH)(rhs)  # eq. (7)
     qdd, lam = constrained(E @ u + push)
     qdd_d, lam_d = constrained(Qd + push)
     # The real motion is affine in u for a fixed mask: q_dd = q_dd0 + P E u (eq. 4),
