@@ -1,9 +1,9 @@
-"""`python -m codegen [--out DIR] [MODEL ...]`: regenerate the compiled models.
+"""`python -m codegen [--out DIR] [--timings FILE] [MODEL ...]`: regenerate the compiled models.
 
 Writes <model>.c, <model>.casadi and manifest.json into generated/.  The output is
 byte-identical for unchanged inputs (sympy's set iteration depends on the string hash
-seed, so the generator re-runs itself with PYTHONHASHSEED=0).  Timings go to
-build/codegen_timings.json, which is not part of the generated tree.
+seed, so the generator re-runs itself with PYTHONHASHSEED=0).  Timings go to --timings
+(build/codegen_timings.json by default), which is not part of the generated tree.
 """
 
 from __future__ import annotations
@@ -48,6 +48,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m codegen", description=__doc__.splitlines()[0])
     ap.add_argument("models", nargs="*", help=f"models to regenerate (default: all of {sorted(MODELS)})")
     ap.add_argument("--out", type=Path, default=ROOT / "generated")
+    ap.add_argument("--timings", type=Path, default=ROOT / "build" / "codegen_timings.json",
+                    help="where to write the per-model timings (JSON)")
     args = ap.parse_args(argv)
     unknown = set(args.models) - set(MODELS)
     if unknown:
@@ -79,9 +81,8 @@ def main(argv=None) -> int:
         print(f"{name}: derivation {t1 - t0:.2f} s, SX and CSE {t2 - t1:.2f} s, C and serialization "
               f"{t3 - t2:.2f} s, {entry['files']['c_source']['bytes'] / 1e3:.0f} kB of C")
     write_manifest(args.out, manifest)
-    build = ROOT / "build"
-    build.mkdir(exist_ok=True)
-    (build / "codegen_timings.json").write_text(json.dumps(timings, indent=1))
+    args.timings.parent.mkdir(parents=True, exist_ok=True)
+    args.timings.write_text(json.dumps(timings, indent=1))
     return 0
 
 

@@ -75,8 +75,8 @@ def test_missing_generated_tree(tmp_path, monkeypatch):
 
 def _codegen(out: Path):
     env = dict(os.environ, PYTHONHASHSEED="0")
-    subprocess.run([sys.executable, "-m", "codegen", "--out", str(out)], cwd=ROOT, env=env, check=True,
-                   capture_output=True)
+    subprocess.run([sys.executable, "-m", "codegen", "--out", str(out), "--timings", str(out.parent / "timings.json")],
+                   cwd=ROOT, env=env, check=True, capture_output=True)
     return {p.name: p.read_bytes() for p in sorted(out.iterdir())}
 
 

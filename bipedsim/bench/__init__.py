@@ -50,10 +50,10 @@ def codegen_costs(tmp: Path, chain_max: int) -> dict:
     out = tmp / "generated"
     env = dict(os.environ, PYTHONHASHSEED="0")
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "codegen", "--out", str(out)], cwd=ROOT, check=True, capture_output=True,
-                   env=env)
+    subprocess.run([sys.executable, "-m", "codegen", "--out", str(out), "--timings", str(tmp / "timings.json")],
+                   cwd=ROOT, check=True, capture_output=True, env=env)
     codegen_wall = time.perf_counter() - t0
-    per_model = json.loads((ROOT / "build" / "codegen_timings.json").read_text())
+    per_model = json.loads((tmp / "timings.json").read_text())
 
     def compile_one(name):
         t0 = time.perf_counter()
