@@ -63,7 +63,7 @@ def single_support(names, m: dict, mdot: dict, t0: float, settings: dict, Ldot_e
     for key, coefs in (("pelvis", pelvis), ("leg", leg), ("ankle", ankle), ("swing_ankle", swing)):
         c.update({f"c_{key}{i}": v for i, v in enumerate(coefs)})
     w, z = s_["omega_ss"], s_["zeta_ss"]
-    for o in ("symmetry", "clearance", "torso", "pelvis", "leg_length", "stance_ankle", "swing_ankle"):
+    for o in (k.removeprefix("kp_") for k in names if k.startswith("kp_")):  # every output of the phase
         c[f"kp_{o}"], c[f"kd_{o}"] = w * w, 2 * z * w
     return np.array([c[k] for k in names])
 
