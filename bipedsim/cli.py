@@ -52,10 +52,6 @@ def _run(args) -> int:
 
     walker = walker_for(args.case)
     settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
-    if args.steps is not None and args.steps < 1:
-        raise ValueError(f"--steps must be >= 1, got {args.steps}")
-    if args.duration is not None and not args.duration > 0:
-        raise ValueError(f"--duration must be > 0, got {args.duration}")
     on_step = None
     if not args.quiet:
         print(output.TABLE_HEADER)

@@ -10,6 +10,8 @@ system of its model, integrates it with bipedsim.hybrid.simulate and returns a
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +19,15 @@ import numpy as np
 from .hybrid import Event
 
 EXIT_WALKING, EXIT_BAD_INPUT, EXIT_FELL = 0, 2, 3
+
+
+def check_run_length(steps, duration) -> None:
+    """A walk's length: steps a positive integer, duration a positive finite number of seconds
+    (either may be None); a ValueError names the bad value."""
+    if steps is not None and (int(steps) != steps or steps < 1):
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
 
 
 @dataclass

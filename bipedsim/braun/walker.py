@@ -27,7 +27,7 @@ from ..backend import CompiledFunction
 from ..hybrid import Guard, Phase, Stop, dopri5_step, simulate
 from ..model import load_model
 from ..steploop import StepLoop
-from ..walking import StepRecord, WalkResult
+from ..walking import StepRecord, WalkResult, check_run_length
 from .cases import PAPER_SPEED
 from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
@@ -410,10 +410,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     items touching there.  in_c=False runs every step in Python (the reference the C inner
     loop and the feasible reading's C step are tested against)."""
     t_setup = time.perf_counter()
-    if steps is not None and (int(steps) != steps or steps < 1):
-        raise ValueError(f"steps must be a positive integer, got {steps!r}")
-    if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    check_run_length(steps, duration)
     t_end = float(duration) if duration is not None else (1e6 if steps is not None else 10.0)
     source = {"from": "rest"}
     if start is None and settings["init_from"] == "cycle":

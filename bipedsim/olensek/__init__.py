@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..walking import StepRecord, WalkResult
+from ..walking import StepRecord, WalkResult, check_run_length
 from .cases import CASES, SETTINGS
 from .walker import OlensekWalker
 
@@ -15,6 +15,7 @@ DEFAULT_STEPS = 60
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None, duration: float | None,
         on_step: Callable[[StepRecord], None] | None = None) -> WalkResult:
     """Walk `case` for `steps` steps (default 60) or `duration` seconds, whichever ends first."""
+    check_run_length(steps, duration)
     if steps is None and duration is None:
         steps = DEFAULT_STEPS
     return OlensekWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
