@@ -104,16 +104,29 @@ def c_library(src: Path, *int_functions: str) -> ctypes.CDLL:
     return lib
 
 
-class CompiledFunction:
-    """One generated function called through ctypes with preallocated buffers.
+class _Buffers:
+    """A generated function's preallocated buffers: `inputs` are dense float64 vectors the
+    caller may fill in place, `outputs` dense column-major arrays reused by every call (tuples:
+    filled, never rebound).  `call()` evaluates from `inputs`; `__call__(*args)` copies the
+    arguments in first."""
 
-    `inputs` are dense float64 vectors the caller may fill in place, `outputs` dense
-    column-major arrays reused by every call: `call()` evaluates from `inputs` with no
-    Python-side copies, `__call__(*args)` copies the arguments in first.
-    """
+    def __init__(self, name: str, spec: dict):
+        self.name = name
+        self.inputs = tuple(np.zeros(n) for _, n in spec["inputs"])
+        self.outputs = tuple(np.zeros((r, c), order="F") for _, r, c in spec["outputs"])
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for buf, a in zip(self.inputs, args, strict=True):
+            buf[:] = a
+        return self.call()
+
+
+class CompiledFunction(_Buffers):
+    """One generated function called through ctypes with its buffers (no Python-side copies
+    in call(): the C argument arrays point at them)."""
 
     def __init__(self, lib: ctypes.CDLL, symbol: str, spec: dict):
-        self.name = symbol
+        super().__init__(symbol, spec)
         self._f = getattr(lib, symbol)
         self._f.restype = ctypes.c_int
         sizes = [ctypes.c_longlong() for _ in range(4)]
@@ -122,9 +135,6 @@ class CompiledFunction:
         if work(*[ctypes.byref(s) for s in sizes]):
             raise RuntimeError(f"{symbol}_work failed")
         n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
-        # tuples: the C argument arrays point at these buffers, so they are filled, never rebound
-        self.inputs = tuple(np.zeros(n) for _, n in spec["inputs"])
-        self.outputs = tuple(np.zeros((r, c), order="F") for _, r, c in spec["outputs"])
         self._arg = (_c_double_p * max(n_arg, 1))(*[a.ctypes.data_as(_c_double_p) for a in self.inputs])
         self._res = (_c_double_p * max(n_res, 1))(*[a.ctypes.data_as(_c_double_p) for a in self.outputs])
         self._iw = (ctypes.c_longlong * max(n_iw, 1))()
@@ -136,31 +146,19 @@ class CompiledFunction:
             raise RuntimeError(f"{self.name} returned an error")
         return self.outputs
 
-    def __call__(self, *args) -> list[np.ndarray]:
-        for buf, a in zip(self.inputs, args, strict=True):
-            buf[:] = a
-        return self.call()
 
-
-class CasadiFunction:
+class CasadiFunction(_Buffers):
     """The same interface on a deserialized CasADi Function (no compiler needed)."""
 
     def __init__(self, function, spec: dict):
-        self.name = function.name()
+        super().__init__(function.name(), spec)
         self._f = function
-        self.inputs = tuple(np.zeros(n) for _, n in spec["inputs"])
-        self.outputs = tuple(np.zeros((r, c), order="F") for _, r, c in spec["outputs"])
 
     def call(self) -> list[np.ndarray]:
         res = self._f.call(self.inputs)
         for buf, r in zip(self.outputs, res):
             buf[...] = np.asarray(r.full()).reshape(buf.shape)
         return self.outputs
-
-    def __call__(self, *args) -> list[np.ndarray]:
-        for buf, a in zip(self.inputs, args, strict=True):
-            buf[:] = a
-        return self.call()
 
 
 def load_functions(name: str, backend: str | None = None, library: str = MAIN) -> tuple[str, dict]:
