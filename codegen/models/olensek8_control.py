@@ -67,7 +67,6 @@ class _Legs:
         self.toe_st, self.toe_sw = pos(f"{stance}_toe"), pos(f"{swing}_toe")
         self.ankle_st, self.ankle_sw = pos(f"{stance}_ankle"), pos(f"{swing}_ankle")
         self.pos = pos
-        self.stance, self.swing = stance, swing
         coord = dict(zip(d.model.coordinates, d.q))
         self.qT, self.qP = coord["qT"], coord["qP"]
         # eq. (33): knee angle q2 - q3, flexion positive; 0 is the straight (singular) leg
@@ -109,11 +108,9 @@ class _Legs:
 def _monitors(legs: _Legs) -> tuple[tuple[str, sp.Expr], ...]:
     """What the runtime needs at phase start (its references) and for the step table."""
     return (
-        ("q_st_v", legs.q_st), ("q_sw_v", legs.q_sw), ("L_st_v", legs.L_st),
-        ("L_sw_v", legs.length(legs.toe_sw, legs.hip)), ("L_st_ankle_v", legs.L_st_ankle),
+        ("q_st_v", legs.q_st), ("q_sw_v", legs.q_sw), ("L_st_v", legs.L_st), ("L_st_ankle_v", legs.L_st_ankle),
         ("L_sw_ankle_v", legs.L_sw_ankle), ("q_T", legs.qT), ("q_P", legs.qP),
-        ("x_st_toe", legs.toe_st[0]), ("x_sw_toe", legs.toe_sw[0]), ("z_sw_toe", legs.toe_sw[1]),
-        ("x_hip", legs.hip[0]), ("z_hip", legs.hip[1]),
+        ("x_st_toe", legs.toe_st[0]), ("x_sw_toe", legs.toe_sw[0]), ("x_hip", legs.hip[0]),
     )
 
 
