@@ -89,8 +89,17 @@ def summary(result: WalkResult) -> dict:
         "setup_time": result.setup_time,
         "realtime_factor": result.simulated_time / result.wall_time if result.wall_time > 0 else math.nan,
     }
-    out.update(result.extra.get("summary", {}))
-    return out
+    assert tuple(out) == CORE_KEYS
+    extras = result.extra.get("summary", {})
+    clash = set(extras) & set(out)
+    if clash:
+        raise ValueError(f"the {result.model} walker's summary extras would overwrite {sorted(clash)}")
+    return out | extras
+
+
+# the keys every walker's summary has (summary() builds exactly these; the rest are its walker's extras)
+CORE_KEYS = ("model", "case", "status", "reason", "steps", "simulated_time", "mean_speed", "settled", "per_step",
+             "min_normal_force", "max_friction_ratio", "wall_time", "setup_time", "realtime_factor")
 
 
 def clinical_angles(result: WalkResult, side: str = "L") -> dict[str, np.ndarray]:

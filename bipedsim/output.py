@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis import CORE_KEYS
 from .walking import StepRecord, WalkResult
 
 TABLE_HEADER = (f"{'step':>4} {'leg':<5} {'t [s]':>8} {'v [m/s]':>8} {'step [m]':>8} {'push-off [m/s]':>14} "
@@ -33,14 +34,10 @@ def summary_text(s: dict) -> str:
         f"  simulation {s['wall_time']:.3f} s wall ({s['realtime_factor']:.0f}x real time), "
         f"start-up {s['setup_time']:.3f} s",
     ]
-    extra = {k: v for k, v in s.items() if k not in _CORE}
+    extra = {k: v for k, v in s.items() if k not in CORE_KEYS}
     if extra:
         lines.append("  " + ", ".join(f"{k} {_fmt(v)}" for k, v in extra.items()))
     return "\n".join(lines)
-
-
-_CORE = {"model", "case", "status", "reason", "steps", "simulated_time", "mean_speed", "settled", "per_step",
-         "min_normal_force", "max_friction_ratio", "wall_time", "setup_time", "realtime_factor"}
 
 
 def _fmt(v):
