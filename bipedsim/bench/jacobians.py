@@ -17,6 +17,8 @@ whole-stride simulations (olensek/poincare.py).
 
 from __future__ import annotations
 
+from functools import cache
+
 import json
 import os
 import subprocess
@@ -38,8 +40,9 @@ def rel_err(a, ref) -> float:
     return float(np.max(np.abs(np.asarray(a) - ref)) / max(np.max(np.abs(ref)), 1e-300))
 
 
+@cache
 def settled_states(walk_steps: int = 12) -> dict:
-    """{phase: (x, t, c)} at the middle of a settled case3 phase."""
+    """{phase: (x, t, c)} at the middle of a settled case3 phase (walked once per process; read only)."""
     from ..cases import settings_table
     from ..olensek.walker import OlensekWalker
 
