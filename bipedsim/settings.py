@@ -33,15 +33,23 @@ class Setting:
     default: float | str
     unit: str
     description: str
-    domain: str = "real"  # "positive", "nonnegative", "real", or "a|b|c" for a choice
+    domain: str = "real"  # "positive", "nonnegative", "real", "a|b|c" for a choice, "positive|auto" for either
     group: str = "controller"
 
     def check(self, value) -> float | str:
         if "|" in self.domain:
             choices = self.domain.split("|")
-            if value not in choices:
+            if value in choices and value not in DOMAIN_TEXT:
+                return value
+            numeric = [c for c in choices if c in DOMAIN_TEXT]
+            if not numeric:
                 raise ValueError(f"{self.name} = {value!r} is not one of {', '.join(choices)}")
-            return value
+            try:
+                return check_number(self.name, value, numeric[0], self.unit, self.description)
+            except ValueError:
+                words = [c for c in choices if c not in DOMAIN_TEXT]
+                raise ValueError(f"{self.name} = {value!r}: use a number {DOMAIN_TEXT[numeric[0]]} ({self.unit}) "
+                                 f"or {' or '.join(words)}") from None
         return check_number(self.name, value, self.domain, self.unit, self.description)
 
 
@@ -74,8 +82,10 @@ class SettingsTable:
                 raise ValueError(f"unknown setting {key!r}; allowed: {', '.join(self.names() + sorted(groups))}")
         return values, model
 
-    def listing(self, case: str) -> str:
+    def listing(self, case: str, derive=None) -> str:
+        """The settings of `case`; derive(values) gives the values that `auto` settings take."""
         values, _ = self.resolve(case, {})
+        derived = derive(values) if derive else {}
         lines = [f"{'name':<22} {'value':<12} {'unit':<10} description"]
         groups: dict[str, list[Setting]] = {}
         for s in self.settings.values():
@@ -85,6 +95,8 @@ class SettingsTable:
             for s in items:
                 v = values[s.name]
                 shown = f"{v:<12.6g}" if isinstance(v, float) else f"{v!s:<12}"
+                if v == "auto" and s.name in derived:
+                    shown = f"{'auto=' + format(derived[s.name], '.4g'):<12}"
                 lines.append(f"{s.name:<22} {shown} {s.unit:<10} {s.description}")
         lines.append("# model (physical parameters)")
         for k, info in self.model_parameters.items():

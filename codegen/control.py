@@ -21,6 +21,19 @@ feedback is eq. (26) of Olensek & Matjacic, L_g L_f h u = -(L_f^2 h + K_D L_f h 
 stacked with the force rows sum_j w_j (lambda_0j + Lambda_j u) = r; a square system is solved
 by QR (its conditioning reported as min|R_ii| / max|R_ii|), a wide one by the
 minimum-norm (right pseudo-) inverse A^T (A A^T)^-1, eq. (27) with the erratum of (28).
+
+Hand-over (torques continuous at phase entry).  Every kinematic output carries a decaying
+correction and every force output a decaying offset, from the phase start t0:
+
+    y_i = h_i - (b0_i + b1_i tau + b2_i tau^2) exp(-tau / T_blend_i),      tau = t - t0
+    sum_j w_j lambda_j = r + f0_k F_k(t, c)          (F_k(t0) = 1; by default exp(-tau / T_blend))
+
+With the coefficients zero the phase is the plain design.  The runtime sets them at phase
+entry from the previous phase's torques u- (bipedsim/handover.py): b0, b1, b2 cancel the
+value, rate and acceleration of each output's error under u-, f0 the force rows' residual
+under u-, so the feedback returns u- at t0 and the torques are continuous.
+<phase>_entry gives what that needs: the outputs, their rates and accelerations and the
+force rows' residuals under given torques (not the feedback).
 """
 
 from __future__ import annotations
@@ -49,12 +62,24 @@ class ControlledPhase:
     outputs: tuple[tuple[str, sp.Expr], ...]  # (name, h(q, t, c))
     gains: tuple[tuple[sp.Expr, sp.Expr], ...]  # (K_P, K_D) per kinematic output, in c
     force_outputs: tuple[tuple[str, dict[int, sp.Expr], sp.Expr], ...] = ()  # (name, {row: weight}, r(t, c))
+    # the hand-over offset's shape F_k(t, c) per force output (1 at t0; default exp(-tau / T_blend))
+    force_blend: tuple[sp.Expr, ...] | None = None
     guards: tuple[tuple[str, sp.Expr], ...] = ()  # in q, qd, t, c, lambda_j, CONDITION
     monitors: tuple[tuple[str, sp.Expr], ...] = ()  # functions of q the runtime reads (and their rates)
 
 
 def param_symbols(names) -> dict[str, sp.Symbol]:
     return {k: sp.Symbol(k, real=True) for k in names}
+
+
+def blend_parameter_names(outputs, force_outputs) -> tuple[str, ...]:
+    """The hand-over coefficients a phase appends to its controller vector."""
+    return ("T_blend", *(f"{k}_{o}" for o in outputs for k in ("T_blend", "b0", "b1", "b2")),
+            *(f"f0_{o}" for o in force_outputs))
+
+
+def blend_decay(c: dict) -> sp.Expr:
+    return sp.exp(-(TIME - c["t0"]) / c["T_blend"])
 
 
 def lie_derivatives(h: cs.SX, q: cs.SX, qd: cs.SX, t: cs.SX):
@@ -102,15 +127,23 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
     from .integrators import dopri5_step
 
     d, n = sxm.derivation, sxm.model.n
-    c = cs.SX.sym("c", len(phase.params))
+    names = tuple(phase.params) + blend_parameter_names([o for o, _ in phase.outputs],
+                                                        [o for o, _, _ in phase.force_outputs])
+    cp = param_symbols(names)
+    c = cs.SX.sym("c", len(names))
     t = cs.SX.sym("t")
-    tr = sxm.translator({sp.Symbol(name, real=True): c[i] for i, name in enumerate(phase.params)} | {TIME: t})
+    tr = sxm.translator({cp[name]: c[i] for i, name in enumerate(names)} | {TIME: t})
     sx = lambda e: sxm.sx(e, tr)  # noqa: E731
+    decay, tau = blend_decay(cp), TIME - cp["t0"]
+    outputs = [(o, h - (cp[f"b0_{o}"] + cp[f"b1_{o}"] * tau + cp[f"b2_{o}"] * tau ** 2)
+                * sp.exp(-tau / cp[f"T_blend_{o}"])) for o, h in phase.outputs]
+    shapes = phase.force_blend or (decay,) * len(phase.force_outputs)
+    force_outputs = [(o, w, ref + cp[f"f0_{o}"] * F) for (o, w, ref), F in zip(phase.force_outputs, shapes)]
 
     f, g, lam0, Lam = sxm.affine_dynamics(phase.constraint_set)
-    rows, rhs = [], []
-    if phase.outputs:
-        hs = sx(sp.Matrix([e for _, e in phase.outputs]))
+    rows, rhs, residual = [], [], []
+    if outputs:
+        hs = sx(sp.Matrix([e for _, e in outputs]))
         Hs, dhs, drift_s = lie_derivatives(hs, sxm.q, sxm.qd, t)
         kp = cs.vertcat(*[sx(k) for k, _ in phase.gains])
         kd = cs.vertcat(*[sx(k) for _, k in phase.gains])
@@ -119,10 +152,11 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
         rhs.append(-(Lf2h + kd * dhs + kp * hs))  # eq. (26): -(L_f^2 h + K_D L_f h + K_P h)
     else:
         hs = dhs = cs.SX(0, 1)
-    for _, weights, ref in phase.force_outputs:
+    for _, weights, ref in force_outputs:
         w = {row: sx(wt) for row, wt in weights.items()}
         rows.append(sum((w[r] * Lam[r, :] for r in w), cs.SX.zeros(1, Lam.shape[1])))
         rhs.append(sx(ref) - sum((w[r] * lam0[r] for r in w), cs.SX(0)))
+        residual.append((w, sx(ref)))
     A, b = cs.vertcat(*rows), cs.vertcat(*rhs)
     if A.shape[0] == A.shape[1]:
         u, cond = solve_square(A, b)
@@ -136,6 +170,15 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
     closed = fs.add(f"{phase.name}_closed_loop", ins,
                     [("xdot", cs.vertcat(qd, qdd)), ("u", u), ("lam", lam), ("y", hs), ("dy", dhs), ("cond", cond)],
                     f"closed-loop state derivative of {phase.name}, torques, contact forces, outputs")
+    # the hand-over: the outputs' value, rate and acceleration and the force rows' residual under given torques
+    u_in = cs.SX.sym("u", g.shape[1])
+    qdd_u, lam_u = f + g @ u_in, lam0 + Lam @ u_in
+    ddy = Hs @ qdd_u + drift_s if outputs else cs.SX(0, 1)
+    fres = cs.vertcat(*[sum((w[r] * lam_u[r] for r in w), cs.SX(0)) - ref for w, ref in residual]) \
+        if residual else cs.SX(0, 1)
+    fs.add(f"{phase.name}_entry", ins + [("u", u_in)], [("y", hs), ("dy", dhs), ("ddy", ddy), ("force_residual", fres)],
+           f"outputs of {phase.name} with their rates and accelerations, and the force rows' residuals, "
+           f"under given torques (the hand-over at phase entry)")
     if derivatives:
         xdot = cs.vertcat(qd, qdd)
         fs.add(f"{phase.name}_jacobian", ins, [("dxdot_dx", cs.jacobian(xdot, cs.vertcat(q, qd)))],
@@ -153,7 +196,7 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
         fs.add(f"{phase.name}_jacobian_tc", ins + extra, outs,
                f"closed-loop xdot, lam of {phase.name}, d xdot/d(t, c) and (double support) "
                f"d(w . lam)/d(q, qd, t, c): the stride map's variational sensitivities", DERIVATIVES)
-    if derivatives and phase.outputs:
+    if derivatives and outputs:
         fs.add(f"{phase.name}_lie", ins, [("h", hs), ("Lfh", dhs), ("Lf2h", Lf2h), ("LgLfh", LgLfh)],
                f"outputs of {phase.name} and their Lie derivatives under its constraints", DERIVATIVES)
         fs.add(f"{phase.name}_output_terms", ins, [("h", hs), ("H", Hs), ("Lfh", dhs), ("drift", drift_s)],
@@ -190,7 +233,7 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
     return {
         "monitors": [k for k, _ in phase.monitors],
         "constraint_set": phase.constraint_set,
-        "params": list(phase.params),
+        "params": list(names),
         "outputs": [o for o, _ in phase.outputs],
         "force_outputs": [o for o, _, _ in phase.force_outputs],
         "guards": [gname for gname, _ in phase.guards],

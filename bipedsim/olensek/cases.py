@@ -40,6 +40,13 @@ SETTINGS = [
             "positive", CTRL),
     Setting("cond_min", 1e-3, "-", "smallest allowed min|R_ii|/max|R_ii| of the decoupling matrix",
             "positive", CTRL),
+    Setting("ss_time_references", "settling", "-", "SS time references (eq. 12, torso): the paper's "
+            "exponentials or critically damped from the outputs' rates", "exponential|settling", CTRL),
+    Setting("handover", "outputs", "-", "at a phase entry: torques continuous, the outputs' accelerations "
+            "continuous (force rows plain), or the plain references", "torques|outputs|none", CTRL),
+    Setting("T_blend", 0.03, "s", "time constant of the hand-over at each phase entry", "positive", CTRL),
+    Setting("T_blend_swing", 0.03, "s", "the same for the swing leg's outputs (symmetry, clearance) in SS",
+            "positive", CTRL),
     Setting("T_ds", 0.055, "s", "rear-toe unloading time: the DS duration", "positive", DS),
     Setting("T_ds_ref", 0.05, "s", "time constant of the DS references", "positive", DS),
     Setting("omega_ds", 25.0, "rad/s", "DS output bandwidth", "positive", DS),
@@ -55,14 +62,15 @@ SETTINGS = [
             "positive", SIM),
     Setting("rtol", 1e-8, "-", "integrator relative tolerance", "positive", SIM),
     Setting("atol", 1e-10, "-", "integrator absolute tolerance", "positive", SIM),
-    Setting("init_separation", 0.5, "m", "front (left) toe ahead of the rear (right) toe", "positive", INIT),
+    Setting("init_separation", "auto", "m", "front (left) toe ahead of the rear (right) toe; auto: the desired "
+            "step, v_gait_d / cadence", "positive|auto", INIT),
     Setting("init_hip_ahead", 0.08, "m", "hip ahead of the toes' midpoint", "real", INIT),
     Setting("init_hip_z", 0.96, "m", "hip height", "positive", INIT),
     Setting("init_front_foot", -1.25, "rad", "front foot angle q_L1 (-pi/2: flat)", "real", INIT),
     Setting("init_rear_foot", -0.8, "rad", "rear foot angle q_R1", "real", INIT),
     Setting("init_torso", 0.0, "rad", "torso angle q_T", "real", INIT),
     Setting("init_pelvis", 0.0, "rad", "pelvis angle q_P", "real", INIT),
-    Setting("init_vx", 1.0, "m/s", "hip forward velocity", "real", INIT),
+    Setting("init_vx", "auto", "m/s", "hip forward velocity; auto: v_gait_d", "real|auto", INIT),
     Setting("init_vz", 0.0, "m/s", "hip vertical velocity", "real", INIT),
 ]
 
@@ -77,3 +85,10 @@ CASES = {
     "case7": {"v_gait_d": 0.9, "q_T_d": 0.0, "Ldot_st_ankle_v_d": 0.3},
 }
 assert all(math.isfinite(v) for case in CASES.values() for v in case.values())
+
+
+def start(s: dict) -> dict:
+    """The initial state's settings with `auto` resolved: the toes a desired step apart, the hip
+    moving forward at the desired gait velocity (so that the start follows the gait's settings)."""
+    auto = {"init_separation": s["v_gait_d"] / (s["cad_gait_d"] / 60.0), "init_vx": s["v_gait_d"]}
+    return {k: (auto[k] if v == "auto" else v) for k, v in s.items() if k.startswith("init_")}

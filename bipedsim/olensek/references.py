@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from .. import handover
+
 
 def polynomial(n: int, conditions: list[tuple[int, float, float]]) -> np.ndarray:
     """Coefficients c_0..c_{n-1} of sum c_i s^i meeting (derivative order, s, value) x n."""
@@ -37,6 +39,9 @@ def step_angle(settings: dict, separation: float) -> float:
     return math.asin(ratio)
 
 
+REFERENCE_ORDER = {"exponential": 1, "settling": 2}
+
+
 def single_support(names, m: dict, mdot: dict, t0: float, settings: dict, Ldot_end: float) -> np.ndarray:
     """The SS controller vector at SS start; m, mdot: monitored values and rates."""
     s_ = settings
@@ -51,7 +56,11 @@ def single_support(names, m: dict, mdot: dict, t0: float, settings: dict, Ldot_e
         "qT0": m["q_T"], "qT_d": s_["q_T_d"], "T_torso": s_["T_torso"], "z_fall": s_["z_fall"],
         "roll_back": s_["roll_back"], "knee_min": s_["knee_min"],
         "cond_min": s_["cond_min"],
-    }
+        # the time references (eq. 12, the torso's): the paper's exponentials, or critically damped from
+        # the outputs' own rates; the swing toe leaves the ground at rest, so r2 starts with its rate zero
+        "order": REFERENCE_ORDER[s_["ss_time_references"]], "sigma_rate0": mdot["q_st_v"] + mdot["q_sw_v"],
+        "q_target_rate0": mdot["q_st_v"], "qT_rate0": mdot["q_T"],
+    } | handover.plain(names, s_["T_blend"], {"symmetry": s_["T_blend_swing"], "clearance": s_["T_blend_swing"]})
     pelvis = polynomial(6, [(0, 0, m["q_P"]), (0, S / 2, s_["k2"] * s_["q_P_nominal"]), (0, S, s_["q_P_nominal"]),
                             (1, S / 2, 0.0), (1, 0, mdot["q_P"] / qd0), (1, S, 0.0)])  # eq. (14)
     leg = polynomial(5, [(0, 0, m["L_st_v"]), (0, S / 2, s_["L_st_v_nominal"]), (0, S, s_["L_st_nominal"]),
@@ -83,7 +92,7 @@ def double_support(names, m: dict, mdot: dict, t0: float, settings: dict) -> np.
     s_ = settings
     T = s_["T_ds_ref"]
     c = {"t0": t0, "T_ds_ref": T, "T_ds": s_["T_ds"], "z_fall": s_["z_fall"], "cond_min": s_["cond_min"],
-         "knee_min": s_["knee_min"]}
+         "knee_min": s_["knee_min"]} | handover.plain(names, s_["T_blend"])
     w, z = s_["omega_ds"], s_["zeta_ds"]
     for o, key in DS_VALUES.items():
         c[f"y0_{o}"], c[f"yd0_{o}"] = m[key], mdot[key]

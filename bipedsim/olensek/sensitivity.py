@@ -198,6 +198,7 @@ class StrideSensitivity:
         ss_start = (x0, 0.0, dX, dT)  # for eq. (31)
         x_hip = lambda ph, x: ph.monitors(x)[0]["x_hip"]  # noqa: E731
         Ldot, v_prev = float(z[-2]), float(z[-1])
+        previous = None  # (phase, c, dC, x-, dx-) at the end of the segment before
         for j, (name, a, b) in enumerate(segments):
             ph, cph = self.phases[name], wp[name]
             ts, xs = res.t[a:b], res.x[a:b]
@@ -205,19 +206,28 @@ class StrideSensitivity:
             x_in, t_in = xs[0], ts[0]
             # c = C(x+, t, Ldot) at the phase start (the references), by central differences
             if name.startswith("ss"):
-                C = lambda u: references.single_support(  # noqa: E731
-                    cph.params, *cph.monitors(u[:-2]), u[-2], s, u[-1])
-                u, du = np.concatenate([x_in, [t_in, Ldot]]), np.vstack([dX, dT, dL])
+                ref = lambda u: references.single_support(  # noqa: E731
+                    cph.params, *cph.monitors(u[:2 * n]), u[2 * n], s, u[2 * n + 1])
+                u, du = np.concatenate([x_in, [t_in, Ldot]]), [dX, dT, dL]
                 force_row, guard = None, self._toe_strike_guard(stance)
             else:
-                C = lambda u: references.double_support(cph.params, *cph.monitors(u[:-1]), u[-1], s)  # noqa: E731
-                u, du = np.concatenate([x_in, [t_in]]), np.vstack([dX, dT])
+                ref = lambda u: references.double_support(cph.params, *cph.monitors(u[:2 * n]), u[2 * n], s)  # noqa: E731
+                u, du = np.concatenate([x_in, [t_in]]), [dX, dT]
                 force_row, guard = self._take_off_guard(stance)
+            C = ref
+            if previous is not None:  # the hand-over: c also depends on the previous phase's torques at x-
+                p_ph, c_prev, dC_prev, x_prev, dX_prev = previous
+                k = u.size
+                C = lambda v: w.entry_controller(  # noqa: E731
+                    p_ph, cph, ref(v[:k]), v[k:k + 2 * n], v[:2 * n], v[2 * n], v[k + 2 * n:])
+                u, du = np.concatenate([u, x_prev, c_prev]), du + [dX_prev, dC_prev]
+            du = np.vstack(du)
             c = w.instances[j][1]
             assert np.allclose(C(u), c, rtol=1e-12, atol=1e-12), f"{name}: c is not C(x+, t, Ldot)"
             dC = numeric_jacobian(C, u) @ du
             dX, dT = self._segment(ph, c, dC, ts, xs, dX, dT, guard, force_row)
             x_e, t_e = xs[-1], ts[-1]
+            previous = (wp[name], c, dC, x_e, dX)
             if name.startswith("ss"):  # toe strike, eq. (6)
                 dX = numeric_jacobian(lambda u: self._strike(u), x_e) @ dX
                 continue

@@ -18,13 +18,14 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .. import handover
 from ..contact import energy_loss, hold_points
 from ..hybrid import NON_FINITE, Guard, Phase, Result, Stop, simulate
 from ..backend import CompiledFunction
 from ..model import load_model
 from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult
-from . import references
+from . import cases, references
 from .between_step import PushOffAdaptation, gait_speed
 
 SIDES = ("left", "right")
@@ -63,14 +64,16 @@ class CompiledPhase:
         self.params = tuple(meta["params"])
         self.guard_names = tuple(meta["guards"])
         self.monitor_names = tuple(meta["monitors"])
+        self.outputs, self.force_outputs = tuple(meta["outputs"]), tuple(meta["force_outputs"])
         fn = model.functions
         self._step, self._guards = fn[f"{name}_step"], fn[f"{name}_guards"]
         self._step_fsal = fn[f"{name}_step_fsal"]
         self._closed, self._monitors = fn[f"{name}_closed_loop"], fn[f"{name}_monitors"]
+        self._entry = fn[f"{name}_entry"]
         n = model.n
         self.n = n
         for f, k in ((self._step, 3), (self._step_fsal, 3), (self._guards, 2), (self._closed, 3),
-                     (self._monitors, 2)):
+                     (self._monitors, 2), (self._entry, 3)):
             f.inputs[k][:] = model.p
         self.c = np.zeros(len(self.params))
         self.margin = np.array([0.0 if g in TRANSITIONS else FALL_MARGIN for g in self.guard_names])
@@ -122,6 +125,18 @@ class CompiledPhase:
         xdot, u, lam, y, dy, cond = (o[:, 0].copy() for o in f.call())
         return {"xdot": xdot, "u": u, "lam": lam, "y": y, "dy": dy, "cond": float(cond[0])}
 
+    def hand_over(self, c: np.ndarray, x, t: float, u_prev: np.ndarray, forces: bool = True) -> np.ndarray:
+        """c (plain) with the hand-over entries that make this phase's torques at (x, t) equal u_prev
+        (forces=False: the outputs' accelerations under u_prev, the force rows plain)."""
+        f = self._entry
+        f.inputs[0][:] = x[: self.n]
+        f.inputs[1][:] = x[self.n:]
+        f.inputs[2][0] = t
+        f.inputs[4][:] = c
+        f.inputs[5][:] = u_prev
+        entry = dict(zip(("y", "dy", "ddy", "force_residual"), (o[:, 0].copy() for o in f.call())))
+        return handover.matched(self.params, c, entry, self.outputs, self.force_outputs, forces)
+
     def monitors(self, x) -> tuple[dict, dict]:
         f = self._monitors
         f.inputs[0][:] = x[: self.n]
@@ -145,6 +160,7 @@ def initial_state(model, s: dict) -> np.ndarray:
     (knees forward); the velocity from the hip's, with both toes, both feet, the torso
     and the pelvis at rest (10 equations for the 10 rates).
     """
+    s = s | cases.start(s)
     c = {k: i for i, k in enumerate(model.coordinates)}
     P = model.params
     l1, l2, l3 = P["foot_length"], P["shank_length"], P["thigh_length"]
@@ -210,7 +226,22 @@ class OlensekWalker:
             raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1} ({name} starts): "
                                + "; ".join(FALLS.get(g, g) for g in bad), {"guard": bad[0]})
 
-    def _enter_single_support(self, stance: str, t: float, x: np.ndarray) -> str:
+    def entry_controller(self, previous: CompiledPhase | None, ph: CompiledPhase, c: np.ndarray,
+                         x_before: np.ndarray, x: np.ndarray, t: float, c_previous: np.ndarray | None = None
+                         ) -> np.ndarray:
+        """The controller vector of phase `ph` entered at (x, t) from `previous` (its c as set) at
+        x_before (the state before the reset): the references c with the hand-over of setting
+        `handover`: `torques` continuous, `outputs` (the outputs' accelerations continue those of the
+        previous torques, force rows plain: the front toe lands unloaded) or `none`.  c_previous
+        replaces the previous phase's controller vector (the stride map's sensitivities vary it)."""
+        if previous is None or self.s["handover"] == "none":
+            return c
+        if c_previous is not None:
+            previous.set_controller(c_previous)
+        return ph.hand_over(c, x, t, previous.closed_loop(x_before, t)["u"], self.s["handover"] == "torques")
+
+    def _enter_single_support(self, stance: str, t: float, x: np.ndarray,
+                              previous: CompiledPhase | None = None, x_before: np.ndarray | None = None) -> str:
         ph = self.phases[f"ss_{stance}"]
         ph.reset_watch()
         m, mdot = ph.monitors(x)
@@ -218,7 +249,7 @@ class OlensekWalker:
             c = references.single_support(ph.params, m, mdot, t, self.s, self.adaptation.Ldot)
         except ValueError as exc:
             raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1}: {exc}") from None
-        self._enter(ph.name, c, t, x)
+        self._enter(ph.name, self.entry_controller(previous, ph, c, x_before, x, t), t, x)
         self.step_start = {"k": len(self.steps) + 1, "leg": stance, "t": t, "x_hip": m["x_hip"],
                            "Ldot": self.adaptation.Ldot}
         return ph.name
@@ -253,7 +284,8 @@ class OlensekWalker:
         self.strikes.append({"t": t, "k": k, "leg": other(stance), "state": invariant.tolist()})
         ds = self.phases[f"ds_{stance}"]
         m_ds, mdot_ds = ds.monitors(x_plus)
-        self._enter(ds.name, references.double_support(ds.params, m_ds, mdot_ds, t, self.s), t, x_plus)
+        c = self.entry_controller(ss, ds, references.double_support(ds.params, m_ds, mdot_ds, t, self.s), x, x_plus, t)
+        self._enter(ds.name, c, t, x_plus)
         self.step_start.update(t_strike=t, step_length=m["x_sw_toe"] - m["x_st_toe"])
         return ds.name, x_plus, {"impulse": impulse.tolist()}
 
@@ -274,7 +306,7 @@ class OlensekWalker:
             self.on_step(record)
         if self.max_steps is not None and len(self.steps) >= self.max_steps:
             raise Stop("walking", f"{len(self.steps)} steps")
-        return self._enter_single_support(new_stance, t, x_plus), x_plus, {}
+        return self._enter_single_support(new_stance, t, x_plus, ds, x), x_plus, {}
 
     # --- the run -----------------------------------------------------------------------
     def run(self, steps: int | None = 60, duration: float | None = None,

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..control import CONDITION, TIME, ControlledPhase, force_symbol, param_symbols, phase_functions
+from ..control import CONDITION, TIME, ControlledPhase, blend_decay, force_symbol, param_symbols, phase_functions
 
 SIDES = ("left", "right")
 SS_POLY = {"pelvis": 6, "leg": 5, "ankle": 5, "swing_ankle": 2}  # number of coefficients
@@ -44,7 +44,7 @@ DS_OUTPUTS = ("torso", "pelvis", "leg_length", "stance_ankle", "swing_ankle")
 
 def ss_parameter_names() -> tuple[str, ...]:
     names = ["t0", "sigma0", "T_sym", "q_st0", "q_std", "L_leg_nom", "k1", "T_clear", "qT0", "qT_d", "T_torso",
-             "z_fall", "roll_back", "knee_min"]
+             "z_fall", "roll_back", "knee_min", "order", "sigma_rate0", "q_target_rate0", "qT_rate0"]
     names += [f"c_{k}{i}" for k, n in SS_POLY.items() for i in range(n)]
     names += [f"kp_{o}" for o in SS_OUTPUTS] + [f"kd_{o}" for o in SS_OUTPUTS] + ["cond_min"]
     return tuple(names)
@@ -55,6 +55,15 @@ def ds_parameter_names() -> tuple[str, ...]:
     names += [f"{k}_{o}" for k in ("y0", "yd0", "ytgt") for o in DS_OUTPUTS]
     names += [f"kp_{o}" for o in DS_OUTPUTS] + [f"kd_{o}" for o in DS_OUTPUTS] + ["cond_min"]
     return tuple(names)
+
+
+def settling(y0, yd0, target, tau, T, order=1):
+    """From y0 (rate yd0) to target with time constant T: order 1, the paper's exponential
+    target + (y0 - target) w, w = exp(-tau/T), which ignores yd0; order 2, critically damped,
+    starting with the rate yd0:  target + (y0 - target + (yd0 + (y0 - target)/T) tau) w.
+    `order` may be a symbol (1 or 2, a run-time setting)."""
+    k = order - 1
+    return target + (y0 - target + k * (yd0 + (y0 - target) / T) * tau) * sp.exp(-tau / T)
 
 
 class _Legs:
@@ -129,16 +138,16 @@ def single_support(d, stance: str) -> ControlledPhase:
     names = ss_parameter_names()
     c = param_symbols(names)
     legs = _Legs(d, stance)
-    w = lambda T: sp.exp(-(TIME - c["t0"]) / T)  # noqa: E731
+    tau = TIME - c["t0"]
     q_st = legs.q_st
     s = q_st - c["q_st0"]
     poly = lambda k: sum(c[f"c_{k}{i}"] * s ** i for i in range(SS_POLY[k]))  # noqa: E731
-    w_clear = w(c["T_clear"])
+    settle = lambda y0, yd0, target, T: settling(y0, yd0, target, tau, T, c["order"])  # noqa: E731
+    q_target = settle(c["q_st0"], c["q_target_rate0"], c["q_std"], c["T_clear"])  # eq. (12): w_ss,2 = 1 - w_ss,3
     outputs = (
-        ("symmetry", q_st + legs.q_sw - c["sigma0"] * w(c["T_sym"])),
-        ("clearance", legs.toe_sw[1] - c["L_leg_nom"] / c["k1"]
-         * (c["q_std"] * (1 - w_clear) + c["q_st0"] * w_clear - q_st)),
-        ("torso", legs.qT - (c["qT0"] * w(c["T_torso"]) + c["qT_d"] * (1 - w(c["T_torso"])))),
+        ("symmetry", q_st + legs.q_sw - settle(c["sigma0"], c["sigma_rate0"], 0, c["T_sym"])),
+        ("clearance", legs.toe_sw[1] - c["L_leg_nom"] / c["k1"] * (q_target - q_st)),
+        ("torso", legs.qT - settle(c["qT0"], c["qT_rate0"], c["qT_d"], c["T_torso"])),
         ("pelvis", legs.qP - poly("pelvis")),
         ("leg_length", legs.L_st - poly("leg")),
         ("stance_ankle", legs.L_st_ankle - poly("ankle")),
@@ -160,10 +169,7 @@ def double_support(d, stance: str) -> ControlledPhase:
     c = param_symbols(names)
     legs = _Legs(d, stance)
     tau, T = TIME - c["t0"], c["T_ds_ref"]
-
-    def reference(o):
-        y0, yd0, target = c[f"y0_{o}"], c[f"yd0_{o}"], c[f"ytgt_{o}"]
-        return target + (y0 - target + (yd0 + (y0 - target) / T) * tau) * sp.exp(-tau / T)
+    reference = lambda o: settling(c[f"y0_{o}"], c[f"yd0_{o}"], c[f"ytgt_{o}"], tau, T, 2)  # noqa: E731
 
     values = {"torso": legs.qT, "pelvis": legs.qP, "leg_length": legs.L_st, "stance_ankle": legs.L_st_ankle,
               "swing_ankle": legs.L_sw_ankle}
@@ -176,10 +182,12 @@ def double_support(d, stance: str) -> ControlledPhase:
                    for k, axis in enumerate("xz"))
     guards = [("take_off", force_symbol(rear + 1)), ("front_unloaded", force_symbol(front + 1))]
     guards += _fall_guards(legs, c)
+    # the hand-over offset of the share rows ends with the share: the rear toe still leaves unloaded at T_ds
+    offset = share * blend_decay(param_symbols(("t0", "T_blend")))
     return ControlledPhase(
         name=f"ds_{stance}", constraint_set="double_support", params=names, outputs=outputs,
         gains=tuple((c[f"kp_{o}"], c[f"kd_{o}"]) for o in DS_OUTPUTS), force_outputs=forces, guards=tuple(guards),
-        monitors=_monitors(legs),
+        monitors=_monitors(legs), force_blend=(offset, offset),
     )
 
 
