@@ -70,6 +70,8 @@ def settled(result: WalkResult) -> dict:
 
 
 def summary(result: WalkResult) -> dict:
+    from . import human_gait  # it reads this module's last_cycle and clinical_angles
+
     friction, normal = friction_and_normal(result)
     out = {
         "model": result.model,
@@ -88,6 +90,7 @@ def summary(result: WalkResult) -> dict:
         "wall_time": result.wall_time,
         "setup_time": result.setup_time,
         "realtime_factor": result.simulated_time / result.wall_time if result.wall_time > 0 else math.nan,
+        "human_comparison": human_gait.compare(result),
     }
     assert tuple(out) == CORE_KEYS
     extras = result.extra.get("summary", {})
@@ -99,7 +102,8 @@ def summary(result: WalkResult) -> dict:
 
 # the keys every walker's summary has (summary() builds exactly these; the rest are its walker's extras)
 CORE_KEYS = ("model", "case", "status", "reason", "steps", "simulated_time", "mean_speed", "settled", "per_step",
-             "min_normal_force", "max_friction_ratio", "wall_time", "setup_time", "realtime_factor")
+             "min_normal_force", "max_friction_ratio", "wall_time", "setup_time", "realtime_factor",
+             "human_comparison")
 
 
 def clinical_angles(result: WalkResult, side: str = "L") -> dict[str, np.ndarray]:

@@ -41,6 +41,8 @@ def summary_text(s: dict) -> str:
 
 
 def _fmt(v):
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} {_fmt(x)}" for k, x in v.items()) + "}"
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 

@@ -275,3 +275,24 @@ class LiveSteps:
 def _stance_at_start(walk, res) -> str:
     mode = walk.modes[res.phase[0]]
     return "right" if mode.states[0] == 1 else "left"
+
+
+def clinical_angles(result: WalkResult, side: str = "left") -> dict[str, np.ndarray]:
+    """braun7's clinical angles (deg) and joint moments (N m) of a leg, as bipedsim.human_gait reads them.
+
+    Angles are absolute, counter-clockwise from +x, thigh and shank vectors pointing up and
+    the foot's along the sole heel->toe: hip flexion = theta_thigh - theta (thigh against the
+    upper body), knee flexion = theta_thigh - theta_shank, ankle dorsiflexion =
+    theta_foot - theta_shank + 90 deg (all 0 standing upright, foot flat).  The hip, knee and
+    ankle torques act in theta_thigh - theta, theta_shank - theta_thigh, theta_foot -
+    theta_shank, i.e. as hip flexor, knee extensor and ankle dorsiflexor: the moments here are
+    extensor positive (-u_hip, u_knee, -u_ankle: hip extensor, knee extensor, ankle plantarflexor).
+    """
+    c = {k: i for i, k in enumerate(result.coordinates)}
+    base = {"right": 1, "left": 4}[side]
+    q = np.degrees(result.q)
+    body = q[:, c["theta"]]
+    thigh, shank, foot = (q[:, c[f"theta{base + i}"]] for i in range(3))
+    u = result.torques[:, base - 1: base + 2]
+    return {"hip_angle": thigh - body, "knee_angle": thigh - shank, "ankle_angle": foot - shank + 90.0,
+            "hip_moment": -u[:, 0], "knee_moment": u[:, 1], "ankle_moment": -u[:, 2]}

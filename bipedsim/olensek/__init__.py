@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from ..walking import StepRecord, WalkResult, check_run_length
+from . import fidelity
 from .cases import CASES, SETTINGS
 from .walker import OlensekWalker
 
@@ -18,7 +19,9 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     check_run_length(steps, duration)
     if steps is None and duration is None:
         steps = DEFAULT_STEPS
-    return OlensekWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
+    result = OlensekWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
+    result.extra["summary"]["fidelity"] = fidelity.targets(result)  # the gait targets, settled cycle
+    return result
 
 
 __all__ = ["CASES", "MODEL", "SETTINGS", "run"]
