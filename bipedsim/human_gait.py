@@ -63,9 +63,13 @@ class Quantity:
 
     def mid_line(self, percent) -> np.ndarray:
         """The band's mid-line at `percent` (any values; the line is periodic over 100 %)."""
+        return self.line(percent, "mid")
+
+    def line(self, percent, which: str = "mid") -> np.ndarray:
+        """Piecewise linear through the events' `which` ("low", "mid", "high"), periodic over 100 %."""
         ev = sorted(self.events, key=lambda e: e.percent)
         x = [ev[-1].percent - 100.0] + [e.percent for e in ev] + [ev[0].percent + 100.0]
-        y = [ev[-1].mid] + [e.mid for e in ev] + [ev[0].mid]
+        y = [getattr(e, which) for e in (ev[-1], *ev, ev[0])]
         return np.interp(np.mod(np.asarray(percent, dtype=float), 100.0), x, y)
 
 

@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..model import load_model  # noqa: E402
+from .gait_cycle import gait_cycle  # noqa: E402
 
 _CHAINS = {
     "body": ("hip", "upper_body_top"),
@@ -99,5 +100,13 @@ def _save(fig, out_dir, name) -> Path:
 
 def figures(result, out_dir) -> list[Path]:
     """All braun7 figures of a run; returns the files written."""
-    return [stick_figure(result, out_dir), forward_velocity(result, out_dir), upper_body_angle(result, out_dir),
-            torques_and_forces(result, out_dir)]
+    paths = [stick_figure(result, out_dir), forward_velocity(result, out_dir), upper_body_angle(result, out_dir),
+             torques_and_forces(result, out_dir)]
+    if len([s for s in result.extra.get("strikes", []) if s["leg"] == "left"]) >= 2:
+        paths.append(gait_cycle(result, Path(out_dir) / "gait_cycle.png", _upper_body, strike="heel"))
+    return paths
+
+
+def _upper_body(ax, result, cyc, pct):
+    ax.plot(pct, np.degrees(result.x[cyc, 2]), label="upper body")
+    ax.set_title("upper-body angle [deg, 90 upright]")

@@ -7,7 +7,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..analysis import clinical_angles, last_cycle
+from .gait_cycle import gait_cycle as shared_gait_cycle
 
 
 def adaptation(result, path: Path) -> Path:
@@ -33,55 +33,18 @@ def adaptation(result, path: Path) -> Path:
     return path
 
 
-def _ds_bands(ax, result, cyc, t0, T):
-    phase = result.phase[cyc]
-    t = result.t[cyc]
-    ds = np.array([p.startswith("ds") for p in phase])
-    edges = np.flatnonzero(np.diff(ds.astype(int)))
-    starts = [0] if ds[0] else []
-    starts += [e + 1 for e in edges if not ds[e]]
-    for s_ in starts:
-        e = s_
-        while e + 1 < len(ds) and ds[e + 1]:
-            e += 1
-        ax.axvspan(100 * (t[s_] - t0) / T, 100 * (t[e] - t0) / T, color="0.88", lw=0)
+def _posture(ax, result, cyc, pct):
+    c = {k: i for i, k in enumerate(result.coordinates)}
+    ax.plot(pct, np.degrees(result.q[cyc, c["qT"]]), label="torso")
+    ax.plot(pct, np.degrees(result.q[cyc, c["qP"]]), label="pelvis")
+    ax.set_title("torso and pelvis [deg]")
+    ax.legend(fontsize=7)
 
 
 def gait_cycle(result, path: Path) -> Path:
-    """Figs. 9-12: left-leg angles and moments, eq. (33), and ground reaction forces, one cycle."""
-    cyc = last_cycle(result)
-    t = result.t[cyc]
-    t0, T = t[0], t[-1] - t[0]
-    gc = 100 * (t - t0) / T
-    ang = {k: v[cyc] for k, v in clinical_angles(result, "L").items()}
-    fig, axes = plt.subplots(3, 3, figsize=(11, 8), sharex=True)
-    for col, joint in enumerate(("ankle", "knee", "hip")):
-        axes[0, col].plot(gc, ang[f"{joint}_angle"])
-        axes[0, col].set_title(f"{joint} angle [deg]")
-        axes[1, col].plot(gc, ang[f"{joint}_moment"])
-        axes[1, col].set_title(f"{joint} moment [N m]")
-    F = result.forces[cyc]
-    axes[2, 0].plot(gc, F[:, 0], label="left")
-    axes[2, 0].plot(gc, F[:, 2], label="right")
-    axes[2, 0].set_title("horizontal GRF [N]")
-    axes[2, 0].legend()
-    axes[2, 1].plot(gc, F[:, 1], label="left")
-    axes[2, 1].plot(gc, F[:, 3], label="right")
-    axes[2, 1].set_title("vertical GRF [N]")
-    c = {k: i for i, k in enumerate(result.coordinates)}
-    axes[2, 2].plot(gc, np.degrees(result.q[cyc, c["qT"]]), label="torso")
-    axes[2, 2].plot(gc, np.degrees(result.q[cyc, c["qP"]]), label="pelvis")
-    axes[2, 2].set_title("torso and pelvis [deg]")
-    axes[2, 2].legend()
-    for ax in axes.flat:
-        _ds_bands(ax, result, cyc, t0, T)
-    for ax in axes[2]:
-        ax.set_xlabel("% gait cycle (left toe strike to left toe strike)")
-    fig.suptitle(f"{result.case}: one settled gait cycle (grey: double support)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    """Figs. 9-12: left-leg angles (eq. 33) and moments, ground reaction forces, one settled
+    cycle, beside normal human walking (bipedsim/plotting/gait_cycle.py)."""
+    return shared_gait_cycle(result, path, _posture, strike="toe")
 
 
 def orbits(result, path: Path) -> Path:
