@@ -1,11 +1,22 @@
-"""The paper's trends across Table 2 (Figs. 10-12), measured on settled gait cycles.
+"""The paper's trends across Table 2 (Figs. 10-12), measured in the paper's own windows.
 
-Over the last full left-leg cycle (left toe strike to left toe strike) of a 60-step run:
+Fig. 10's caption divides the left leg's gait cycle (left toe strike to left toe strike) by
+its events: double support 0-5 %, left single support 5-50 % (ending at the right toe
+strike), double support 50-55 % (ending at the left take-off), left swing 55-100 %; and
+names the windows: early stance 0-10 %, midstance 10-40 %, push off 40-50 %, terminal stance
+50-55 %.  `paper_windows` maps those percentages onto a run's own events, piecewise
+linearly between them (so 40 % is 35/45 of the way through the left single support
+whatever its length), on the last full cycle of a 60-step run.  The measures:
 
-* ankle range of motion: max - min of the eq. (33) ankle angle over the cycle;
-* push-off: from the left leg's midstance (the hip passing over the left toe) to its
-  take-off; its peak vertical ground reaction force and its ankle range of motion;
-* midstance knee flexion: the eq. (33) knee angle at that midstance instant.
+* ankle range of motion: max - min of the eq. (33) ankle angle over the whole cycle
+  ("the range of ankle joint movement ... increased when gait was faster");
+* peak push-off vertical ground force: the left foot's largest vertical force in push off,
+  left single-support samples only (the text: "vertical ground reaction forces at push off");
+* midstance knee flexion: the time mean of the eq. (33) knee angle over midstance
+  ("increasing knee flexion pattern in midstance");
+* push-off ankle range of motion: max - min of the ankle angle over push off and terminal
+  stance, 40-55 % ("increased range of motion in ankle joint during push off and terminal
+  phase").
 
 The claims: ankle ROM and peak push-off GRF grow from case1 to case3 (speed); midstance
 knee flexion grows from case2 to case4 to case5 (torso lean); push-off ankle ROM grows
@@ -18,7 +29,7 @@ import numpy as np
 
 from ..analysis import clinical_angles, last_cycle
 from ..cases import settings_table
-from ..model import load_model
+from ..human_gait import cycle_percent
 from . import run
 
 CLAIMS = (
@@ -27,26 +38,63 @@ CLAIMS = (
     ("midstance_knee_flexion", ("case2", "case4", "case5"), "midstance knee flexion grows with torso lean"),
     ("push_off_ankle_rom", ("case6", "case2", "case7"), "push-off ankle range of motion grows with Ldot_ankle"),
 )
+# Fig. 10's caption: the events (percent of the cycle) and the windows between them
+PAPER_EVENTS = {"left_strike": 0.0, "right_take_off": 5.0, "right_strike": 50.0, "left_take_off": 55.0,
+                "next_left_strike": 100.0}
+PAPER_WINDOWS = {"early_stance": (0.0, 10.0), "midstance": (10.0, 40.0), "push_off": (40.0, 50.0),
+                 "terminal_stance": (50.0, 55.0)}
+
+
+def cycle_events(phase: np.ndarray, percent: np.ndarray) -> dict[str, float]:
+    """The run's percent of each PAPER_EVENTS event in a cycle's phase record (a phase starts at its event)."""
+    def start(name, after=0):
+        i = after + int(np.argmax(phase[after:] == name))
+        if phase[i] != name:
+            raise ValueError(f"the cycle has no {name} phase")
+        return i
+
+    ss_left = start("ss_left")
+    ds_left = start("ds_left", ss_left)
+    ss_right = start("ss_right", ds_left)
+    return {"left_strike": 0.0, "right_take_off": float(percent[ss_left]), "right_strike": float(percent[ds_left]),
+            "left_take_off": float(percent[ss_right]), "next_left_strike": 100.0}
+
+
+def paper_windows(events: dict[str, float]) -> dict[str, tuple[float, float]]:
+    """PAPER_WINDOWS in the run's percent: the paper's percentages warped piecewise linearly
+    from the paper's event percents to the run's."""
+    xp = [PAPER_EVENTS[k] for k in PAPER_EVENTS]
+    fp = [events[k] for k in PAPER_EVENTS]
+    return {k: (float(np.interp(a, xp, fp)), float(np.interp(b, xp, fp))) for k, (a, b) in PAPER_WINDOWS.items()}
+
+
+def _time_mean(percent, values):
+    w = np.diff(percent)
+    return float(np.sum(w * (values[1:] + values[:-1]) / 2) / np.sum(w))
 
 
 def cycle_measures(result) -> dict[str, float]:
     cyc = last_cycle(result)
     ang = {k: v[cyc] for k, v in clinical_angles(result, "L").items()}
-    phase, t = result.phase[cyc], result.t[cyc]
-    c = {k: i for i, k in enumerate(result.coordinates)}
-    stance = np.flatnonzero(phase == "ss_left")
-    hip_x = result.q[cyc, c["xH"]]
-    # the left toe stands still through ss_left: its x at the stance's first sample
-    toe_x = load_model("olensek8", **result.params).point_position("left_toe", result.q[cyc][stance[0]])[0]
-    mid = stance[np.argmin(np.abs(hip_x[stance] - toe_x))]
-    rear_ds = np.flatnonzero(phase == "ds_left")
-    push = np.arange(mid, (rear_ds[-1] if rear_ds.size else stance[-1]) + 1)
+    phase = result.phase[cyc]
+    pct = cycle_percent(result.t[cyc])
+    win = paper_windows(cycle_events(phase, pct))
+
+    def inside(name, phases=None):
+        a, b = win[name]
+        sel = (pct >= a) & (pct <= b)
+        return sel if phases is None else sel & np.isin(phase, phases)
+
+    mid = inside("midstance")
+    push = inside("push_off", ["ss_left"])
+    push_term = (pct >= win["push_off"][0]) & (pct <= win["terminal_stance"][1]) & np.isin(phase, ["ss_left",
+                                                                                                      "ds_left"])
     return {
         "ankle_rom": float(np.ptp(ang["ankle_angle"])),
         "push_off_peak_grf": float(np.max(result.forces[cyc][push, 1])),
-        "midstance_knee_flexion": float(ang["knee_angle"][mid]),
-        "push_off_ankle_rom": float(np.ptp(ang["ankle_angle"][push])),
-        "midstance_time": float(t[mid] - t[0]),
+        "midstance_knee_flexion": _time_mean(pct[mid], ang["knee_angle"][mid]),
+        "push_off_ankle_rom": float(np.ptp(ang["ankle_angle"][push_term])),
+        "windows_percent": win,
     }
 
 
