@@ -14,9 +14,11 @@ from bipedsim.braun.walker import Mode
 from bipedsim.contact import energy_loss, impact_map
 from bipedsim.settings import SettingsTable
 
-# Table II, state 1 for the right leg and state 3 for the left (radians), no push
+# Table II, state 1 for the right leg and state 3 for the left (radians), no push; then the
+# controller's model p_c: the plant's own (no model error)
 C_TABLE = np.r_[400, 50, np.radians(85), 750, 300, np.radians(68), 30, 5, 20, 15, 0, 0,
-                70, 1, np.radians(122), 0, 1, 5, 1, np.radians(10), 0, 0.0]
+                70, 1, np.radians(122), 0, 1, 5, 1, np.radians(10), 0, 0.0, bipedsim.load_model("braun7").p]
+NO_GAINS = np.where(np.arange(len(C_TABLE)) < len(C_TABLE) - bipedsim.load_model("braun7").p.size, 0.0, C_TABLE)
 MODES = {  # rows of eq. (3) held: 0-3 right toe x, z, heel x, z; 4-7 left; 8, 9 knees
     "flight": [], "right_toe": [0, 1], "right_heel": [2, 3], "right_flat": [0, 1, 2, 3],
     "right_flat_knee": [0, 1, 2, 3, 8], "right_toe_left_heel": [0, 1, 6, 7], "both_flat": list(range(8)),
@@ -176,10 +178,11 @@ def test_affine_maps_reproduce_the_eq7_motion(model):
             q, qd = state_in_mode(model, rng, rows)
             m = row_mask(items)
             d = gauss(model, q, qd, rows)
-            G, _, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, _, _ = (
+            G, _, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, _, _, lam0_real, lam_u_real = (
                 o.copy() for o in model.functions["gauss_affine"](q, qd, model.p, C_TABLE, m))
             u = d["u"]
             for got, want in ((qdd0[:, 0] + qdd_u @ u, d["qdd"]), (lam0[:, 0] + lam_u @ u, d["lam"]),
+                              (lam0_real[:, 0] + lam_u_real @ u, d["lam"]),
                               (acc0[:, 0] + acc_u @ u, d["row_acc"]), (G @ u, rhs[:, 0])):
                 np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(want).max()))
 
@@ -276,7 +279,7 @@ def test_zero_torque_free_flight_conserves_energy(model):
     """No springs, no constraints: u = 0 and T + V is conserved (1 s, h = 1 ms: measured 3e-12 J)."""
     rng = np.random.default_rng(5)
     q, qd = rng.uniform(-np.pi, np.pi, 9), rng.normal(0, 1, 9)
-    c = np.zeros(len(C_TABLE))
+    c = NO_GAINS.copy()
     assert np.abs(gauss(model, q, qd, [], c)["u"]).max() == 0
     xs = _integrate(model, np.r_[q, qd], c, [], 1.0)
     E = [model.kinetic_energy(x[:9], x[9:]) + model.potential_energy(x[:9]) for x in xs]
@@ -533,7 +536,7 @@ def test_hip_spring_in_the_upper_body_frame_acts_on_the_hip_joint_angle(model):
     dq = np.zeros(9)
     dq[[2, 3]] = 0.1
     for rel, same in ((1.0, True), (0.0, False)):
-        c = np.zeros(len(C_TABLE))
+        c = NO_GAINS.copy()
         c[C_INDEX["right_k_hip"]], c[C_INDEX["right_theta_l"]] = 750, np.radians(68)
         c[C_INDEX["right_hip_rel"]] = rel
         a, b = gauss(model, q, np.zeros(9), [], c)["Qd"], gauss(model, q + dq, np.zeros(9), [], c)["Qd"]
@@ -754,3 +757,36 @@ def test_figures_are_written(tmp_path):
     r = run("braun-nominal", s, mp, steps=None, duration=1.0)
     paths = figures(r, tmp_path)
     assert len(paths) == 4 and all(p.exists() and p.stat().st_size > 1000 for p in paths)
+
+
+def test_model_error_controller_computes_with_its_model_plant_moves_with_its_own(model):
+    """Model error (controller_mass_scale, controller_length_scale; p_c at the end of c): eq. (7)'s
+    torques and the desired motion (eq. 4 driven by Q_d) are those of the controller's model (the
+    same functions evaluated on that model alone), the real motion is the plant's eq. (4) under those
+    torques, the gaps are the plant's.  Uniform scales leave eq. (7)'s u unchanged (G = E'PE and
+    E'PQ_d scale alike: dimensional invariance, and eq. (7) has no gravity term) but change the
+    desired motion; a non-uniform error (the upper body's mass alone) changes u too."""
+    from bipedsim.braun.walker import scaled
+
+    rng = np.random.default_rng(31)
+    n_gains = len(C_TABLE) - model.p.size
+    uniform = model.with_params(**scaled(dict(model.params), 1.1, 0.9))
+    heavy_body = model.with_params(upper_body_mass=1.1 * model.params["upper_body_mass"])
+    for ctrl, u_changes in ((uniform, False), (heavy_body, True)):
+        c_err = np.r_[C_TABLE[:n_gains], ctrl.p]
+        for name in ("right_toe", "right_heel", "right_toe_knee", "knees"):  # underactuated modes
+            rows = MODES[name]
+            for _ in range(3):
+                q, qd = state_in_mode(model, rng, rows)
+                d, own, exact = (gauss(model, q, qd, rows, c_err), gauss(ctrl, q, qd, rows, c_err),
+                                 gauss(model, q, qd, rows))
+                for k in ("u", "qdd_d", "lam_d"):
+                    np.testing.assert_allclose(d[k], own[k], rtol=1e-10, atol=1e-8)
+                assert np.abs(d["qdd_d"] - exact["qdd_d"]).max() > 1e-5 * np.abs(exact["qdd_d"]).max()
+                change = np.abs(d["u"] - exact["u"]).max() / np.abs(exact["u"]).max()
+                assert change > 1e-4 if u_changes else change < 1e-11
+                _, _, _, qdd0, qdd_u, *_, lam0_real, lam_u_real = (o.copy() for o in model.functions["gauss_affine"](
+                    q, qd, model.p, C_TABLE, np.isin(np.arange(10), rows).astype(float)))
+                np.testing.assert_allclose(d["qdd"], qdd0[:, 0] + qdd_u @ d["u"], rtol=1e-9, atol=1e-8)
+                np.testing.assert_allclose(d["lam"], lam0_real[:, 0] + lam_u_real @ d["u"], rtol=1e-9, atol=1e-7)
+                np.testing.assert_allclose(d["rows"], exact["rows"], atol=1e-14)

@@ -94,6 +94,11 @@ SETTINGS = [
             DIST),
     Setting("mass_scale", 1.0, "-", "factor on every segment mass (and inertia)", "positive", DIST),
     Setting("length_scale", 1.0, "-", "factor on every length and offset (inertia by its square)", "positive", DIST),
+    Setting("controller_mass_scale", 1.0, "-", "model error: the controller's model (eq. 7's M and A, the desired "
+            "motion) has every segment mass (and inertia) of the plant times this; the plant keeps its own",
+            "positive", DIST),
+    Setting("controller_length_scale", 1.0, "-", "model error: the controller's model has every length and offset "
+            "of the plant times this (inertia by its square)", "positive", DIST),
     *[Setting(f"init_{name}", 0.0, unit, f"printed q(0): {name}", "real", INIT)
       for name, unit in (("x", "m"), ("y", "m"), ("theta", "rad"), ("theta1", "rad"), ("theta2", "rad"),
                          ("theta3", "rad"), ("theta4", "rad"), ("theta5", "rad"), ("theta6", "rad"))],

@@ -270,7 +270,8 @@ static int rhs(ctx_t *X, const double *x, const double *spec, double *xdot, doub
     if (A->f((const double **)A->arg, A->res, A->iw, A->w, 0)) return 1;
     const double *G = A->res[0], *null = A->res[1], *r = A->res[2], *qdd0 = A->res[3], *qdd_u = A->res[4],
                  *lam0 = A->res[5], *lam_u = A->res[6], *acc0 = A->res[7], *acc_u = A->res[8], *rows = A->res[9],
-                 *rates = A->res[10];
+                 *rates = A->res[10], *lam0_real = A->res[11], *lam_u_real = A->res[12];
+    /* the bounds are the controller's prediction (its model p_c), the motion and lam_out the plant's */
     /* the bounds, in u */
     double Cu[MAXC * NU], d[MAXC];
     int m = 0;
@@ -367,8 +368,8 @@ static int rhs(ctx_t *X, const double *x, const double *spec, double *xdot, doub
     if (u_out) memcpy(u_out, u, sizeof u);
     if (lam_out)
         for (int i = 0; i < NROW; i++) {
-            double s = lam0[i];
-            for (int j = 0; j < NU; j++) s += AT(lam_u, NROW, i, j) * u[j];
+            double s = lam0_real[i];
+            for (int j = 0; j < NU; j++) s += AT(lam_u_real, NROW, i, j) * u[j];
             lam_out[i] = s;
         }
     if (n_binding) *n_binding = k;

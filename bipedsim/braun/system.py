@@ -46,6 +46,8 @@ ITEM_ROW = dict(zip(ITEMS, LAYOUT["unilateral_rows"]))  # the unilateral row of 
 ITEM_ROWS = {k: tuple(ROWS.index(r) for r in (f"{k}_x", f"{k}_z")) if "knee" not in k else (ITEM_ROW[k],)
              for k in ITEMS}
 C_INDEX = {name: i for i, name in enumerate(LAYOUT["control_params"])}  # each controller entry's index in c
+# c ends with the parameter vector p_c of the controller's model (eq. 7's M and A, the desired motion)
+C_MODEL = slice(min(i for k, i in C_INDEX.items() if k.startswith("model_")), len(C_INDEX))
 LEG_PARAMS = tuple(name.removeprefix("right_") for name in LAYOUT["control_params"] if name.startswith("right_"))
 GUARD_NAMES = tuple(LAYOUT["guards"])
 GUARD_OPTIONS = tuple(LAYOUT["guard_options"])
@@ -71,10 +73,12 @@ def independent_rows(items) -> list[int]:
 class BraunSystem:
     """Compiled functions of one model and the settings of one run."""
 
-    def __init__(self, model, settings: dict):
+    def __init__(self, model, settings: dict, p_controller=None):
         self.model = model
         self.f = model.functions
         self.p = np.array(model.p)
+        # the controller's model (model error: controller_mass_scale, controller_length_scale); the plant's by default
+        self.p_controller = np.array(model.p if p_controller is None else p_controller, dtype=float)
         self.s = settings
         self.reading = settings["contact_release"]
         self.feasible = self.reading == "feasible"
@@ -106,6 +110,7 @@ class BraunSystem:
                 v = s[f"{name}_s{k}"]
                 c[C_INDEX[f"{side}_{name}"]] = math.radians(v) if name.startswith("theta") else float(v)
         c[C_INDEX["push_force"]] = push
+        c[C_MODEL] = self.p_controller
         return c
 
     def locked(self, states: tuple[int, int]) -> set[str]:
@@ -133,7 +138,8 @@ class BraunSystem:
         active unilateral items; on the watched items (inactive, resting on their constraint
         when the mode began) a gap acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap and
         rate: no sinking); with friction_limit mu > 0, |F_x| <= mu F_z on each foot in contact."""
-        G, null, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, rows, rates = (
+        # the bounds are the controller's prediction (its model, p_c in c); the motion is the plant's
+        G, null, rhs, qdd0, qdd_u, lam0, lam_u, acc0, acc_u, rows, rates, lam0_real, lam_u_real = (
             o.copy() for o in self.f["gauss_affine"](q, qd, p, c, row_mask(items)))
         rhs = rhs[:, 0]
         act = [ITEM_ROW[k] for k in ITEMS if k in items]
@@ -160,7 +166,7 @@ class BraunSystem:
             self.qp_infeasible_calls += 1
             self.qp_worst_violation = max(self.qp_worst_violation, res.violation)
         u = T @ res.u
-        return {"u": u, "qdd": qdd0[:, 0] + qdd_u @ u, "lam": lam0[:, 0] + lam_u @ u,
+        return {"u": u, "qdd": qdd0[:, 0] + qdd_u @ u, "lam": lam0_real[:, 0] + lam_u_real @ u,
                 "row_acc": acc0[:, 0] + acc_u @ u, "qp": res, "qp_problem": (T @ H @ T.T, T @ f, C, d)}
 
     @staticmethod

@@ -95,15 +95,28 @@ def model_parameters(settings: dict, model_params: dict) -> dict:
         centroid = {"foot_com_along": (values["foot_toe"] - values["foot_heel"]) / 3.0,
                     "foot_com_normal": -2.0 * values["ankle_height"] / 3.0}
         values |= {k: v for k, v in centroid.items() if k not in model_params}
-    ms, ls = float(settings["mass_scale"]), float(settings["length_scale"])
-    for k in SEGMENT_MASSES:
-        values[k] *= ms
-    for k in SEGMENT_LENGTHS:
-        values[k] *= ls
-    for k in SEGMENT_INERTIAS:
-        values[k] *= ms * ls**2  # I = m r^2, r proportional to length
+    values = scaled(values, float(settings["mass_scale"]), float(settings["length_scale"]))
     values["slope_deg"] = float(settings["slope_deg"])
     return values
+
+
+def scaled(values: dict, mass_scale: float, length_scale: float) -> dict:
+    """Model parameters with every segment mass and length scaled (inertia by m l^2)."""
+    values = dict(values)
+    for k in SEGMENT_MASSES:
+        values[k] *= mass_scale
+    for k in SEGMENT_LENGTHS:
+        values[k] *= length_scale
+    for k in SEGMENT_INERTIAS:
+        values[k] *= mass_scale * length_scale**2  # I = m r^2, r proportional to length
+    return values
+
+
+def controller_parameters(settings: dict, plant: dict) -> dict:
+    """The controller's model (the paper's "variation with respect to model parameters, M and A"):
+    the plant's parameters with masses and lengths scaled by controller_mass_scale and
+    controller_length_scale (1: the controller knows the plant)."""
+    return scaled(plant, float(settings["controller_mass_scale"]), float(settings["controller_length_scale"]))
 
 
 def initial_state(system: BraunSystem, settings: dict) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -189,7 +202,9 @@ class BraunWalk:
         self.in_c = in_c  # False: every step in Python (the reference for the C paths)
         self.params = model_parameters(settings, model_params)
         self.model = load_model("braun7", **self.params)
-        self.system = BraunSystem(self.model, settings)
+        self.controller_params = controller_parameters(settings, self.params)
+        self.system = BraunSystem(self.model, settings,
+                                  [self.controller_params[k] for k in self.model.parameter_info])
         self.n = self.model.n
         t_on = float(settings["push_start"])
         self.push_window = (t_on, t_on + float(settings["push_duration"]))
@@ -239,6 +254,7 @@ class BraunWalk:
         # inertial-frame springs (upper body, thighs) in the ground-aligned frame; a hip spring
         # in the upper body's frame (hip_rel = 1) is on a joint angle and does not turn
         alpha = self.slope_of(mode)
+        c[C_INDEX["model_slope_deg"]] = math.degrees(alpha)  # the controller's model knows the ground
         c[C_INDEX["theta_b"]] -= alpha
         for side in SIDES:
             c[C_INDEX[f"{side}_theta_l"]] -= alpha * (1.0 - c[C_INDEX[f"{side}_hip_rel"]])

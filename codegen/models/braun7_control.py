@@ -37,7 +37,9 @@ phi = [theta, theta1, theta2 - theta1, theta3 - theta2 + pi/2, theta4, theta5 - 
 theta6 - theta5 + pi/2] (the hip entries theta_i - w (theta - pi/2) with the frame weight w =
 hip_rel, 0 as printed: inertial), plus an external horizontal force F_push at the upper body's
 mass centre (generalized force F_push e_x, since (x, y) is that point).  The gains and
-equilibrium angles of the per-leg states (Table II) are the controller vector c.
+equilibrium angles of the per-leg states (Table II) are the controller vector c, followed by
+the parameters p_c of the controller's model: eq. (7)'s M and A and the desired motion (eq. 4
+driven by Q_d) use p_c, the real motion the plant's p (model error; p_c = p: one model).
 """
 
 from __future__ import annotations
@@ -163,19 +165,24 @@ def gauss_dynamics(sxm, c, m):
     Z = E_pinv @ A.T @ Pi
     GH = G + Z @ Z.T
     u = ldl_solver(GH)(rhs)  # eq. (7)
-    qdd, lam = constrained(E @ u + push)
     qdd_d, lam_d = constrained(Qd + push)
     # The real motion is affine in u for a fixed mask: q_dd = q_dd0 + P E u (eq. 4),
     # lambda = lambda0 - S^+ A M^-1 E u; the feasible-torque reading's QP is built on these.
     qdd0, lam0 = constrained(push)
     PE = project(E)
     lam_u = -solve_S(Dm @ (A @ sxm.solve(E)))
+    # What the controller computes (eq. 7's M and A, the desired motion of eq. 4 driven by Q_d, and
+    # the feasible QP's predictions) comes from its own model, the parameters p_c at the end of c;
+    # the real motion integrates the plant's p.  p_c = p: the single-model loop.
+    ctrl = {"u": u, "qdd_d": qdd_d, "lam_d": lam_d, "row_acc_d": A @ qdd_d - b, "gauss_matrix": GH, "G": G,
+            "null_penalty": Z @ Z.T, "rhs": rhs, "lam0": lam0, "lam_u": lam_u, "row_acc0": A @ qdd0 - b,
+            "row_acc_u": A @ PE}
+    pc = c[len(CONTROL_PARAMS):]
+    ctrl = dict(zip(ctrl, cs.substitute(list(ctrl.values()), [sxm.p], [pc])))
+    qdd, lam = constrained(E @ ctrl["u"] + push)
     row_acc = A @ qdd - b  # second derivative of each row's value (gap acceleration)
-    row_acc_d = A @ qdd_d - b
-    return {"qdd": qdd, "u": u, "lam": lam, "qdd_d": qdd_d, "lam_d": lam_d, "row_acc": row_acc,
-            "row_acc_d": row_acc_d, "rows": phi, "row_rates": A @ sxm.qd, "Qd": Qd, "A": A, "b": b,
-            "mask": D, "gauss_matrix": GH, "G": G, "null_penalty": Z @ Z.T, "rhs": rhs, "qdd0": qdd0,
-            "qdd_u": PE, "lam0": lam0, "lam_u": lam_u, "row_acc0": A @ qdd0 - b, "row_acc_u": A @ PE}
+    return ctrl | {"qdd": qdd, "lam": lam, "row_acc": row_acc, "rows": phi, "row_rates": A @ sxm.qd, "Qd": Qd,
+                   "A": A, "b": b, "mask": D, "qdd0": qdd0, "qdd_u": PE, "lam0_real": lam0, "lam_u_real": lam_u}
 
 
 def export(sxm, fs) -> dict:
@@ -184,7 +191,7 @@ def export(sxm, fs) -> dict:
 
     n = sxm.model.n
     q, qd, p = sxm.q, sxm.qd, sxm.p
-    c = cs.SX.sym("c", len(CONTROL_PARAMS))
+    c = cs.SX.sym("c", len(CONTROL_PARAMS) + p.shape[0])  # the gains, then the controller's model p_c
     m = cs.SX.sym("m", len(ROWS))
     t = cs.SX.sym("t")
     out = gauss_dynamics(sxm, c, m)
@@ -194,11 +201,12 @@ def export(sxm, fs) -> dict:
            "eqs. (3), (4), (7), (8) with row masks m: accelerations, torques, constraint forces "
            "(real and of the Q_d-driven motion), row values, rates and accelerations")
     affine = ("G", "null_penalty", "rhs", "qdd0", "qdd_u", "lam0", "lam_u", "row_acc0", "row_acc_u", "rows",
-              "row_rates")
+              "row_rates", "lam0_real", "lam_u_real")
     fs.add("gauss_affine", [("q", q), ("qd", qd), ("p", p), ("c", c), ("m", m)], [(k, out[k]) for k in affine],
            "the real motion as an affine function of the torques u for masks m (eq. 4): q_dd = qdd0 + qdd_u u, "
-           "lambda = lam0 + lam_u u, row accelerations row_acc0 + row_acc_u u; eq. (5)'s error "
-           "1/2 u^T G u - rhs^T u (+ const) and the penalty Z Z^T on its null space (eq. 7's tie-break)")
+           "lambda = lam0_real + lam_u_real u; the controller's model's prediction (p_c): lambda = lam0 + lam_u u, "
+           "row accelerations row_acc0 + row_acc_u u, eq. (5)'s error 1/2 u^T G u - rhs^T u (+ const) and the "
+           "penalty Z Z^T on its null space (eq. 7's tie-break)")
     closed = fs.add("gauss_closed_loop", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
                     [("xdot", cs.vertcat(qd, out["qdd"]))], "closed-loop state derivative with eq. (7) torques")
     fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
@@ -244,5 +252,6 @@ def export(sxm, fs) -> dict:
                [("x_new", x_end), ("err", err_end), ("g_new", gfun(x_end[:n], x_end[n:], T + H, P, Cc, Mm, O)),
                 ("k_last", k_last)], "one step with the guards and the derivative at its end (C inner loop)")
     return {"gauss": {"rows": list(ROWS), "unilateral": list(UNILATERAL), "unilateral_rows": list(UNILATERAL_ROWS),
-                      "control_params": list(CONTROL_PARAMS), "guard_options": list(GUARD_OPTIONS),
+                      "control_params": [*CONTROL_PARAMS, *(f"model_{k.name}" for k in sxm.model.parameters)],
+                      "guard_options": list(GUARD_OPTIONS),
                       "guards": list(GUARDS)}}
