@@ -48,16 +48,17 @@ def _run(args) -> int:
 
     from . import analysis, output
     from .cases import settings_table, walker_for
-    from .settings import parse_assignments
+    from .settings import ChangeSchedule, parse_assignments, parse_changes
 
     walker = walker_for(args.case)
     settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
+    ChangeSchedule(parse_changes(args.at), walker.SETTINGS, walker.CHANGEABLE)  # checked before the table header
     on_step = None
     if not args.quiet:
         print(output.TABLE_HEADER)
         on_step = lambda r: print(output.table_row(r), flush=True)  # noqa: E731
     result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
-                        on_step=on_step)
+                        on_step=on_step, changes=parse_changes(args.at))
     summary = analysis.summary(result)
     if not args.quiet:
         print(output.summary_text(summary))
@@ -158,6 +159,10 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="change a case, controller, initial-state or model setting (repeatable); "
                         "`params CASE` lists them")
+    p.add_argument("--at", nargs=2, action="append", default=[], metavar=("TIME", "NAME=VALUE"),
+                   help="change a controller setting during the run (repeatable): applied at the first step start "
+                        "at or after TIME s (braun7: heel strike; olensek8: single-support start), recorded in the "
+                        "JSON's changes and marked in the step table")
     p.add_argument("--out", metavar="DIR", help="write trajectory (.npz, .csv), events, summary and figures")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no table, no summary")

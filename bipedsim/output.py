@@ -19,7 +19,8 @@ TABLE_HEADER = (f"{'step':>4} {'leg':<5} {'t [s]':>8} {'v [m/s]':>8} {'step [m]'
 def table_row(r: StepRecord) -> str:
     push = "-" if r.push_off_velocity is None else f"{r.push_off_velocity:.4f}"
     return (f"{r.k:>4} {r.leg:<5} {r.t_end:>8.3f} {r.speed:>8.4f} {r.step_length:>8.4f} {push:>14} "
-            f"{r.double_support:>7.3f} {r.min_normal_force:>11.1f}")
+            f"{r.double_support:>7.3f} {r.min_normal_force:>11.1f}"
+            + (f"  <- {', '.join(r.extra['changes'])}" if r.extra.get("changes") else ""))  # --at, from this step
 
 
 def summary_text(s: dict) -> str:

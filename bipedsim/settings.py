@@ -101,3 +101,57 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
             raise ValueError(f"--set takes NAME=VALUE, got {item!r}")
         out[name.strip()] = value.strip()
     return out
+
+
+def parse_changes(items: list[list[str]]) -> list[tuple[str, str, str]]:
+    """`--at TIME NAME=VALUE` pairs -> [(TIME, NAME, VALUE)] (strings; ChangeSchedule checks them)."""
+    out = []
+    for t, assignment in items:
+        name, sep, value = assignment.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise ValueError(f"--at takes TIME NAME=VALUE, got {t!r} {assignment!r}")
+        out.append((t, name.strip(), value.strip()))
+    return out
+
+
+class ChangeSchedule:
+    """Settings changed during a run (`--at TIME NAME=VALUE`, a walker's `changes=`): each applied at
+    the first step start at or after TIME (the walker says where its steps start).
+
+    Checked when made, before any simulation: TIME a number >= 0, NAME one of `allowed` (the
+    settings that can meaningfully change mid-run), VALUE by its Setting as `--set` checks it."""
+
+    def __init__(self, changes, settings: list[Setting], allowed: tuple[str, ...]):
+        table = {s.name: s for s in settings}
+        self.pending: list[tuple[float, str, float | str]] = []
+        for change in changes or ():
+            try:
+                t, name, value = change
+            except (TypeError, ValueError):
+                raise ValueError(f"a change is (TIME, NAME, VALUE), got {change!r}") from None
+            t = check_number(f"--at time of {name}", t, "nonnegative", "s", "when the change is applied")
+            if name not in allowed:
+                what = "unknown setting" if name not in table else "cannot change during a run"
+                raise ValueError(f"--at {name}: {what}; settings that can change during a run: {', '.join(allowed)}")
+            self.pending.append((t, name, table[name].check(value)))
+        self.pending.sort(key=lambda c: c[0])  # stable: changes at one time apply in the given order
+        self.applied: list[dict] = []
+
+    def due(self, t: float, step: int) -> dict:
+        """The changes due at a step start at time t (NAME -> VALUE, later ones win), recorded."""
+        out = {}
+        while self.pending and self.pending[0][0] <= t:
+            t_req, name, value = self.pending.pop(0)
+            self.applied.append({"t_requested": t_req, "t_applied": t, "step": step, "name": name, "value": value})
+            out[name] = value
+        return out
+
+    def at_step(self, step: int) -> list[str]:
+        """The changes applied at the start of `step`, as NAME=VALUE (the step table's marker)."""
+        return [f"{c['name']}={c['value']:g}" if isinstance(c["value"], float) else f"{c['name']}={c['value']}"
+                for c in self.applied if c["step"] == step]
+
+    def record(self) -> list[dict]:
+        """Every change: the applied ones, then those the run ended before (t_applied, step None)."""
+        return self.applied + [{"t_requested": t, "t_applied": None, "step": None, "name": n, "value": v}
+                               for t, n, v in self.pending]

@@ -1,15 +1,16 @@
 """braun7 walking (Braun & Goldfarb 2009): the walker plugged into `python -m bipedsim run`.
 
     SETTINGS, CASES            the settings table and the three gaits (bipedsim/braun/cases.py)
-    run(case, settings, model_params, *, steps, duration, on_step) -> WalkResult
+    run(case, settings, model_params, *, steps, duration, on_step, changes) -> WalkResult
+    CHANGEABLE                 the settings `changes` (`--at`) may change, at a heel strike
 
 The default contact-release reading is CONTACT_RELEASE_DEFAULT ("desired": the one that
 reproduces the paper's gaits; docs/modelling.md).
 """
 
-from .cases import CASES, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT, PAPER_SPEED, SETTINGS
+from .cases import CASES, CHANGEABLE, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT, PAPER_SPEED, SETTINGS
 from .walker import run
 
 MODEL = "braun7"
 
-__all__ = ["CASES", "CONTACT_RELEASE_DEFAULT", "MODEL", "PAPER_SPEED", "SETTINGS", "run"]
+__all__ = ["CASES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "MODEL", "PAPER_SPEED", "SETTINGS", "run"]

@@ -233,9 +233,11 @@ def one_step(walk, k, t, x, lam, active, t0, t1, i0, i1, leg, leg_next) -> StepR
     r = walk.model.point_positions(x[i1, :n])
     other = SIDES[1 - SIDES.index(leg_next)]
     step_length = float(r[f"{leg_next}_heel"][0] - r[f"{other}_heel"][0])
+    changes = walk.schedule.at_step(k)  # --at changes applied at this step's start
     return StepRecord(k=k, leg=leg or "-", t_start=float(t0), t_end=float(t1), speed=speed,
                       step_length=step_length, double_support=ds,
-                      min_normal_force=float(vals.min()) if vals.size else 0.0)
+                      min_normal_force=float(vals.min()) if vals.size else 0.0,
+                      extra={"changes": changes} if changes else {})
 
 
 class LiveSteps:

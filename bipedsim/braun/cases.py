@@ -120,6 +120,10 @@ SETTINGS = [
     Setting("h_max", 0.01, "s", "largest integration step", "positive", SIM),
 ]
 
+# what `--at` may change during a run (at a heel strike): the controller of eq. (8), Table II
+# (the paper: "by changing k_d2 and theta_b ... transitions between different walking gaits")
+CHANGEABLE = tuple(s.name for s in SETTINGS if s.group == CTRL)
+
 # SPEC.md table (Figs. 4-6): k_d2 in state 1, theta_b and q(0) (rounded, q_dot(0) = 0).
 _Q0 = {
     "braun-nominal": (0, 1.24, 1.5, 1.86, 1.86, 0, 1.23, 1.23, 0),

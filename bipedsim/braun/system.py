@@ -99,9 +99,10 @@ class BraunSystem:
                           for k in ITEMS}
 
     # --- controller vector c and guard options o -----------------------------------
-    def control_vector(self, states: tuple[int, int], push: float) -> np.ndarray:
-        """c for leg states (right, left) and a push force (N)."""
-        s = self.s
+    def control_vector(self, states: tuple[int, int], push: float, settings: dict | None = None) -> np.ndarray:
+        """c for leg states (right, left) and a push force (N); the gains of `settings` (a stage of
+        the run's changes) or the run's."""
+        s = self.s if settings is None else settings
         c = np.zeros(len(C_INDEX))
         c[C_INDEX["k_body"]], c[C_INDEX["b_body"]] = s["k_body"], s["b_body"]
         c[C_INDEX["theta_b"]] = math.radians(s["theta_b"])

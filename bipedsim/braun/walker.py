@@ -19,16 +19,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..backend import CompiledFunction
 from ..hybrid import Guard, Phase, Stop, dopri5_step, simulate
 from ..model import load_model
+from ..settings import ChangeSchedule
 from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult, check_run_length
-from .cases import PAPER_SPEED
+from .cases import CHANGEABLE, PAPER_SPEED, SETTINGS
 from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
 GUARD_SPECS = tuple(Guard(name, +1 if name.startswith("push") else -1) for name in GUARD_NAMES)
@@ -52,13 +53,14 @@ class Mode:
     slope: int = 0  # slope stage (slope_start > 0: 0 flat, then one more share per heel strike)
     # feasible reading: inactive items resting on their constraint at the mode's start (they may not sink)
     watch: frozenset = frozenset()
+    stage: int = 0  # controller stage: the settings after the run's first `stage` change times (--at)
 
     @property
     def name(self) -> str:
         bits = "".join("1" if k in self.items else "0" for k in ITEMS)
         watch = "".join("1" if k in self.watch else "0" for k in ITEMS)
         return (f"c{bits}-R{self.states[0]}L{self.states[1]}-p{self.push}" + (f"-s{self.slope}" if self.slope else "")
-                + (f"-w{watch}" if self.watch else ""))
+                + (f"-w{watch}" if self.watch else "") + (f"-g{self.stage}" if self.stage else ""))
 
     def state(self, side: str) -> int:
         return self.states[SIDES.index(side)]
@@ -226,6 +228,9 @@ class BraunWalk:
         self.stall_time = float(settings["stall_time"])
         self.stall_deadline = self.stall_time  # the "stalled" guard fires at this time
         self.options: list[np.ndarray] = []  # every mode's guard options (the phases keep them)
+        # the controller's settings of each stage; a change (--at) at a heel strike starts a new stage
+        self.stages: list[dict] = [settings]
+        self.schedule = ChangeSchedule((), SETTINGS, CHANGEABLE)
 
     def heel_strike(self, t: float) -> None:
         """Record a step; the stall deadline moves to stall_time after it, in every mode."""
@@ -250,7 +255,8 @@ class BraunWalk:
         return p
 
     def control_vector(self, mode: Mode) -> np.ndarray:
-        c = self.system.control_vector(mode.states, self.push_force if mode.push == 1 else 0.0)
+        c = self.system.control_vector(mode.states, self.push_force if mode.push == 1 else 0.0,
+                                       self.stages[mode.stage])
         # inertial-frame springs (upper body, thighs) in the ground-aligned frame; a hip spring
         # in the upper body's frame (hip_rel = 1) is on a joint angle and does not turn
         alpha = self.slope_of(mode)
@@ -370,14 +376,15 @@ class BraunWalk:
 
         def control(sub):
             st = states_for(sub)
-            return self.control_vector(Mode(frozenset(sub), st, mode.push, mode.slope))
+            return self.control_vector(Mode(frozenset(sub), st, mode.push, mode.slope, stage=mode.stage))
 
         released = [cause] if cause in mode.items and cause not in items else []
         chosen, viol = self.system.active_set(q, qd, frozenset(items), states_for, control, released)
         watch = frozenset()
         if self.system.feasible:
             watch = frozenset(self.system.resting(q, qd)) - chosen
-        new = Mode(frozenset(chosen), self.transition(states, items, chosen), mode.push, mode.slope, watch)
+        new = Mode(frozenset(chosen), self.transition(states, items, chosen), mode.push, mode.slope, watch,
+                   mode.stage)
         self.transitions.append({"t": t, "cause": cause, "from": mode.name, "to": new.name,
                                  "violation": float(viol)})
         return new
@@ -391,7 +398,7 @@ class BraunWalk:
         if guard in FALLS:
             raise Stop("fell", f"fell at t={t:.3f} s ({self.step_count()} steps): {FALLS[guard]}")
         if guard in ("push_on", "push_off"):
-            mode = Mode(mode.items, mode.states, 1 if guard == "push_on" else 2, mode.slope)
+            mode = Mode(mode.items, mode.states, 1 if guard == "push_on" else 2, mode.slope, stage=mode.stage)
             items = mode.items
         elif guard in mode.items:  # release
             items = mode.items - {guard}
@@ -400,7 +407,9 @@ class BraunWalk:
             states_after = self.transition(mode.states, mode.items, mode.items | {guard})
             strike = any(a == 1 and b != 1 for a, b in zip(states_after, mode.states))
             if strike and self.slope_steps and t >= self.slope_start and mode.slope < self.slope_steps:
-                mode = Mode(mode.items, mode.states, mode.push, mode.slope + 1)  # the slope grows
+                mode = replace(mode, slope=mode.slope + 1)  # the slope grows
+            if strike:
+                mode = self.apply_changes(mode, t)
             lock = self.system.locked(states_after)
             qd, items, imp = self.system.impact(q, qd, mode.items, [guard], lock)
             info.update(imp)
@@ -415,18 +424,29 @@ class BraunWalk:
     def step_count(self) -> int:
         return len(self.heel_strikes)
 
+    def apply_changes(self, mode: Mode, t: float) -> Mode:
+        """At a heel strike (a step start): the changes due (--at) start a new controller stage."""
+        due = self.schedule.due(t, self.step_count() + 1)
+        if not due:
+            return mode
+        self.stages.append(self.stages[mode.stage] | due)
+        return replace(mode, stage=len(self.stages) - 1)
+
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
         on_step: Callable[[StepRecord], None] | None = None, start: dict | None = None,
-        in_c: bool = True) -> WalkResult:
+        in_c: bool = True, changes=()) -> WalkResult:
     """Simulate braun7 walking: the case's settings (resolved), physical parameters by name.
 
     start: {"x": state, "states": (right, left)} to start from a state of a walk (a heel
     strike of another run, say) instead of the case's q(0) at rest; its contacts are the
     items touching there.  in_c=False runs every step in Python (the reference the C inner
-    loop and the feasible reading's C step are tested against)."""
+    loop and the feasible reading's C step are tested against).  changes: [(TIME, NAME, VALUE)] of
+    CHANGEABLE settings, each applied at the first heel strike at or after TIME (at TIME 0: from
+    the start, step 0)."""
     t_setup = time.perf_counter()
     check_run_length(steps, duration)
+    schedule = ChangeSchedule(changes, SETTINGS, CHANGEABLE)
     t_end = float(duration) if duration is not None else (1e6 if steps is not None else 10.0)
     source = {"from": "rest"}
     if start is None and settings["init_from"] == "cycle":
@@ -434,6 +454,8 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     elif start is not None:
         source = {"from": "given state"}
     walk = BraunWalk(settings, model_params, in_c)
+    walk.schedule = schedule
+    walk.stages[0] = settings | schedule.due(0.0, 0)  # changes at TIME 0 act from the start (step 0)
     system = walk.system
     system.p = walk.p_of(Mode(frozenset(), (1, 1), 0))  # the ground at the start (flat before a slope change)
     if start is None:
@@ -498,6 +520,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     result = summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, PAPER_SPEED.get(case))
     result.extra["initial_state_source"] = source
     result.extra["summary"]["initial_state_source"] = source
+    result.extra["summary"]["changes"] = schedule.record()
     return result
 
 

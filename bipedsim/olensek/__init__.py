@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from ..walking import StepRecord, WalkResult, check_run_length
-from .cases import CASES, SETTINGS
+from ..settings import ChangeSchedule
+from .cases import CASES, CHANGEABLE, SETTINGS
 from .walker import OlensekWalker
 
 MODEL = "olensek8"
@@ -13,12 +14,18 @@ DEFAULT_STEPS = 60
 
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None, duration: float | None,
-        on_step: Callable[[StepRecord], None] | None = None) -> WalkResult:
-    """Walk `case` for `steps` steps (default 60) or `duration` seconds, whichever ends first."""
+        on_step: Callable[[StepRecord], None] | None = None, changes=()) -> WalkResult:
+    """Walk `case` for `steps` steps (default 60) or `duration` seconds, whichever ends first.
+
+    changes: [(TIME, NAME, VALUE)] of CHANGEABLE settings, each applied at the first single-support
+    start (take-off) at or after TIME."""
     check_run_length(steps, duration)
+    schedule = ChangeSchedule(changes, SETTINGS, CHANGEABLE)
     if steps is None and duration is None:
         steps = DEFAULT_STEPS
-    return OlensekWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
+    walker = OlensekWalker(case, settings, model_params)
+    walker.schedule = schedule
+    return walker.run(steps=steps, duration=duration, on_step=on_step)
 
 
-__all__ = ["CASES", "MODEL", "SETTINGS", "run"]
+__all__ = ["CASES", "CHANGEABLE", "MODEL", "SETTINGS", "run"]

@@ -67,6 +67,12 @@ SETTINGS = [
 ]
 
 # Table 2 (cadence 110 steps/min throughout).
+# what `--at` may change during a run (at a single-support start): the case's targets, the within-step
+# and double-support controller constants and the between-step gains; not the initial state, the
+# fall thresholds (cond_min among them) or the tolerances
+CHANGEABLE = tuple(s.name for s in SETTINGS if s.group in (CASE, CTRL, DS) and s.name != "cond_min"
+                   ) + ("kp_step", "kd_step")
+
 CASES = {
     "case1": {"v_gait_d": 0.8, "q_T_d": 0.0, "Ldot_st_ankle_v_d": 0.2},
     "case2": {"v_gait_d": 0.9, "q_T_d": 0.0, "Ldot_st_ankle_v_d": 0.2},

@@ -22,10 +22,12 @@ from ..contact import energy_loss, hold_points
 from ..hybrid import NON_FINITE, Guard, Phase, Result, Stop, simulate
 from ..backend import CompiledFunction
 from ..model import load_model
+from ..settings import ChangeSchedule
 from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult
 from . import references
 from .between_step import PushOffAdaptation, gait_speed
+from .cases import CHANGEABLE, SETTINGS
 
 SIDES = ("left", "right")
 TRANSITIONS = ("toe_strike", "take_off")
@@ -186,6 +188,7 @@ class OlensekWalker:
     def __init__(self, case: str, settings: dict, model_params: dict):
         t0 = time.perf_counter()
         self.case, self.s = case, settings
+        self.settings0 = settings  # the run's settings at its start (--at changes replace self.s)
         self.model = load_model("olensek8", **model_params)
         self.phases = {name: CompiledPhase(self.model, name) for name in self.model.phases}
         self.adaptation = PushOffAdaptation(settings["v_gait_d"], settings["kp_step"], settings["kd_step"],
@@ -198,6 +201,7 @@ class OlensekWalker:
         self.step_start = None
         self.on_step: Callable[[StepRecord], None] | None = None
         self.max_steps: int | None = None
+        self.schedule = ChangeSchedule((), SETTINGS, CHANGEABLE)  # --at changes, applied at SS starts
         self.setup_time = time.perf_counter() - t0
 
     # --- phase entries ---------------------------------------------------------------
@@ -210,7 +214,18 @@ class OlensekWalker:
             raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1} ({name} starts): "
                                + "; ".join(FALLS.get(g, g) for g in bad), {"guard": bad[0]})
 
+    def _apply_changes(self, t: float) -> list[str]:
+        """At a step start (SS start): the changes due (--at), in the settings the references read
+        from here on and in the between-step adaptation (its target v_d and gains, eq. 30)."""
+        due = self.schedule.due(t, len(self.steps) + 1)
+        if due:
+            self.s = self.s | due
+            a = self.adaptation
+            a.v_d, a.kp, a.kd = self.s["v_gait_d"], self.s["kp_step"], self.s["kd_step"]
+        return self.schedule.at_step(len(self.steps) + 1)
+
     def _enter_single_support(self, stance: str, t: float, x: np.ndarray) -> str:
+        changes = self._apply_changes(t)
         ph = self.phases[f"ss_{stance}"]
         ph.reset_watch()
         m, mdot = ph.monitors(x)
@@ -220,7 +235,7 @@ class OlensekWalker:
             raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1}: {exc}") from None
         self._enter(ph.name, c, t, x)
         self.step_start = {"k": len(self.steps) + 1, "leg": stance, "t": t, "x_hip": m["x_hip"],
-                           "Ldot": self.adaptation.Ldot}
+                           "Ldot": self.adaptation.Ldot, "changes": changes}
         return ph.name
 
     # --- events --------------------------------------------------------------------
@@ -267,7 +282,8 @@ class OlensekWalker:
         v = gait_speed(st["x_hip"], m["x_hip"], st["t"], t)  # eq. (31)
         record = StepRecord(k=st["k"], leg=stance, t_start=st["t"], t_end=t, speed=v,
                             step_length=st["step_length"], double_support=t - st["t_strike"],
-                            min_normal_force=min_force, push_off_velocity=st["Ldot"])
+                            min_normal_force=min_force, push_off_velocity=st["Ldot"],
+                            extra={"changes": st["changes"]} if st["changes"] else {})
         self.steps.append(record)
         self.adaptation.step_done(v)  # eq. (30)
         if self.on_step is not None:
@@ -313,7 +329,7 @@ class OlensekWalker:
         return WalkResult(
             model="olensek8", case=self.case, status=status, reason=reason, coordinates=self.model.coordinates,
             inputs=self.model.inputs, t=res.t, x=res.x, phase=res.phase, torques=torques, forces=forces,
-            events=res.events, steps=self.steps, settings=dict(s), params=dict(self.model.params),
+            events=res.events, steps=self.steps, settings=dict(self.settings0), params=dict(self.model.params),
             wall_time=wall, setup_time=self.setup_time,
             extra={"impacts": self.impacts, "decoupling_condition": cond, "stats": res.stats,
                    "strikes": self.strikes, "reference_x": xH, "in_contact": in_contact, "weight": weight,
@@ -329,6 +345,7 @@ class OlensekWalker:
             "max_impact_energy_loss": max((i["energy_loss"] for i in self.impacts), default=math.nan),
             "min_decoupling_condition": float(np.min(cond)),
             "ds_design": "load_share_ramp",
+            "changes": self.schedule.record(),
         }
 
     def segments(self, res) -> list[tuple[str, np.ndarray, int, int]]:
