@@ -790,3 +790,80 @@ def test_model_error_controller_computes_with_its_model_plant_moves_with_its_own
                 np.testing.assert_allclose(d["qdd"], qdd0[:, 0] + qdd_u @ d["u"], rtol=1e-9, atol=1e-8)
                 np.testing.assert_allclose(d["lam"], lam0_real[:, 0] + lam_u_real @ d["u"], rtol=1e-9, atol=1e-7)
                 np.testing.assert_allclose(d["rows"], exact["rows"], atol=1e-14)
+
+
+def _walk(case, duration, changes=(), **overrides):
+    settings, params = SettingsTable(SETTINGS, CASES, bipedsim.load_model("braun7").parameter_info).resolve(
+        case, overrides)
+    return run(case, settings, params, duration=duration, changes=changes)
+
+
+def test_at_changes_are_checked_before_the_run(capsys):
+    """--at as --set: an unknown or not-changeable name (initial state, model, tolerance, fall
+    threshold), a bad value or a negative time is a ValueError naming it, exit 2 on the command line."""
+    from bipedsim.cli import main
+
+    for change, message in (((1, "init_theta", 1.4), "cannot change during a run"),
+                            ((1, "mass_scale", 1.1), "cannot change during a run"),
+                            ((1, "rtol", 1e-6), "cannot change during a run"),
+                            ((1, "nope", 1), "unknown setting"), ((1, "k_hip_s1", "x"), "'x'"),
+                            ((-1, "theta_b", 80), "time of theta_b = -1 must be >= 0"), ((float("nan"), "theta_b", 80), "nan"),
+                            ((1, "contact_release", "nope"), "cannot change")):
+        with pytest.raises(ValueError, match=message):
+            _walk("braun-nominal", 1.0, [change])
+    assert main(["run", "braun-nominal", "--at", "2", "y_fall=0.5"]) == 2
+    err = capsys.readouterr()
+    assert "y_fall" in err.err and "k_hip_s1" in err.err and "theta_b" in err.err and err.out == ""
+    assert main(["run", "braun-nominal", "--at", "2", "theta_b"]) == 2
+    assert "TIME NAME=VALUE" in capsys.readouterr().err
+
+
+def test_at_applies_at_the_first_heel_strike_after_its_time_and_is_recorded():
+    """A change requested at 2 s acts from the first heel strike at or after 2 s: the run is the
+    unchanged one until then (same samples) and differs after; the JSON's changes and the step that
+    starts there say so."""
+    from bipedsim import analysis
+
+    base = _walk("braun-nominal", 4.0)
+    changed = _walk("braun-nominal", 4.0, [(2.0, "k_hip_s1", 800.0), (2.0, "theta_b", 82.5)])
+    starts = [s.t_start for s in base.steps]
+    k = next(i for i, t in enumerate(starts) if t >= 2.0)
+    changes = analysis.summary(changed)["changes"]
+    assert [(c["name"], c["value"], c["step"]) for c in changes] == [("k_hip_s1", 800.0, k), ("theta_b", 82.5, k)]
+    assert all(c["t_applied"] == pytest.approx(starts[k], abs=1e-9) and c["t_requested"] == 2.0 for c in changes)
+    before = base.t <= starts[k]
+    n = before.sum()
+    np.testing.assert_array_equal(changed.t[:n], base.t[:n])
+    np.testing.assert_array_equal(changed.x[:n], base.x[:n])
+    assert np.abs(changed.x[-1] - np.interp(changed.t[-1], base.t, base.x[:, 0])).max() > 1e-3
+    marked = [s.k for s in changed.steps if s.extra.get("changes")]
+    assert marked == [k] and changed.steps[k].extra["changes"] == ["k_hip_s1=800", "theta_b=82.5"]
+    assert analysis.summary(base)["changes"] == []
+
+
+@pytest.mark.parametrize("target, k_hip, theta_b", [("braun-fast", 800.0, 82.5), ("braun-slow", 655.0, 87.5)])
+def test_gait_transition_settles_at_the_target_gaits_speed(target, k_hip, theta_b):
+    """§IV: "by changing k_d2 and theta_b one can obtain safe and smooth transitions": nominal, then
+    the target gait's k_d2 (state 1) and theta_b from the first heel strike after 10 s, walks to 25 s
+    and its 20-25 s speed is the target gait's own to 1% (measured 0.1% / 0.2%), 4% away from nominal."""
+    def v(r, a, b):
+        return (np.interp(b, r.t, r.x[:, 0]) - np.interp(a, r.t, r.x[:, 0])) / (b - a)
+
+    own, nominal = _walk(target, 25.0), _walk("braun-nominal", 25.0)
+    switched = _walk("braun-nominal", 25.0, [(10.0, "k_hip_s1", k_hip), (10.0, "theta_b", theta_b)])
+    assert switched.status == "walking" and switched.t[-1] == pytest.approx(25.0)
+    assert v(switched, 20, 25) == pytest.approx(v(own, 20, 25), rel=0.01)
+    assert abs(v(switched, 20, 25) / v(nominal, 20, 25) - 1) > 0.04
+
+
+@pytest.mark.parametrize("theta0", [0.8, 1.3, 1.8])
+def test_upper_body_converges_from_other_initial_angles(theta0):
+    """Fig. 8: from upper-body angles theta(0) away from the printed 1.5 rad the nominal gait walks
+    10 s and the upper body settles (per-step mean within 1 deg of the last step's) within 9 steps
+    (measured 3-9 over 0.5-2.5 rad) on the angle it settles on from 1.5 rad (81.8 deg) to 0.5 deg."""
+    r = _walk("braun-nominal", 10.0, init_theta=theta0)
+    body = r.extra["upper_body_angle_deg"]
+    assert r.status == "walking" and r.t[-1] == pytest.approx(10.0)
+    assert body["settled_after_steps"] is not None and body["settled_after_steps"] <= 9
+    assert body["final_mean"] == pytest.approx(81.8, abs=0.5)
+    assert abs(np.degrees(r.x[0, 2]) - body["final_mean"]) > 5  # it starts away from the settled posture

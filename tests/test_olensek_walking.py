@@ -243,3 +243,26 @@ def test_c_inner_loop_agrees_with_the_python_engine():
     assert np.max(np.abs(a.t - b.t)) < 1e-8
     assert np.max(np.abs(a.x - b.x)) < 1e-6 * max(1.0, np.max(np.abs(b.x)))
     np.testing.assert_allclose([s.speed for s in a.steps], [s.speed for s in b.steps], rtol=1e-8)
+
+
+def test_at_applies_at_a_single_support_start_and_the_gait_settles_at_the_new_speed():
+    """--at for olensek8: v_gait_d = 0.9 requested at 5 s acts from the first single-support start
+    (take-off) at or after 5 s, in the references and in eq. (30)'s target: until then the run is the
+    unchanged one; 25 steps later the step speed (eq. 31) is 0.9 to 1% (measured 1e-4); recorded in
+    the JSON and on the step; a change of a setting that cannot change mid-run is refused."""
+    settings, params = settings_table("case3").resolve("case3", {})
+    base = run("case3", dict(settings), params, steps=None, duration=6.0)
+    changed = run("case3", dict(settings), params, steps=None, duration=20.0, changes=[(5.0, "v_gait_d", 0.9)])
+    k = next(s.k for s in base.steps if s.t_end >= 5.0) + 1  # the step that starts at that take-off
+    (c,) = analysis.summary(changed)["changes"]
+    assert (c["name"], c["value"], c["step"], c["t_requested"]) == ("v_gait_d", 0.9, k, 5.0)
+    assert c["t_applied"] == pytest.approx(changed.steps[k - 1].t_start, abs=1e-12)
+    assert c["t_applied"] == pytest.approx(base.steps[k - 2].t_end, abs=1e-12)
+    n = (base.t <= c["t_applied"]).sum()
+    np.testing.assert_array_equal(changed.x[:n], base.x[:n])
+    assert [s.k for s in changed.steps if s.extra.get("changes")] == [k]
+    assert changed.status == "walking" and changed.settings["v_gait_d"] == 1.0  # the settings it started with
+    assert np.mean([s.speed for s in changed.steps[-3:]]) == pytest.approx(0.9, rel=0.01)
+    assert np.mean([s.speed for s in changed.steps[k - 4:k - 1]]) > 0.95  # before: near the old target 1.0
+    with pytest.raises(ValueError, match="cannot change during a run.*v_gait_d"):
+        run("case3", dict(settings), params, steps=3, duration=None, changes=[(1.0, "init_vx", 0.9)])
