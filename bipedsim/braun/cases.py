@@ -94,6 +94,11 @@ SETTINGS = [
             DIST),
     Setting("mass_scale", 1.0, "-", "factor on every segment mass (and inertia)", "positive", DIST),
     Setting("length_scale", 1.0, "-", "factor on every length and offset (inertia by its square)", "positive", DIST),
+    Setting("controller_mass_scale", 1.0, "-", "model error: the controller's model (eq. 7's M and A, the desired "
+            "motion) has every segment mass (and inertia) of the plant times this; the plant keeps its own",
+            "positive", DIST),
+    Setting("controller_length_scale", 1.0, "-", "model error: the controller's model has every length and offset "
+            "of the plant times this (inertia by its square)", "positive", DIST),
     *[Setting(f"init_{name}", 0.0, unit, f"printed q(0): {name}", "real", INIT)
       for name, unit in (("x", "m"), ("y", "m"), ("theta", "rad"), ("theta1", "rad"), ("theta2", "rad"),
                          ("theta3", "rad"), ("theta4", "rad"), ("theta5", "rad"), ("theta6", "rad"))],
@@ -114,6 +119,10 @@ SETTINGS = [
     Setting("atol", 1e-9, "-", "integrator absolute tolerance", "positive", SIM),
     Setting("h_max", 0.01, "s", "largest integration step", "positive", SIM),
 ]
+
+# what `--at` may change during a run (at a heel strike): the controller of eq. (8), Table II
+# (the paper: "by changing k_d2 and theta_b ... transitions between different walking gaits")
+CHANGEABLE = tuple(s.name for s in SETTINGS if s.group == CTRL)
 
 # SPEC.md table (Figs. 4-6): k_d2 in state 1, theta_b and q(0) (rounded, q_dot(0) = 0).
 _Q0 = {
