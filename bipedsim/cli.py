@@ -3,7 +3,10 @@
     python -m bipedsim run case3 [--steps N] [--duration S] [--set NAME=VALUE ...]
                                  [--out DIR] [--json FILE] [--quiet]
 
-Exit codes: 0 walking, 3 fell (or a numerical failure), 2 bad input.
+Exit codes: 0 walking; 2 bad input (a setting, a path, a missing or stale generated model),
+checked before any simulation; 3 the run did not end walking (fell, stalled, max_steps,
+error); 130 interrupted (SIGINT or SIGTERM: what was computed is written); 1 a bug (a
+traceback: please report it).
 """
 
 from __future__ import annotations
@@ -13,8 +16,13 @@ import os
 import sys
 
 from .generated import StaleModelError, model_names
+from .hybrid import interrupt_requested, interruptible
 
-from .walking import EXIT_BAD_INPUT
+from .walking import EXIT_BAD_INPUT, EXIT_INTERRUPTED
+
+
+def _status_line(summary: dict) -> str:
+    return f"bipedsim: {summary['model']} {summary['case']}: {summary['status']} ({summary['reason']})"
 
 
 def _summary(args) -> int:
@@ -44,32 +52,60 @@ def _params(args) -> int:
 
 
 def _run(args) -> int:
-    from pathlib import Path
-
     from . import analysis, output
     from .cases import settings_table, walker_for
+    from .hybrid import INTERRUPTS
     from .settings import parse_assignments
 
     walker = walker_for(args.case)
     settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
-    on_step = None
-    if not args.quiet:
-        print(output.TABLE_HEADER)
-        on_step = lambda r: print(output.table_row(r), flush=True)  # noqa: E731
-    result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
-                        on_step=on_step)
-    summary = analysis.summary(result)
-    if not args.quiet:
-        print(output.summary_text(summary))
-    if args.json:
-        output.write_json(Path(args.json), summary)
-    if args.out:
-        from .plotting import figures
+    json_path = output.check_json_path(args.json) if args.json is not None else None
+    run_dir = output.RunDir.open(args.out) if args.out is not None else None  # locked until the end
+    try:
+        bar = output.progress(total=args.duration if args.steps is None and args.duration is not None else None,
+                              unit="s" if args.steps is None and args.duration is not None else " steps",
+                              desc=args.case)
+        by_time = bar.total is not None
 
-        out = Path(args.out)
-        written = output.write_run(result, summary, out) + figures(result, out)
+        header = [output.TABLE_HEADER]  # printed with the first step: a bad start is an error, not a table
+
+        def on_step(r):
+            if not args.quiet:
+                while header:
+                    bar.write(header.pop(), file=sys.stdout)
+                bar.write(output.table_row(r), file=sys.stdout)
+            if not by_time:
+                bar.update(1)
+
+        def heartbeat(t):
+            if by_time:
+                bar.update(min(t, bar.total) - bar.n)
+            bar.set_postfix_str(f"t={t:.2f} s", refresh=True)
+
+        INTERRUPTS.progress = heartbeat if not bar.disable else None
+        with bar:
+            result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
+                                on_step=on_step)
+        INTERRUPTS.progress = None
+        summary = analysis.summary(result)
         if not args.quiet:
-            print(f"wrote {', '.join(str(p) for p in written)}")
+            print(output.summary_text(summary))
+        elif result.status != "walking":
+            print(_status_line(summary), file=sys.stderr)
+        if json_path is not None:
+            output.write_json(json_path, summary | {"settings": result.settings, "params": result.params})
+        if run_dir is not None:
+            from .plotting import figures
+
+            written = run_dir.write(result, summary, figures)
+            if not args.quiet:
+                print(f"wrote {', '.join(str(p) for p in written)}")
+    finally:
+        INTERRUPTS.progress = None
+        if run_dir is not None:
+            run_dir.close()
+    if interrupt_requested():
+        return EXIT_INTERRUPTED
     return result.exit_code()
 
 
@@ -139,12 +175,27 @@ def main(argv=None) -> int:
     p = sub.add_parser("summary", help="coordinates, points and parameters of the generated models")
     p.add_argument("models", nargs="*", help="model names (default: all)")
     p.set_defaults(func=_summary)
-    from .braun.cases import DEFAULT_RELEASE, RELEASE_READINGS
+    try:  # --help works without the generated models; a command that needs them says what to do
+        from .braun.cases import DEFAULT_RELEASE, RELEASE_READINGS
+        from .cases import walkers
+
+        cases = "\n".join(f"  {w.MODEL}: {', '.join(w.CASES)}" for w in walkers().values())
+        missing = None
+    except StaleModelError as exc:
+        DEFAULT_RELEASE, RELEASE_READINGS, missing = "desired", ("desired", "physical", "physical_locked",
+                                                                 "feasible"), exc
+        cases = f"  (unavailable: {exc})"
 
     p = sub.add_parser(
         "run", help="walk a case: case1..case7 (olensek8), braun-nominal/fast/slow (braun7)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=f"braun7 contact release (--set contact_release=..., one of {', '.join(RELEASE_READINGS)}):\n"
+        epilog=f"cases:\n{cases}\n"
+               "length: --steps N and --duration S may both be given: whichever is reached first ends the run\n"
+               "  (neither: olensek8 walks 60 steps, braun7 10 s).\n"
+               "exit codes: 0 walking, 2 bad input (before any simulation), 3 fell, stalled (no step), max_steps\n"
+               "  or error, 130 interrupted (Ctrl-C or SIGTERM: everything so far is analysed and written;\n"
+               "  a second Ctrl-C aborts at once), 1 a bug.\n"
+               f"braun7 contact release (--set contact_release=..., one of {', '.join(RELEASE_READINGS)}):\n"
                f"  {DEFAULT_RELEASE} (default) reproduces the paper's gaits best: release judged on the forces of\n"
                "    the desired motion; its real contact forces would pull about 56-59% of the contact time\n"
                "    (pulling_force_share in the JSON)\n"
@@ -182,8 +233,15 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE", help="write every figure to FILE")
     p.set_defaults(func=_bench)
     args = ap.parse_args(argv)
+    if missing is not None:
+        print(f"bipedsim: {missing}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
-        return args.func(args)
+        with interruptible():
+            return args.func(args)
     except (ValueError, StaleModelError) as exc:
         print(f"bipedsim: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # the second Ctrl-C: abort at once
+        print("bipedsim: aborted (second interrupt); nothing more was written", file=sys.stderr)
+        return EXIT_INTERRUPTED

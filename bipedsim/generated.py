@@ -42,7 +42,14 @@ def manifest() -> dict:
     path = generated_dir() / "manifest.json"
     if not path.exists():
         raise StaleModelError(f"no generated models at {path.parent}: run `make codegen`")
-    data = json.loads(path.read_text())
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StaleModelError(f"cannot read {path} ({exc.__class__.__name__}: {exc}): run `make codegen`") from None
+    except json.JSONDecodeError as exc:
+        raise StaleModelError(f"{path} is corrupt (not JSON: {exc}): run `make codegen`") from None
+    if not isinstance(data, dict) or not isinstance(data.get("models"), dict):
+        raise StaleModelError(f"{path} is corrupt (no 'models' table): run `make codegen`")
     if data.get("format") != MANIFEST_FORMAT:
         raise StaleModelError(
             f"{path} has format {data.get('format')!r}, this runtime reads {MANIFEST_FORMAT}: run `make codegen`")

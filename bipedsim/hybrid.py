@@ -34,7 +34,11 @@ times are located to within event_tol of the crossing of the integrated solution
 from __future__ import annotations
 
 import math
+import signal
+import threading
+import time
 from collections.abc import Callable, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -138,6 +142,59 @@ class Event:
 
 
 NON_FINITE = {"cause": "non_finite"}  # Result.info of a run stopped by a non-finite state or guard
+INTERRUPTED = "interrupted"  # Result.status of a run ended by SIGINT or SIGTERM (see interruptible)
+
+
+class _Interrupts:
+    """The process's interrupt requests (SIGINT, SIGTERM) while `interruptible()` is active, and an
+    optional progress callback: the engine looks at both between steps (`poll`)."""
+
+    def __init__(self):
+        self.signal: str | None = None  # the name of the first signal received
+        self.progress: Callable[[float], None] | None = None  # progress(t), at most every `every` s of wall time
+        self.every = 0.2
+        self._last = 0.0
+
+    def poll(self, t: float) -> None:
+        if self.signal is not None:
+            raise Stop(INTERRUPTED, f"interrupted by {self.signal} at t={t:.6g} s")
+        if self.progress is not None:
+            now = time.monotonic()
+            if now - self._last >= self.every:
+                self._last = now
+                self.progress(t)
+
+
+INTERRUPTS = _Interrupts()
+
+
+def interrupt_requested() -> str | None:
+    """The signal (\"SIGINT\", \"SIGTERM\") that asked the running work to stop, or None."""
+    return INTERRUPTS.signal
+
+
+@contextmanager
+def interruptible():
+    """Turn SIGINT and SIGTERM into a request: a running simulate() then ends with status
+    "interrupted" and everything integrated so far, and loops over runs can stop early
+    (`interrupt_requested()`).  A second signal aborts at once (KeyboardInterrupt).  Outside
+    the main thread it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        if INTERRUPTS.signal is not None:  # the second one: abort now
+            raise KeyboardInterrupt
+        INTERRUPTS.signal = signal.Signals(signum).name
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    INTERRUPTS.signal = None
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)  # Result.info of a run stopped by a non-finite state or guard
 
 
 class Stop(Exception):
@@ -176,7 +233,7 @@ def simulate(phases: Mapping[str, Phase],
              phase: str, x0, t0: float, t_end: float, *,
              rtol: float = 1e-8, atol=1e-10, h0: float = 1e-3, h_max: float = math.inf,
              h_min: float = 1e-12, event_tol: float = 1e-10, guard_tol: float = 1e-9,
-             max_events: int | None = None, max_steps: int = 1_000_000,
+             max_events: int | None = None, max_steps: int | None = None,
              on_event: Callable[[Event], None] | None = None,
              on_sample: Callable[[str, float, np.ndarray], None] | None = None) -> Result:
     """Integrate the hybrid system from (t0, x0) in `phase` until t_end or a stop.
@@ -185,7 +242,10 @@ def simulate(phases: Mapping[str, Phase],
     each terminal crossing (it may be None if no guard is terminal) and may raise Stop.
     on_event(event) is called after each event and may raise Stop.  on_sample(phase, t, x)
     sees every state as it is recorded (accepted step ends, the located pre-event state,
-    the state after a reset) and may raise Stop.  atol may be a vector.
+    the state after a reset) and may raise Stop.  atol may be a vector.  max_steps bounds the
+    accepted integrator steps (None: no bound; reaching it ends the run with status "max_steps").
+    Between steps (in C: every few thousand) it polls for an interrupt (see interruptible):
+    then the run ends with status "interrupted" and everything so far.
     A failed run returns with status "error" and everything integrated so far; only
     invalid arguments (unknown phase names, wrong shapes) raise ValueError.
     """
@@ -208,6 +268,9 @@ def simulate(phases: Mapping[str, Phase],
                       h_min=h_min, event_tol=event_tol, guard_tol=guard_tol, max_events=max_events,
                       max_steps=max_steps)
     return sim.run(phase, x, float(t0), min(h0, h_max))
+
+
+_C_CHUNK = 20_000  # accepted steps per call of the C inner loop between two interrupt polls
 
 
 def _check_phase(phases: Mapping[str, Phase], name, what: str):
@@ -334,8 +397,10 @@ class _Simulation:
         arm = _Arming(ph.guard_specs, g, self.guard_tol)
         w1, w2 = np.empty_like(x), np.empty_like(x)
         fac_max = _FAC_MAX
+        poll = INTERRUPTS.poll
         while t < t_end:
-            if self.n_steps >= self.max_steps:
+            poll(t)
+            if self.max_steps is not None and self.n_steps >= self.max_steps:
                 raise Stop("max_steps", f"reached max_steps={self.max_steps} at t={t:.10g} in phase {name!r}")
             h = min(h, h_max)
             last = t + h >= t_end
@@ -383,9 +448,11 @@ class _Simulation:
         atol = np.broadcast_to(np.asarray(self.atol, dtype=float), x.shape)
         fac_max = _FAC_MAX
         while True:
+            INTERRUPTS.poll(t)
             code, st, ts, xs = ph.loop.advance(
                 x, t, h, fac_max, g, arm.ref, arm.dirs, t_end=self.t_end, h_max=self.h_max, h_min=self.h_min, rtol=self.rtol,
-                atol=atol, guard_tol=self.guard_tol, max_steps=self.max_steps - self.n_steps)
+                atol=atol, guard_tol=self.guard_tol,
+                max_steps=_C_CHUNK if self.max_steps is None else min(_C_CHUNK, self.max_steps - self.n_steps))
             self.n_steps += st.n_steps
             self.n_rejected += st.n_rejected
             self.n_step_calls += st.n_step_calls
@@ -413,6 +480,8 @@ class _Simulation:
                     return t, x, h, fired, g
                 continue
             if code == "max_steps":
+                if self.max_steps is None or self.n_steps < self.max_steps:  # a chunk ended: poll, go on
+                    continue
                 raise Stop("max_steps", f"reached max_steps={self.max_steps} at t={t:.10g} in phase {name!r}")
             if code == "too_small":
                 raise Stop("error", f"step size {h:.3g} below h_min={self.h_min:g} in phase {name!r} at t={t:.10g}")

@@ -1,10 +1,24 @@
-"""Writing a run: the live step table, the summary, and the files of `--out DIR`."""
+"""Writing a run: the live step table, the summary, and the files of `--out DIR`.
+
+Every file is written atomically (`atomic_write`: a temporary name in the same directory,
+then a rename), so a reader never sees half a file.  `--out` and `--json` are checked before
+any simulation (`check_json_path`, `RunDir.open`), and a run directory holds one run only:
+`RunDir` refuses a non-empty directory that is not a bipedsim run directory, holds a lock on
+it for the whole run (a second run into it at the same time is refused), and replaces the
+previous run's files completely (none of them survives unless written again).
+"""
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import math
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -61,31 +75,183 @@ def _clean(obj):
     return obj
 
 
-def write_json(path: Path, data: dict) -> None:
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: Path, write: Callable, binary: bool = False) -> Path:
+    """Write `path` through write(file) into a temporary file beside it, then rename it into
+    place: `path` is either its old content or the whole new one, never half of it."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_clean(data), indent=1) + "\n")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
+            write(f)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; a written file is as any other
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_json(path: Path, data: dict) -> None:
+    text = json.dumps(_clean(data), indent=1) + "\n"
+    atomic_write(path, lambda f: f.write(text))
+
+
+def check_json_path(arg: str) -> Path:
+    """--json FILE checked before a run: a file name (not a directory) in a directory that is,
+    or can be made, writable; a ValueError names the problem."""
+    if not arg.strip():
+        raise ValueError("--json '' names no file: give a file name, e.g. --json out/run.json")
+    path = Path(arg)
+    if path.is_dir():
+        raise ValueError(f"--json {arg!r} is a directory: give a file name inside it, e.g. {path / 'summary.json'}")
+    _check_writable_dir(path.parent, f"--json {arg!r}")
+    return path
+
+
+def _check_writable_dir(d: Path, what: str) -> None:
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=d, prefix=".bipedsim-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(f"{what}: cannot write in {str(d) or '.'} ({exc.strerror or exc})") from None
+
+
+# units of the columns of trajectory.csv / the arrays of trajectory.npz
+LENGTH_COORDINATES = {"x", "y", "xH", "zH"}  # the floating base's translations; the other coordinates are angles
+
+
+def units(result: WalkResult) -> dict[str, str]:
+    """Column name -> unit for trajectory.csv (and the npz's `units`)."""
+    out = {"t": "s", "phase": "-"}
+    for c in result.coordinates:
+        length = c in LENGTH_COORDINATES
+        out[c], out[f"{c}_dot"] = ("m", "m/s") if length else ("rad", "rad/s")
+    out |= {f"u_{u}": "N m" for u in result.inputs}
+    out |= {k: "N" for k in ("F_left_x", "F_left_z", "F_right_x", "F_right_z")}
+    return out
+
+
+RUN_FILES = ("trajectory.npz", "trajectory.csv", "events.csv", "summary.json", "settings.json")
 
 
 def write_run(result: WalkResult, summary: dict, out: Path) -> list[Path]:
-    """trajectory.npz/.csv, events.csv, summary.json, settings.json in `out`."""
-    out.mkdir(parents=True, exist_ok=True)
+    """trajectory.npz/.csv, events.csv, summary.json, settings.json in `out` (each atomically)."""
     n = len(result.coordinates)
+    unit = units(result)
     names = ([*result.coordinates] + [f"{c}_dot" for c in result.coordinates] + [f"u_{u}" for u in result.inputs]
              + ["F_left_x", "F_left_z", "F_right_x", "F_right_z"])
-    np.savez_compressed(out / "trajectory.npz", t=result.t, q=result.x[:, :n], qd=result.x[:, n:],
-                        torques=result.torques, forces=result.forces, phase=result.phase.astype(str),
-                        coordinates=np.array(result.coordinates), inputs=np.array(result.inputs))
-    with open(out / "trajectory.csv", "w", newline="") as f:
+    atomic_write(out / "trajectory.npz", lambda f: np.savez_compressed(
+        f, t=result.t, q=result.x[:, :n], qd=result.x[:, n:], torques=result.torques, forces=result.forces,
+        phase=result.phase.astype(str), coordinates=np.array(result.coordinates), inputs=np.array(result.inputs),
+        units=np.array([[k, unit[k]] for k in ("t", *names)]),
+        array_units=np.array([["t", "s"], ["q", "rad or m (see units)"], ["qd", "rad/s or m/s (see units)"],
+                              ["torques", "N m"], ["forces", "N"]])), binary=True)
+
+    def trajectory(f):
         w = csv.writer(f)
-        w.writerow(["t", "phase", *names])
+        w.writerow([f"{k} [{unit[k]}]" for k in ("t", "phase", *names)])
         for i in range(len(result.t)):
             w.writerow([f"{result.t[i]:.10g}", result.phase[i],
                         *(f"{v:.10g}" for v in np.concatenate([result.x[i], result.torques[i], result.forces[i]]))])
-    with open(out / "events.csv", "w", newline="") as f:
+
+    def events(f):
         w = csv.writer(f)
-        w.writerow(["t", "event", "phase", "next_phase", "guard_value"])
+        w.writerow(["t [s]", "event", "phase", "next_phase", "guard_value"])
         for e in result.events:
             w.writerow([f"{e.t:.12g}", e.name, e.phase, e.next_phase or "", f"{e.guard_value:.3g}"])
+
+    atomic_write(out / "trajectory.csv", trajectory)
+    atomic_write(out / "events.csv", events)
     write_json(out / "summary.json", summary)
     write_json(out / "settings.json", {"settings": result.settings, "params": result.params})
-    return [out / k for k in ("trajectory.npz", "trajectory.csv", "events.csv", "summary.json", "settings.json")]
+    return [out / k for k in RUN_FILES]
+
+
+class RunDir:
+    """An --out directory for one run: checked and locked before the run, replaced after it."""
+
+    MARKER = ".bipedsim-run"  # JSON: the files the last run wrote here
+
+    def __init__(self, path: Path, fd: int):
+        self.path, self._fd = path, fd
+
+    @classmethod
+    def open(cls, arg: str) -> "RunDir":
+        """Check --out DIR and lock it; a ValueError names the problem."""
+        if not arg.strip():
+            raise ValueError("--out '' names no directory: give a directory, e.g. --out out/case3")
+        path = Path(arg)
+        if path.exists() and not path.is_dir():
+            raise ValueError(f"--out {arg!r} is an existing file, not a directory")
+        _check_writable_dir(path, f"--out {arg!r}")
+        entries = [e for e in sorted(os.listdir(path)) if not e.startswith(".")]  # hidden ones do not count
+        if entries and cls._previous(path) is None:
+            raise ValueError(f"--out {arg!r} is a non-empty directory that is not a bipedsim run directory "
+                             f"(it holds {', '.join(entries[:3])}{', ...' if len(entries) > 3 else ''}): "
+                             "give a new or empty directory, or a previous run's")
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise ValueError(f"--out {arg!r} is in use by another bipedsim run: wait for it or give another "
+                             "directory") from None
+        for e in os.listdir(path):  # what a killed run left behind
+            if e.startswith(".staging-"):
+                shutil.rmtree(path / e, ignore_errors=True)
+        return cls(path, fd)
+
+    @classmethod
+    def _previous(cls, path: Path) -> list[str] | None:
+        """The files of the run directory's previous run (None: not a run directory).  Without a
+        marker, a directory holding summary.json and trajectory.npz is an older bipedsim's run."""
+        try:
+            return [str(f) for f in json.loads((path / cls.MARKER).read_text())["files"]]
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        if (path / "summary.json").is_file() and (path / "trajectory.npz").is_file():
+            return [e for e in os.listdir(path) if e in RUN_FILES or e.endswith(".png")]
+        return None
+
+    def write(self, result: WalkResult, summary: dict, figures: Callable[[WalkResult, Path], list[Path]]) -> list[Path]:
+        """The run's files and figures, written into a staging directory, then renamed into place;
+        the previous run's files that this one did not write again are removed."""
+        staging = Path(tempfile.mkdtemp(dir=self.path, prefix=".staging-"))
+        try:
+            names = [p.name for p in write_run(result, summary, staging) + figures(result, staging)]
+            old = set(self._previous(self.path) or ())
+            # first the marker lists old and new: an abort from here on leaves nothing a later run keeps
+            write_json(self.path / self.MARKER, {"model": result.model, "case": result.case,
+                                                 "files": sorted(old | set(names)), "complete": False})
+            for name in names:
+                os.replace(staging / name, self.path / name)
+            for name in sorted(old - set(names)):
+                if "/" not in name and not name.startswith("."):
+                    (self.path / name).unlink(missing_ok=True)
+            write_json(self.path / self.MARKER, {"model": result.model, "case": result.case, "files": names,
+                                                 "complete": True})
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        return [self.path / name for name in names]
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)  # releases the lock
+            self._fd = -1
+
+
+def progress(**kwargs):
+    """A progress bar on stderr (tqdm), shown only when stderr is a terminal."""
+    from tqdm import tqdm
+
+    return tqdm(file=sys.stderr, disable=None, leave=False, dynamic_ncols=True, **kwargs)

@@ -3,8 +3,10 @@ exporters read.
 
 A walker (bipedsim/olensek/walker.py, bipedsim/braun/walker.py) builds the hybrid
 system of its model, integrates it with bipedsim.hybrid.simulate and returns a
-`WalkResult`.  Status is "walking" (it reached the requested steps or duration),
-"fell" (a fall guard fired: the reason names time, step and cause) or "error"
+`WalkResult`.  Status is "walking" (it reached the requested steps or duration with at
+least one step), "fell" (a fall guard fired: the reason names time, step and cause),
+"stalled" (it ended without completing a single step), "max_steps" (it reached the
+integrator step limit, `integrator_limit`), "interrupted" (SIGINT or SIGTERM) or "error"
 (a numerical failure); the trajectory up to the end is kept in every case.
 """
 
@@ -16,9 +18,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .hybrid import Event
+from .hybrid import INTERRUPTED, Event
 
-EXIT_WALKING, EXIT_BAD_INPUT, EXIT_FELL = 0, 2, 3
+EXIT_WALKING, EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERRUPTED = 0, 2, 3, 130
+# engine statuses a walker reports as they are (the others it maps to walking, fell or error)
+KEPT_STATUSES = (INTERRUPTED, "max_steps")
+# The integrator step limit of a walk follows what was asked for: this many accepted steps per
+# requested step or per simulated second (a settled walk needs about 150 per step and 300 per
+# second); reaching it is status "max_steps", not a numerical failure.
+STEPS_PER_STEP, STEPS_PER_SECOND = 20_000, 50_000
+
+
+def integrator_limit(steps, duration) -> int | None:
+    """The accepted-step limit of simulate() for a walk of `steps` steps or `duration` seconds
+    (the larger of the two budgets when both are given; None when neither is)."""
+    budgets = [STEPS_PER_STEP * int(steps)] if steps is not None else []
+    if duration is not None:
+        budgets.append(int(math.ceil(STEPS_PER_SECOND * max(float(duration), 1.0))))
+    return max(budgets) if budgets else None
 
 
 def check_run_length(steps, duration) -> None:
@@ -67,6 +84,10 @@ class WalkResult:
     setup_time: float = 0.0  # loading, compiling, initial state, s
     extra: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        if self.status == "walking" and not self.steps:  # reaching t_end without a step is not walking
+            self.status, self.reason = "stalled", f"no step completed in {self.simulated_time:.3f} s ({self.reason})"
+
     @property
     def simulated_time(self) -> float:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
@@ -80,4 +101,4 @@ class WalkResult:
         return self.x[:, len(self.coordinates):]
 
     def exit_code(self) -> int:
-        return EXIT_WALKING if self.status == "walking" else EXIT_FELL
+        return {"walking": EXIT_WALKING, INTERRUPTED: EXIT_INTERRUPTED}.get(self.status, EXIT_FELL)

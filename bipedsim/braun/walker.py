@@ -27,7 +27,7 @@ from ..backend import CompiledFunction
 from ..hybrid import Guard, Phase, Stop, dopri5_step, simulate
 from ..model import load_model
 from ..steploop import StepLoop
-from ..walking import StepRecord, WalkResult, check_run_length
+from ..walking import KEPT_STATUSES, StepRecord, WalkResult, check_run_length, integrator_limit
 from .cases import PAPER_SPEED
 from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
@@ -466,15 +466,16 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     s = settings
     res = simulate(phases, walk.reset, mode0.name, np.concatenate([q0, qd0]), 0.0, t_end,
                    rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event,
-                   on_sample=live.sample if live is not None else None)
+                   on_sample=live.sample if live is not None else None,
+                   max_steps=integrator_limit(steps, t_end if duration is None and steps is None else duration))
     wall = time.perf_counter() - t0
     if walk._feasible_steps is not None:  # the QPs solved in C count too
         system.qp_infeasible_calls += walk._feasible_steps.infeasible_calls
         system.qp_worst_violation = max(system.qp_worst_violation, walk._feasible_steps.worst_violation)
     if res.status in ("completed", "walking"):
         status, reason = "walking", (res.reason if res.status == "walking" else f"walked to t={t_end:g} s")
-    elif res.status == "fell":
-        status, reason = "fell", res.reason
+    elif res.status in ("fell", *KEPT_STATUSES):
+        status, reason = res.status, res.reason
     else:
         status, reason = "error", f"{res.status}: {res.reason}"
     from .analysis import summarize

@@ -23,7 +23,7 @@ from ..hybrid import NON_FINITE, Guard, Phase, Result, Stop, simulate
 from ..backend import CompiledFunction
 from ..model import load_model
 from ..steploop import StepLoop
-from ..walking import StepRecord, WalkResult
+from ..walking import KEPT_STATUSES, StepRecord, WalkResult, integrator_limit
 from . import references
 from .between_step import PushOffAdaptation, gait_speed
 
@@ -297,14 +297,15 @@ class OlensekWalker:
             self.instances = [(f"ss_{leg}", self.phases[f"ss_{leg}"].c.copy())]
         else:
             res = simulate({k: p.engine_phase(in_c) for k, p in self.phases.items()}, self.reset, first, x0, 0.0,
-                           t_end, rtol=s["rtol"], atol=s["atol"], h0=1e-3, h_max=0.01)
+                           t_end, rtol=s["rtol"], atol=s["atol"], h0=1e-3, h_max=0.01,
+                           max_steps=integrator_limit(steps, duration))
         wall = time.perf_counter() - t0
         status, reason = res.status, res.reason
         if status == "completed":
             status, reason = "walking", f"{duration} s"
         elif status == "error" and res.info.get("cause") == NON_FINITE["cause"]:  # a blown-up state is a fall
             status = "fell"
-        elif status not in ("walking", "fell"):
+        elif status not in ("walking", "fell", *KEPT_STATUSES):
             status = "error"
         torques, forces, cond = self._loads(res)
         in_contact = np.array([[p.startswith("ds") or p == f"ss_{side}" for side in SIDES] for p in res.phase])
