@@ -1,28 +1,31 @@
 """Calling the generated functions: a compiled shared library, or serialized CasADi.
 
 The fast path compiles generated/<model>.c once into a shared library (cached under
-build/, keyed by the source, compiler and flags) and calls each function through
+build/lib/, keyed by the source, compiler and flags; BIPEDSIM_BUILD_DIR moves it; a
+read-only checkout uses $XDG_CACHE_HOME/bipedsim, else ~/.cache/bipedsim) and calls each function through
 ctypes with preallocated argument, result and work buffers: about a microsecond of
 Python overhead per call.  Without a C compiler the same functions are evaluated by
 CasADi's virtual machine from generated/<model>.casadi, which gives the same numbers
-and says so once.
+and says so once.  The size and sha256 of each library are recorded beside it when it is
+compiled (<library>.json) and checked before it is loaded: a damaged or truncated library
+is compiled again, never loaded.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 
-from .generated import ROOT, generated_dir, model_entry
+from .generated import ROOT, _sha256, generated_dir, model_entry
 
 CFLAGS = ("-O3", "-fPIC", "-shared")
 MAIN, DERIVATIVES = "main", "derivatives"  # the runtime's library; the benchmark's, built on demand
@@ -35,7 +38,17 @@ class BuildError(RuntimeError):
 
 
 def build_dir() -> Path:
-    return Path(os.environ.get("BIPEDSIM_BUILD_DIR", ROOT / "build"))
+    """The first place for the compiled libraries (BIPEDSIM_BUILD_DIR, else build/ in the checkout)."""
+    return build_dirs()[0]
+
+
+def build_dirs() -> list[Path]:
+    """Where libraries are looked for and compiled, in order: BIPEDSIM_BUILD_DIR alone when it is
+    set, else build/ in the checkout, then the user's cache directory (a read-only checkout)."""
+    if os.environ.get("BIPEDSIM_BUILD_DIR"):
+        return [Path(os.environ["BIPEDSIM_BUILD_DIR"])]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "bipedsim"
+    return [ROOT / "build", cache]
 
 
 def compiler() -> str | None:
@@ -63,34 +76,75 @@ def shared_library(name: str, cc: str | None = None, library: str = MAIN) -> Pat
     return compile_source(generated_source(name, library), cc)
 
 
-def library_path(src: Path, cc: str | None = None) -> Path:
-    """Where compile_source puts (or has put) the library of one C file: keyed by source,
-    flags and compiler."""
+def _library_name(src: Path, cc: str | None) -> str:
     cc = cc or compiler()
     if cc is None:
         raise BuildError("no C compiler found (set CC)")
     key = hashlib.sha256(src.read_bytes() + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()
-    return build_dir() / "lib" / f"{src.stem}-{key[:16]}.so"
+    return f"{src.stem}-{key[:16]}.so"
+
+
+def library_path(src: Path, cc: str | None = None) -> Path:
+    """Where compile_source puts (or has put) the library of one C file: keyed by source,
+    flags and compiler; the first build directory holding a verified copy, else the first."""
+    name = _library_name(src, cc)
+    for d in build_dirs():
+        if verified(d / "lib" / name):
+            return d / "lib" / name
+    return build_dir() / "lib" / name
+
+
+def _record(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".json")
+
+
+def verified(lib: Path) -> bool:
+    """True if `lib` exists with the size and sha256 recorded when it was compiled."""
+    try:
+        rec = json.loads(_record(lib).read_text())
+        return lib.stat().st_size == rec["size"] and _sha256(lib) == rec["sha256"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
 
 
 def compile_source(src: Path, cc: str | None = None) -> Path:
-    """Compile one C file into a shared library under build/lib/ (once) and return its path."""
+    """The verified library of one C file: an existing one whose size and hash match its record,
+    else compiled (again) into the first writable build directory."""
     cc = cc or compiler()
-    lib = library_path(src, cc)
-    if lib.exists():
-        return lib
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(dir=lib.parent, suffix=".so", delete=False) as tmp:
-        pass
-    cmd = [cc, *CFLAGS, "-o", tmp.name, str(src), "-lm"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+    name = _library_name(src, cc)
+    dirs = build_dirs()
+    for d in dirs:
+        if verified(d / "lib" / name):
+            return d / "lib" / name
+    problems = []
+    for d in dirs:
+        try:
+            return _compile(src, cc, d / "lib" / name)
+        except OSError as exc:  # not writable (a read-only checkout): the next place
+            problems.append(f"{d}: {exc.strerror or exc}")
+    raise BuildError(f"cannot compile {src.name}: no writable build directory ({'; '.join(problems)}); "
+                     "set BIPEDSIM_BUILD_DIR")
+
+
+def _compile(src: Path, cc: str, lib: Path) -> Path:
+    from .output import atomic_path, atomic_write, progress
+
+    cmd = [cc, *CFLAGS, "-o", "", str(src), "-lm"]
+    with atomic_path(lib, 0o777) as tmp:  # atomic: a concurrent build never sees half a library
+        cmd[len(CFLAGS) + 2] = str(tmp)
+        with progress(desc=f"bipedsim: compiling {src.name} (once)", bar_format="{desc} {elapsed}") as bar:
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            while True:
+                try:
+                    _, err = proc.communicate(timeout=0.25)
+                    break
+                except subprocess.TimeoutExpired:
+                    bar.refresh()
         if proc.returncode != 0:
-            raise BuildError(f"compiling {src} failed ({' '.join(cmd)}):\n{proc.stderr}")
-        os.replace(tmp.name, lib)  # atomic: a concurrent build never sees half a library
-    finally:
-        if os.path.exists(tmp.name):
-            os.unlink(tmp.name)
+            raise BuildError(f"compiling {src} failed ({' '.join(cmd)}):\n{err}")
+        record = {"size": tmp.stat().st_size, "sha256": hashlib.sha256(tmp.read_bytes()).hexdigest(),
+                  "source": str(src), "compiler": _compiler_id(cc)}
+    atomic_write(_record(lib), lambda f: f.write(json.dumps(record, indent=1) + "\n"))
     return lib
 
 
@@ -173,7 +227,8 @@ def load_functions(name: str, backend: str | None = None, library: str = MAIN) -
     functions = {k: f for k, f in entry["functions"].items() if f.get("library", MAIN) == library}
     if not functions:
         raise ValueError(f"model {name!r} has no {library!r} library")
-    backend = backend or os.environ.get("BIPEDSIM_BACKEND") or ("compiled" if compiler() else None)
+    chosen = backend or os.environ.get("BIPEDSIM_BACKEND")
+    backend = chosen or ("compiled" if compiler() else None)
     if backend is None:
         if not _warned_fallback:
             print("bipedsim: no C compiler found; using CasADi's serialized functions (slower, same numbers)",
@@ -181,7 +236,16 @@ def load_functions(name: str, backend: str | None = None, library: str = MAIN) -
             _warned_fallback = True
         backend = "casadi"
     if backend == "compiled":
-        lib = ctypes.CDLL(str(shared_library(name, library=library)))
+        try:
+            path = shared_library(name, library=library)
+        except BuildError as exc:
+            if chosen:  # asked for by name: no silent substitute
+                raise
+            if not _warned_fallback:  # chosen automatically (no writable build directory, say): the same functions
+                print(f"bipedsim: {exc}; using CasADi's serialized functions (slower, same numbers)", file=sys.stderr)
+                _warned_fallback = True
+            return load_functions(name, "casadi", library)
+        lib = ctypes.CDLL(str(path))
         return backend, {k: CompiledFunction(lib, f["symbol"], f) for k, f in functions.items()}
     if backend == "casadi":
         import casadi

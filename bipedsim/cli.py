@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 
 from .generated import StaleModelError, model_names
 from .hybrid import interrupt_requested, interruptible
@@ -233,6 +234,7 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE", help="write every figure to FILE")
     p.set_defaults(func=_bench)
     args = ap.parse_args(argv)
+    warnings.formatwarning = lambda message, *_args, **_kw: f"bipedsim: warning: {message}\n"
     if missing is not None:
         print(f"bipedsim: {missing}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -16,7 +16,29 @@ import numpy as np
 
 from .backend import load_functions
 from .generated import check_current, model_entry, model_names
-from .settings import check_number
+from .settings import check_limits, check_number
+
+# Physical bounds beyond each parameter's domain: a ground slope within +-45 degrees; a mass
+# centre within its segment (0 <= X_com <= X_length, measured from the segment's proximal end
+# as in both specs); braun7's foot mass centre within the foot (heel to toe, ankle height).
+SLOPE_LIMIT_DEG = 45.0
+COM_WITHIN = {"foot_com_along": ("-foot_heel", "foot_toe"), "foot_com_normal": ("-ankle_height", "ankle_height")}
+
+
+def check_physical(values: dict, units: dict) -> None:
+    """The bounds above on a complete parameter set; a ValueError names the value and the bound."""
+    if "slope_deg" in values:
+        check_limits("parameter slope_deg", values["slope_deg"], (-SLOPE_LIMIT_DEG, SLOPE_LIMIT_DEG), "deg",
+                     " (a ground slope steeper than 45 degrees is not walking ground)")
+    for name, v in values.items():
+        seg = name.removesuffix("_com")
+        if seg != name and f"{seg}_length" in values:
+            check_limits(f"parameter {name}", v, (0.0, values[f"{seg}_length"]), units[name],
+                         f" (the mass centre must lie within the segment: 0..{seg}_length)")
+        elif name in COM_WITHIN:
+            lo, hi = (-values[b[1:]] if b.startswith("-") else values[b] for b in COM_WITHIN[name])
+            check_limits(f"parameter {name}", v, (lo, hi), units[name],
+                         f" (the mass centre must lie within the foot: {', '.join(COM_WITHIN[name])})")
 
 @dataclass(frozen=True)
 class ParameterInfo:
@@ -52,6 +74,7 @@ class Model:
         }
         values = {k: info.default for k, info in self.parameter_info.items()}
         values.update(self._resolve(params or {}))
+        check_physical(values, {k: i.unit for k, i in self.parameter_info.items()})
         self.params = MappingProxyType(values)
         self.p = np.array([values[k] for k in self.parameter_info])
         self.p.flags.writeable = False
@@ -93,7 +116,13 @@ class Model:
 
     # --- argument checks -------------------------------------------------------------
     def _vec(self, what: str, x, n: int) -> np.ndarray:
-        a = np.asarray(x, dtype=float)
+        raw = np.asarray(x)
+        if raw.dtype.kind in "bc":  # True is not 1.0 here, nor is 1+0j
+            raise ValueError(f"{what} must be an array of real numbers, got a {raw.dtype} array")
+        try:
+            a = raw.astype(float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{what} must be an array of real numbers, got {x!r}") from None
         if a.shape != (n,):
             raise ValueError(f"{what} must have shape ({n},) for {self.name} "
                              f"({', '.join(self.coordinates if n == self.n else self.inputs)}), got shape {a.shape}")
@@ -115,7 +144,12 @@ class Model:
             raise ValueError(f"unknown point {point!r} for {self.name}; points: {', '.join(self.points)}") from None
 
     def _eval(self, fname: str, *args) -> list[np.ndarray]:
-        return [o.copy() for o in self.functions[fname](*args)]
+        out = [o.copy() for o in self.functions[fname](*args)]
+        if not all(np.isfinite(o).all() for o in out):
+            raise ValueError(f"{fname} of {self.name} is not finite at these arguments (largest |argument| "
+                             f"{max(float(np.max(np.abs(a))) for a in args[:-1]):.3g}): an overflow or a singular "
+                             "configuration")
+        return out
 
     # --- dynamics --------------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:
@@ -153,8 +187,18 @@ class Model:
         if constraint_set not in self.constraint_sets:
             raise ValueError(f"unknown constraint set {constraint_set!r} for {self.name}; "
                              f"known: {', '.join(self.constraint_sets)}")
-        u = self._vec("u", u, self.m)
-        qdd, lam = self._eval(f"constrained_dynamics_{constraint_set}", self._q(q), self._qd(qd), u, self.p)
+        u, q, qd = self._vec("u", u, self.m), self._q(q), self._qd(qd)
+        fname = f"constrained_dynamics_{constraint_set}"
+        qdd, lam = (o.copy() for o in self.functions[fname](q, qd, u, self.p))
+        if not (np.isfinite(qdd).all() and np.isfinite(lam).all()):
+            rows = self.constraint_sets[constraint_set]
+            axis = {"x": 0, "z": 1}
+            J = np.array([self.point_jacobian(point, q)[axis[ax]] for point, ax in rows])
+            rank = int(np.linalg.matrix_rank(J))
+            if rank < len(rows):
+                raise ValueError(f"constraint set {constraint_set!r} of {self.name} is singular at this q: its "
+                                 f"Jacobian has rank {rank} < {len(rows)} rows ({', '.join(f'{p}.{a}' for p, a in rows)})")
+            self._eval(fname, q, qd, u, self.p)  # raises, naming the overflow
         return qdd[:, 0], lam[:, 0]
 
     # --- kinematics of named points --------------------------------------------------

@@ -19,6 +19,7 @@ import shutil
 import sys
 import tempfile
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -81,22 +82,29 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: Path, write: Callable, binary: bool = False) -> Path:
-    """Write `path` through write(file) into a temporary file beside it, then rename it into
-    place: `path` is either its old content or the whole new one, never half of it."""
+@contextmanager
+def atomic_path(path: Path, mode: int = 0o666):
+    """A temporary path beside `path` to write to; renamed into place when the block ends
+    without an exception (removed otherwise): `path` is either its old content or the whole
+    new one, never half of it.  mode: the permissions (less the umask) of the result."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
-            write(f)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; a written file is as any other
+        yield Path(tmp)
+        os.chmod(tmp, mode & ~_umask())  # mkstemp makes it private; a written file is as any other
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
-    return path
+
+
+def atomic_write(path: Path, write: Callable, binary: bool = False) -> Path:
+    """Write `path` through write(file), atomically (atomic_path)."""
+    with atomic_path(path) as tmp, open(tmp, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
+        write(f)
+    return Path(path)
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -8,15 +8,23 @@ domain is a ValueError that names it and lists what is allowed.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
+import numpy as np
 
+
+TOLERANCE = (0.0, 1e-2)  # the limits of an integration tolerance (with domain "positive": (0, 1e-2])
+SLOPE = (-45.0, 45.0)  # the limits of a ground slope, degrees
 DOMAIN_TEXT = {"positive": "> 0", "nonnegative": ">= 0", "real": "finite"}
 
 
 def check_number(name: str, value, domain: str, unit: str, description: str, physical: bool = False) -> float:
     """float(value) if it lies in `domain` ("positive", "nonnegative", "real"), else a ValueError
-    that names it, the value and what is allowed."""
+    that names it, the value and what is allowed.  Booleans and complex numbers are refused (a
+    number is meant, not True or 1+0j)."""
+    if isinstance(value, (bool, np.bool_, complex, np.complexfloating)):
+        raise ValueError(f"{name} must be a real number ({unit}), got {value!r} ({type(value).__name__})")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -24,6 +32,13 @@ def check_number(name: str, value, domain: str, unit: str, description: str, phy
     if not (math.isfinite(v) and {"positive": v > 0, "nonnegative": v >= 0, "real": True}[domain]):
         verdict = "is not physical: it must be" if physical else "must be"
         raise ValueError(f"{name} = {value!r} {verdict} {DOMAIN_TEXT[domain]} ({unit}: {description})")
+    return v
+
+
+def check_limits(name: str, v: float, limits: tuple[float, float] | None, unit: str, why: str = "") -> float:
+    """v if it lies in the closed interval `limits` (None: no limits), else a ValueError."""
+    if limits is not None and not limits[0] <= v <= limits[1]:
+        raise ValueError(f"{name} = {v:g} is outside [{limits[0]:g}, {limits[1]:g}] {unit}{why}")
     return v
 
 
@@ -35,6 +50,8 @@ class Setting:
     description: str
     domain: str = "real"  # "positive", "nonnegative", "real", or "a|b|c" for a choice
     group: str = "controller"
+    limits: tuple[float, float] | None = None  # a closed interval the value must lie in, besides the domain
+    only_under: tuple[str, tuple[str, ...]] | None = None  # (setting, values) under which it acts at all
 
     def check(self, value) -> float | str:
         if "|" in self.domain:
@@ -42,7 +59,8 @@ class Setting:
             if value not in choices:
                 raise ValueError(f"{self.name} = {value!r} is not one of {', '.join(choices)}")
             return value
-        return check_number(self.name, value, self.domain, self.unit, self.description)
+        v = check_number(self.name, value, self.domain, self.unit, self.description)
+        return check_limits(self.name, v, self.limits, self.unit, f" ({self.description})")
 
 
 class SettingsTable:
@@ -72,6 +90,11 @@ class SettingsTable:
                 model[key] = tuple(raw.split(",")) if isinstance(raw, str) else raw
             else:
                 raise ValueError(f"unknown setting {key!r}; allowed: {', '.join(self.names() + sorted(groups))}")
+        for key in overrides:
+            cond = self.settings[key].only_under if key in self.settings else None
+            if cond is not None and values[cond[0]] not in cond[1]:
+                warnings.warn(f"{key}={overrides[key]} does nothing under {cond[0]}={values[cond[0]]} "
+                              f"(it acts under {cond[0]}={' or '.join(cond[1])})", stacklevel=2)
         return values, model
 
     def listing(self, case: str) -> str:
@@ -93,11 +116,16 @@ class SettingsTable:
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:
-    """['NAME=VALUE', ...] -> {NAME: VALUE}; a malformed item is a ValueError."""
+    """['NAME=VALUE', ...] -> {NAME: VALUE}; a malformed item is a ValueError, a name given
+    twice a warning (the last value wins)."""
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.strip() or not value.strip():
             raise ValueError(f"--set takes NAME=VALUE, got {item!r}")
-        out[name.strip()] = value.strip()
+        name = name.strip()
+        if name in out and out[name] != value.strip():
+            warnings.warn(f"--set {name} given twice ({out[name]}, then {value.strip()}): using {value.strip()}",
+                          stacklevel=2)
+        out[name] = value.strip()
     return out

@@ -7,7 +7,7 @@ angles in degrees; docs/modelling.md gives the reason for each default.
 
 from __future__ import annotations
 
-from ..settings import Setting
+from ..settings import SLOPE, TOLERANCE, Setting
 
 CTRL = "controller (eq. 8, Table II)"
 CONTACT = "contact logic"
@@ -31,6 +31,7 @@ RELEASE_READINGS = ("desired", "physical", "physical_locked", "feasible")
 DEFAULT_RELEASE = "desired"
 INIT_CONTACTS = ("right_flat", "right_heel+left_toe", "both_flat", "right_flat+left_toe")
 STATE_CHOICES = "1|2|3|4"
+FEASIBLE_ONLY = ("contact_release", ("feasible",))
 
 
 def _table_settings():
@@ -59,15 +60,17 @@ SETTINGS = [
             "|".join(RELEASE_READINGS), CONTACT),
     Setting("knee_latch", "1", "-", "under contact_release=feasible, '1': the stance knee's lock (knee_lock_states) "
             "holds through impacts, a mechanical latch that takes the impulse (reported: worst_pulling_knee_impulse); "
-            "'0': in an impact the knee stop is unilateral like the ground", "1|0", CONTACT),
+            "'0': in an impact the knee stop is unilateral like the ground", "1|0", CONTACT,
+            only_under=FEASIBLE_ONLY),
     Setting("friction_limit", 0.0, "-", "under contact_release=feasible, a Coulomb friction coefficient the "
             "torques respect on each foot (|F_x| <= mu F_z); 0: none (the paper's no-slip contacts)", "nonnegative",
-            CONTACT),
+            CONTACT, only_under=FEASIBLE_ONLY),
     Setting("watch_omega", 50.0, "1/s", "under contact_release=feasible, an item released at rest may not come "
             "back faster than gap acceleration >= -w^2 gap - 2 w rate (>= 0 at zero gap: no sinking)", "positive",
-            CONTACT),
+            CONTACT, only_under=FEASIBLE_ONLY),
     Setting("inactive_check", "real", "-", "under contact_release=desired, which motion must not accelerate an "
-            "inactive touching item into its gap: the real one or the Q_d-driven one", "real|desired", CONTACT),
+            "inactive touching item into its gap: the real one or the Q_d-driven one", "real|desired", CONTACT,
+            only_under=("contact_release", ("desired",))),
     Setting("knee_lock_states", "1", "-", "leg states in which the knee at its stop is a bilateral lock under "
             "the locked readings (desired, physical_locked)", "1|1,4|1,2|1,2,4", CONTACT),
     Setting("heel_strike_from", "3", "-", "a heel touching down returns the leg to state 1 from states 3 and 4 "
@@ -86,7 +89,7 @@ SETTINGS = [
     Setting("push_force", 0.0, "N", "horizontal push at the upper body's mass centre (+ forward)", "real", DIST),
     Setting("push_start", 5.0, "s", "push start time", "nonnegative", DIST),
     Setting("push_duration", 0.2, "s", "push duration", "nonnegative", DIST),
-    Setting("slope_deg", 0.0, "deg", "ground slope, + uphill", "real", DIST),
+    Setting("slope_deg", 0.0, "deg", "ground slope, + uphill", "real", DIST, SLOPE),
     Setting("slope_start", 0.0, "s", "0: the slope from t = 0 (from rest on it); > 0: flat ground until the first "
             "heel strike after this time, then the slope grows to slope_deg over slope_steps heel strikes (the state "
             "kept relative to the ground)", "nonnegative", DIST),
@@ -102,7 +105,7 @@ SETTINGS = [
             "contact_release=desired on flat ground without the push (a start on the walking cycle: from rest the feasible reading "
             "falls backwards, see docs/modelling.md)", "rest|cycle", INIT),
     Setting("init_cycle_time", 10.0, "s", "under init_from=cycle, how long the desired-reading walk runs before "
-            "its state is taken", "positive", INIT),
+            "its state is taken", "positive", INIT, (0.0, 60.0), ("init_from", ("cycle",))),
     Setting("init_contacts", "right_flat", "-", "the contacts the printed q(0) is corrected onto",
             "|".join(INIT_CONTACTS), INIT),
     Setting("init_state_right", "1", "-", "right leg's state at t = 0 (Fig. 3)", STATE_CHOICES, INIT),
@@ -110,8 +113,8 @@ SETTINGS = [
     Setting("y_fall", 0.9, "m", "the upper body's mass centre below this height is a fall", "positive", SIM),
     Setting("stall_time", 3.0, "s", "no heel strike for this long ends a walking run as not walking", "positive",
             SIM),
-    Setting("rtol", 1e-8, "-", "integrator relative tolerance", "positive", SIM),
-    Setting("atol", 1e-9, "-", "integrator absolute tolerance", "positive", SIM),
+    Setting("rtol", 1e-8, "-", "integrator relative tolerance", "positive", SIM, TOLERANCE),
+    Setting("atol", 1e-9, "-", "integrator absolute tolerance", "positive", SIM, TOLERANCE),
     Setting("h_max", 0.01, "s", "largest integration step", "positive", SIM),
 ]
 

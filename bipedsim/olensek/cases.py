@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ..settings import Setting
+from ..settings import TOLERANCE, Setting
 
 CASE = "case (Table 2)"
 CTRL = "within-step control"
@@ -53,8 +53,8 @@ SETTINGS = [
             "positive", SIM),
     Setting("roll_back", 0.1, "rad", "the stance leg rotating back this far from its SS-start angle is a fall",
             "positive", SIM),
-    Setting("rtol", 1e-8, "-", "integrator relative tolerance", "positive", SIM),
-    Setting("atol", 1e-10, "-", "integrator absolute tolerance", "positive", SIM),
+    Setting("rtol", 1e-8, "-", "integrator relative tolerance", "positive", SIM, TOLERANCE),
+    Setting("atol", 1e-10, "-", "integrator absolute tolerance", "positive", SIM, TOLERANCE),
     Setting("init_separation", 0.5, "m", "front (left) toe ahead of the rear (right) toe", "positive", INIT),
     Setting("init_hip_ahead", 0.08, "m", "hip ahead of the toes' midpoint", "real", INIT),
     Setting("init_hip_z", 0.96, "m", "hip height", "positive", INIT),
