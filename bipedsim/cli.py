@@ -112,32 +112,37 @@ def _run(args) -> int:
 
 def _trends(args) -> int:
     from .olensek import trends
+    from .output import check_json_path, progress
 
-    measures = trends.measure(steps=args.steps)
+    json_path = check_json_path(args.json) if args.json is not None else None
+    with progress(total=7, desc="trends", unit=" cases") as bar:
+        measures = trends.measure(steps=args.steps, on_run=lambda case: bar.update(1))
     print(trends.report(measures))
-    if args.json:
-        from pathlib import Path
-
+    if json_path is not None:
         from .output import write_json
 
-        write_json(Path(args.json), {"measures": measures, "claims": [
+        write_json(json_path, {"measures": measures, "complete": not interrupt_requested(), "claims": [
             {"claim": t, "order": o, "holds": ok, "values": v} for t, o, ok, v in trends.check(measures)]})
-    return 0
+    return EXIT_INTERRUPTED if interrupt_requested() else 0
 
 
 def _readings(args) -> int:
     from .braun import readings
     from .settings import parse_assignments
 
-    rows = readings.measure(duration=args.duration, overrides=parse_assignments(args.set))
-    print(readings.report(rows, args.duration))
-    if args.json:
-        from pathlib import Path
+    from .output import check_json_path, progress
 
+    json_path = check_json_path(args.json) if args.json is not None else None
+    overrides = parse_assignments(args.set)
+    with progress(total=len(readings.CASES) * len(readings.READINGS), desc="readings", unit=" runs") as bar:
+        rows = readings.measure(duration=args.duration, overrides=overrides,
+                                on_run=lambda row: bar.update(1))
+    print(readings.report(rows, args.duration))
+    if json_path is not None:
         from .output import write_json
 
-        write_json(Path(args.json), {"duration_s": args.duration, "runs": rows})
-    return 0
+        write_json(json_path, {"duration_s": args.duration, "complete": not interrupt_requested(), "runs": rows})
+    return EXIT_INTERRUPTED if interrupt_requested() else 0
 
 
 def _build(args) -> int:
@@ -166,7 +171,10 @@ def _build(args) -> int:
 
 def _bench(args) -> int:
     from .bench import main as bench_main
+    from .output import check_json_path
 
+    if args.json is not None:
+        check_json_path(args.json)
     return bench_main(quick=args.quick, json_path=args.json)
 
 

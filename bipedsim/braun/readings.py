@@ -10,6 +10,7 @@ real normal force or knee-stop moment pulls, and the worst pulling force).
 from __future__ import annotations
 
 from ..cases import settings_table
+from ..hybrid import interrupt_requested
 from .cases import CASES, PAPER_SPEED
 from .walker import run
 
@@ -22,11 +23,15 @@ READINGS = (
 )
 
 
-def measure(duration: float = 10.0, overrides: dict | None = None) -> list[dict]:
-    """One row per (gait, reading); `overrides` (--set) apply to every run."""
+def measure(duration: float = 10.0, overrides: dict | None = None, on_run=None) -> list[dict]:
+    """One row per (gait, reading); `overrides` (--set) apply to every run.  After an interrupt,
+    the rows finished before it (the interrupted run's too, status "interrupted"); on_run(row)
+    is called after each run."""
     rows = []
     for case in CASES:
         for reading, over in READINGS:
+            if interrupt_requested():
+                return rows
             settings, params = settings_table(case).resolve(case, dict(overrides or {}) | over)
             r = run(case, settings, params, duration=duration)
             e = r.extra
@@ -35,6 +40,8 @@ def measure(duration: float = 10.0, overrides: dict | None = None) -> list[dict]
                          "cost_of_transport": e["cost_of_transport"], "pulling_force_share": e["pulling_force_share"],
                          "worst_pulling_force": e["worst_pulling_force"],
                          "worst_pulling_knee_moment": e["worst_pulling_knee_moment"], "wall_s": r.wall_time})
+            if on_run is not None:
+                on_run(rows[-1])
     return rows
 
 

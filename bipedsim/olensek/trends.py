@@ -18,6 +18,7 @@ import numpy as np
 
 from ..analysis import clinical_angles, last_cycle
 from ..cases import settings_table
+from ..hybrid import interrupt_requested
 from ..model import load_model
 from . import run
 
@@ -50,11 +51,17 @@ def cycle_measures(result) -> dict[str, float]:
     }
 
 
-def measure(cases=None, steps: int = 60, overrides: dict | None = None) -> dict[str, dict]:
+def measure(cases=None, steps: int = 60, overrides: dict | None = None, on_run=None) -> dict[str, dict]:
+    """The measures of each case; after an interrupt, those of the cases finished before it.
+    on_run(case) is called after each case."""
     out = {}
     for case in cases or [f"case{i}" for i in range(1, 8)]:
         settings, params = settings_table(case).resolve(case, overrides or {})
         result = run(case, settings, params, steps=steps, duration=None)
+        if interrupt_requested():
+            break
+        if on_run is not None:
+            on_run(case)
         if result.status != "walking":
             raise RuntimeError(f"{case} did not walk: {result.reason}")
         out[case] = cycle_measures(result)
@@ -64,6 +71,8 @@ def measure(cases=None, steps: int = 60, overrides: dict | None = None) -> dict[
 def check(measures: dict[str, dict]) -> list[tuple[str, str, bool, list[float]]]:
     rows = []
     for key, order, text in CLAIMS:
+        if not all(c in measures for c in order):  # an interrupted measure: the claims it can check
+            continue
         values = [measures[c][key] for c in order]
         rows.append((text, " < ".join(order), bool(np.all(np.diff(values) > 0)), values))
     return rows
