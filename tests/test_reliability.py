@@ -176,8 +176,9 @@ def _read_only_checkout(tmp_path, script, cache_writable):
     empty, cache = tmp_path / "empty", tmp_path / "cache"
     empty.mkdir()
     cache.mkdir()
-    ro = [f"mount --bind {ROOT} {ROOT}", f"mount -o remount,bind,ro {ROOT} {ROOT}",
-          f"mount --bind {empty} {ROOT}/build", f"mount -o remount,bind,ro {empty} {ROOT}/build"]
+    ro = [f"mount --bind {ROOT} {ROOT}", f"mount -o remount,bind,ro {ROOT} {ROOT}"]
+    if (ROOT / "build").is_dir():  # hide the checkout's build/: a read-only checkout without one
+        ro += [f"mount --bind {empty} {ROOT}/build", f"mount -o remount,bind,ro {empty} {ROOT}/build"]
     if not cache_writable:
         ro += [f"mount --bind {cache} {cache}", f"mount -o remount,bind,ro {cache} {cache}"]
     probe = subprocess.run(["unshare", "-rm", "true"], capture_output=True)
