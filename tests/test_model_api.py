@@ -117,7 +117,9 @@ def test_casadi_fallback_gives_the_same_numbers(name):
                       else rng.uniform(0.5, 1.5, size) for k, size in spec]
             a, b = f(*inputs), vm.functions[fname](*inputs)
             for x, y in zip(a, b):
-                assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x))), fname
+                assert x.shape == y.shape, fname
+                if x.size:  # (an empty output: a phase with no force rows has no force residuals)
+                    assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x))), fname
 
 
 def test_backend_choice_is_validated():

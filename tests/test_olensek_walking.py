@@ -154,7 +154,7 @@ def test_converges_from_other_forward_velocities(factor):
 def test_limit_cycle_multipliers_inside_unit_circle():
     settings, params = settings_table("case3").resolve("case3", {})
     P = StrideMap("case3", settings, params)
-    z = P.settle(20)
+    z = P.settle(30)  # the start converges through its first ~10 steps (the adaptation's memory starts off the cycle)
     z_next, status = P(z)
     assert status == "walking"
     assert np.max(np.abs(z_next - z)) < 1e-4  # near the fixed point

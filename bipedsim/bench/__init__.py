@@ -325,7 +325,7 @@ def render(r: dict) -> str:
     L.append(f"planar chain 3..{max(int(k) for k in c['chain'])} links: derivation time ~ n^{c['chain_exponent']:.2f}")
     L.append("")
     p = r["poincare"]
-    L.append("5. stride map of the settled case3 gait (Jacobian in the tangent coordinates, 18 x 18)")
+    L.append("5. stride map of the settled case3 gait (Jacobian in the tangent coordinates: the state on the contact, the between-step memory, the hand-over torques)")
     L.append(f"{'method':<44} {'wall s':>8} {'|lambda|max':>12}")
     L.append(f"{'compiled sensitivities along one stride':<44} {p['sensitivity_s']:>8.3f} "
              f"{p['spectral_radius']['sensitivity']:>12.6f}  ({p['sensitivity_stage_evaluations']} stage evaluations)")

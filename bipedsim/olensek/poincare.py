@@ -2,8 +2,9 @@
 
 Section: the start of a left single support (the right toe's take-off).  The map's
 state is the walker's state there, made translation-invariant (the stance toe at
-x = 0), with the between-step controller's memory (Ldot, the last step's speed):
-z = (q, qd, Ldot, v_prev).  One application walks two steps.  Its Jacobian, by
+x = 0), with the controller's memory: the between-step controller's (Ldot, the last step's
+speed) and the torques the double support ended with (the next phase's hand-over starts from
+them): z = (q, qd, Ldot, v_prev, u).  One application walks two steps.  Its Jacobian, by
 central differences over perturbations tangent to the single-support constraints,
 gives the multipliers: the gait is a stable limit cycle when all lie inside the unit
 circle.  sensitivity.StrideSensitivity gives the same Jacobian from one stride's compiled
@@ -41,14 +42,28 @@ class StrideMap:
 
         A perturbed configuration moves the toe's velocity off zero to first order, so the
         start is made consistent first (a smooth map: it does not bias the derivative)."""
-        w = OlensekWalker(self.case, self.settings, self.model_params)
-        w.adaptation.Ldot = float(z[-2])
-        w.adaptation.speeds = [float(z[-1])]
-        res = w.run(steps=2, start=self.consistent(z[:-2]), leg="left")
+        w, res = self.walk(z)
         if res.status != "walking":
             return np.full_like(z, np.nan), res.reason
-        x_end = self._normalize(res.x[-1])
-        return np.concatenate([x_end, [w.adaptation.Ldot, w.adaptation.speeds[-1]]]), res.status
+        return self.section(w, res), res.status
+
+    def split(self, z: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray]:
+        """z -> (x, Ldot, v_prev, u)."""
+        k = 2 * self.n
+        return z[:k], float(z[k]), float(z[k + 1]), z[k + 2:]
+
+    def walk(self, z: np.ndarray, steps: int = 2):
+        """A walker and its run of `steps` steps from z (its start made consistent)."""
+        x, Ldot, v_prev, u = self.split(z)
+        w = OlensekWalker(self.case, self.settings, self.model_params)
+        w.adaptation.Ldot = Ldot
+        w.adaptation.speeds = [v_prev]
+        return w, w.run(steps=steps, start=self.consistent(x), leg="left", start_torques=u)
+
+    def section(self, w: OlensekWalker, res) -> np.ndarray:
+        """The map's state where a walk ended (a left SS start)."""
+        return np.concatenate([self._normalize(res.x[-1]), [w.adaptation.Ldot, w.adaptation.speeds[-1]],
+                               w.last_torques])
 
     def settle(self, strides: int = 30) -> np.ndarray:
         """A point near the fixed point: the state after walking `strides` strides from the start."""
@@ -56,19 +71,19 @@ class StrideMap:
         res = w.run(steps=2 * strides)
         if res.status != "walking":
             raise RuntimeError(f"{self.case} does not walk {2 * strides} steps: {res.reason}")
-        return np.concatenate([self._normalize(res.x[-1]), [w.adaptation.Ldot, w.adaptation.speeds[-1]]])
+        return self.section(w, res)
 
     def tangent_basis(self, z: np.ndarray) -> np.ndarray:
         """Directions in z that keep the stance toe on the ground (configurations to first
         order; velocities made consistent by `consistent`), and the controller memory."""
-        n = self.n
+        n, m = self.n, z.size - 2 * self.n - 2
         J = self.model.point_jacobian("left_toe", z[:n])
         Nq = null_space(J)
-        B = np.zeros((2 * n + 2, 2 * Nq.shape[1] + 2))
         k = Nq.shape[1]
+        B = np.zeros((2 * n + 2 + m, 2 * k + 2 + m))
         B[:n, :k] = Nq
         B[n:2 * n, k:2 * k] = Nq  # velocity directions (J qd = 0 is linear in qd)
-        B[2 * n, 2 * k] = B[2 * n + 1, 2 * k + 1] = 1.0
+        B[2 * n:, 2 * k:] = np.eye(2 + m)  # the controller's memory: Ldot, v_prev, the torques
         return B
 
     def multipliers(self, z: np.ndarray, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:

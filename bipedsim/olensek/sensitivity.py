@@ -181,24 +181,27 @@ class StrideSensitivity:
         n = model.n
         s = sm.settings
         B = sm.tangent_basis(z)
-        w = OlensekWalker(sm.case, s, sm.model_params)
-        w.adaptation.Ldot = float(z[-2])
-        w.adaptation.speeds = [float(z[-1])]
-        x0 = sm.consistent(z[:-2])
-        res = w.run(steps=2, start=x0, leg="left")
+        z_x, Ldot, v_prev, u_prev = sm.split(z)
+        w, res = sm.walk(z)
         if res.status != "walking":
             raise RuntimeError(f"the stride from z does not walk: {res.reason}")
+        x0 = sm.consistent(z_x)
         kp, kd = s["kp_step"], s["kd_step"]
         segments = [(name, a, b) for name, _, a, b in w.segments(res)]  # (phase, first index, end index)
         wp = w.phases
-        # the start: x0 = consistent(z_x), c = C_ss(x0, 0, Ldot)
-        dX = numeric_jacobian(sm.consistent, z[:-2]) @ B[:2 * n]
+        # the start: x0 = consistent(z_x), c = C_ss(x0, 0, Ldot) with the hand-over from z's torques
+        dX = numeric_jacobian(sm.consistent, z_x) @ B[:2 * n]
         dT = np.zeros(B.shape[1])
-        dL, dV = B[2 * n].copy(), B[2 * n + 1].copy()
+        dL, dV, dU = B[2 * n].copy(), B[2 * n + 1].copy(), B[2 * n + 2:]
         ss_start = (x0, 0.0, dX, dT)  # for eq. (31)
         x_hip = lambda ph, x: ph.monitors(x)[0]["x_hip"]  # noqa: E731
-        Ldot, v_prev = float(z[-2]), float(z[-1])
-        previous = None  # (phase, c, dC, x-, dx-) at the end of the segment before
+
+        def torques_at_end(ph, c, dC, x_e, dX_e, t_e, dT_e):
+            """The torques a phase ends with, and their sensitivity (central differences in x, t, c)."""
+            U = lambda v: ph.torques(v[:2 * n], v[2 * n], v[2 * n + 1:])  # noqa: E731
+            v = np.concatenate([x_e, [t_e], c])
+            return U(v), numeric_jacobian(U, v) @ np.vstack([dX_e, dT_e, dC])
+
         for j, (name, a, b) in enumerate(segments):
             ph, cph = self.phases[name], wp[name]
             ts, xs = res.t[a:b], res.x[a:b]
@@ -214,20 +217,16 @@ class StrideSensitivity:
                 ref = lambda u: references.double_support(cph.params, *cph.monitors(u[:2 * n]), u[2 * n], s)  # noqa: E731
                 u, du = np.concatenate([x_in, [t_in]]), [dX, dT]
                 force_row, guard = self._take_off_guard(stance)
-            C = ref
-            if previous is not None:  # the hand-over: c also depends on the previous phase's torques at x-
-                p_ph, c_prev, dC_prev, x_prev, dX_prev = previous
-                k = u.size
-                C = lambda v: w.entry_controller(  # noqa: E731
-                    p_ph, cph, ref(v[:k]), v[k:k + 2 * n], v[:2 * n], v[2 * n], v[k + 2 * n:])
-                u, du = np.concatenate([u, x_prev, c_prev]), du + [dX_prev, dC_prev]
-            du = np.vstack(du)
+            # the hand-over: c also depends on the torques the phase before ended with
+            k = u.size
+            C = lambda v: w.entry_controller(cph, ref(v[:k]), v[:2 * n], v[2 * n], v[k:])  # noqa: E731
+            u, du = np.concatenate([u, u_prev]), np.vstack(du + [dU])
             c = w.instances[j][1]
             assert np.allclose(C(u), c, rtol=1e-12, atol=1e-12), f"{name}: c is not C(x+, t, Ldot)"
             dC = numeric_jacobian(C, u) @ du
             dX, dT = self._segment(ph, c, dC, ts, xs, dX, dT, guard, force_row)
             x_e, t_e = xs[-1], ts[-1]
-            previous = (wp[name], c, dC, x_e, dX)
+            u_prev, dU = torques_at_end(cph, c, dC, x_e, dX, t_e, dT)
             if name.startswith("ss"):  # toe strike, eq. (6)
                 dX = numeric_jacobian(lambda u: self._strike(u), x_e) @ dX
                 continue
@@ -249,7 +248,7 @@ class StrideSensitivity:
         q_e = x_e[:n]
         dX = dX.copy()
         dX[sm.ix] -= model.point_jacobian("left_toe", q_e)[0] @ dX[:n]
-        dz = np.vstack([dX, dL, dV])
+        dz = np.vstack([dX, dL, dV, dU])
         Jac = B.T @ dz
         return np.linalg.eigvals(Jac), Jac
 

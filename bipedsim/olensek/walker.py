@@ -139,6 +139,11 @@ class CompiledPhase:
         entry = dict(zip(("y", "dy", "ddy", "force_residual"), (o[:, 0].copy() for o in f.call())))
         return handover.matched(self.params, c, entry, self.outputs, self.force_outputs, forces)
 
+    def torques(self, x, t: float, c: np.ndarray) -> np.ndarray:
+        """The torques of this phase at (x, t) under controller vector c (which it keeps)."""
+        self.set_controller(c)
+        return self.closed_loop(x, t)["u"]
+
     def monitors(self, x) -> tuple[dict, dict]:
         f = self._monitors
         f.inputs[0][:] = x[: self.n]
@@ -214,6 +219,7 @@ class OlensekWalker:
         self.steps: list[StepRecord] = []
         self.impacts: list[dict] = []
         self.strikes: list[dict] = []  # invariant state at each toe strike (periodicity)
+        self.last_torques: np.ndarray | None = None  # at the latest phase end (the next one's hand-over)
         self.step_start = None
         self.on_step: Callable[[StepRecord], None] | None = None
         self.max_steps: int | None = None
@@ -230,19 +236,15 @@ class OlensekWalker:
             raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1} ({name} starts): "
                                + "; ".join(FALLS.get(g, g) for g in bad), {"guard": bad[0]})
 
-    def entry_controller(self, previous: CompiledPhase | None, ph: CompiledPhase, c: np.ndarray,
-                         x_before: np.ndarray, x: np.ndarray, t: float, c_previous: np.ndarray | None = None
-                         ) -> np.ndarray:
-        """The controller vector of phase `ph` entered at (x, t) from `previous` (its c as set) at
-        x_before (the state before the reset): the references c with the hand-over of setting
-        `handover`: `torques` continuous, `outputs` (the outputs' accelerations continue those of the
-        previous torques, force rows plain: the front toe lands unloaded) or `none`.  c_previous
-        replaces the previous phase's controller vector (the stride map's sensitivities vary it)."""
-        if previous is None or self.s["handover"] == "none":
+    def entry_controller(self, ph: CompiledPhase, c: np.ndarray, x: np.ndarray, t: float,
+                         u_previous: np.ndarray | None) -> np.ndarray:
+        """The controller vector of phase `ph` entered at (x, t) after torques u_previous (None: the
+        run's start): the references c with the hand-over of setting `handover`: `torques`
+        continuous, `outputs` (the outputs' accelerations continue those of u_previous, the force rows
+        plain: the front toe lands unloaded) or `none`."""
+        if u_previous is None or self.s["handover"] == "none":
             return c
-        if c_previous is not None:
-            previous.set_controller(c_previous)
-        return ph.hand_over(c, x, t, previous.closed_loop(x_before, t)["u"], self.s["handover"] == "torques")
+        return ph.hand_over(c, x, t, u_previous, self.s["handover"] == "torques")
 
     def _apply_changes(self, t: float) -> list[str]:
         """At a step start (SS start): the changes due (--at), in the settings the references read
@@ -254,8 +256,7 @@ class OlensekWalker:
             a.v_d, a.kp, a.kd = self.s["v_gait_d"], self.s["kp_step"], self.s["kd_step"]
         return self.schedule.at_step(len(self.steps) + 1)
 
-    def _enter_single_support(self, stance: str, t: float, x: np.ndarray,
-                              previous: CompiledPhase | None = None, x_before: np.ndarray | None = None) -> str:
+    def _enter_single_support(self, stance: str, t: float, x: np.ndarray, u_previous: np.ndarray | None) -> str:
         changes = self._apply_changes(t)
         ph = self.phases[f"ss_{stance}"]
         ph.reset_watch()
@@ -264,7 +265,7 @@ class OlensekWalker:
             c = references.single_support(ph.params, m, mdot, t, self.s, self.adaptation.Ldot)
         except ValueError as exc:
             raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1}: {exc}") from None
-        self._enter(ph.name, self.entry_controller(previous, ph, c, x_before, x, t), t, x)
+        self._enter(ph.name, self.entry_controller(ph, c, x, t, u_previous), t, x)
         self.step_start = {"k": len(self.steps) + 1, "leg": stance, "t": t, "x_hip": m["x_hip"],
                            "Ldot": self.adaptation.Ldot, "changes": changes}
         return ph.name
@@ -299,7 +300,9 @@ class OlensekWalker:
         self.strikes.append({"t": t, "k": k, "leg": other(stance), "state": invariant.tolist()})
         ds = self.phases[f"ds_{stance}"]
         m_ds, mdot_ds = ds.monitors(x_plus)
-        c = self.entry_controller(ss, ds, references.double_support(ds.params, m_ds, mdot_ds, t, self.s), x, x_plus, t)
+        self.last_torques = ss.closed_loop(x, t)["u"]  # the SS torques at the strike, for the hand-over
+        c = self.entry_controller(ds, references.double_support(ds.params, m_ds, mdot_ds, t, self.s), x_plus, t,
+                                  self.last_torques)
         self._enter(ds.name, c, t, x_plus)
         self.step_start.update(t_strike=t, step_length=m["x_sw_toe"] - m["x_st_toe"])
         return ds.name, x_plus, {"impulse": impulse.tolist()}
@@ -318,17 +321,19 @@ class OlensekWalker:
                             extra={"changes": st["changes"]} if st["changes"] else {})
         self.steps.append(record)
         self.adaptation.step_done(v)  # eq. (30)
+        self.last_torques = ds.closed_loop(x, t)["u"]  # the DS torques at take-off, for the hand-over
         if self.on_step is not None:
             self.on_step(record)
         if self.max_steps is not None and len(self.steps) >= self.max_steps:
             raise Stop("walking", f"{len(self.steps)} steps")
-        return self._enter_single_support(new_stance, t, x_plus, ds, x), x_plus, {}
+        return self._enter_single_support(new_stance, t, x_plus, self.last_torques), x_plus, {}
 
     # --- the run -----------------------------------------------------------------------
     def run(self, steps: int | None = 60, duration: float | None = None,
             on_step: Callable[[StepRecord], None] | None = None, start: np.ndarray | None = None,
-            leg: str = "left", in_c: bool = True) -> WalkResult:
-        """Walk from the initial state (or `start`, an SS-start state with `leg` standing).
+            leg: str = "left", in_c: bool = True, start_torques: np.ndarray | None = None) -> WalkResult:
+        """Walk from the initial state (or `start`, an SS-start state with `leg` standing; with
+        `start_torques`, the torques the phase before it ended with, for the hand-over).
 
         in_c: accepted steps in the C inner loop (bipedsim/steploop.c) when the model is
         compiled; False keeps them in Python (the two agree to the integration tolerance).
@@ -339,7 +344,7 @@ class OlensekWalker:
         t0 = time.perf_counter()
         s = self.s
         try:
-            first = self._enter_single_support(leg, 0.0, x0)
+            first = self._enter_single_support(leg, 0.0, x0, start_torques)
         except Stop as stop:  # the start itself is a fall: report it with the state it started from
             res = Result(np.array([0.0]), x0[None, :], np.array([f"ss_{leg}"]), [], stop.status, stop.reason)
             self.instances = [(f"ss_{leg}", self.phases[f"ss_{leg}"].c.copy())]
