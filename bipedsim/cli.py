@@ -35,7 +35,7 @@ def _summary(args) -> int:
 
 
 def _params(args) -> int:
-    from .cases import all_cases, settings_table
+    from .cases import all_cases, settings_table, walker_for
     from .model import load_model
 
     if args.name in model_names():
@@ -48,7 +48,9 @@ def _params(args) -> int:
         raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
                          f"models: {', '.join(model_names())}")
     print(f"settings of {args.name} (change any with --set NAME=VALUE):")
-    print(settings_table(args.name).listing(args.name))
+    # settings whose value is `auto` follow others (olensek8's start): show what they take
+    derive = getattr(walker_for(args.name), "derived_settings", None)
+    print(settings_table(args.name).listing(args.name, derive))
     return 0
 
 

@@ -8,6 +8,7 @@ from ..walking import StepRecord, WalkResult, check_run_length
 from ..settings import ChangeSchedule
 from . import fidelity
 from .cases import CASES, CHANGEABLE, SETTINGS
+from .cases import start as derived_settings
 from .walker import OlensekWalker
 
 MODEL = "olensek8"
@@ -31,4 +32,4 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["CASES", "CHANGEABLE", "MODEL", "SETTINGS", "run"]
+__all__ = ["CASES", "CHANGEABLE", "MODEL", "SETTINGS", "derived_settings", "run"]

@@ -65,7 +65,8 @@ SETTINGS = [
     Setting("init_separation", "auto", "m", "front (left) toe ahead of the rear (right) toe; auto: the desired "
             "step, v_gait_d / cadence", "positive|auto", INIT),
     Setting("init_hip_ahead", 0.08, "m", "hip ahead of the toes' midpoint", "real", INIT),
-    Setting("init_hip_z", 0.96, "m", "hip height", "positive", INIT),
+    Setting("init_hip_z", "auto", "m", "hip height; auto: the rear toe 0.99 L_leg_nominal from the hip",
+            "positive|auto", INIT),
     Setting("init_front_foot", -1.25, "rad", "front foot angle q_L1 (-pi/2: flat)", "real", INIT),
     Setting("init_rear_foot", -0.8, "rad", "rear foot angle q_R1", "real", INIT),
     Setting("init_torso", 0.0, "rad", "torso angle q_T", "real", INIT),
@@ -96,5 +97,8 @@ assert all(math.isfinite(v) for case in CASES.values() for v in case.values())
 def start(s: dict) -> dict:
     """The initial state's settings with `auto` resolved: the toes a desired step apart, the hip
     moving forward at the desired gait velocity (so that the start follows the gait's settings)."""
-    auto = {"init_separation": s["v_gait_d"] / (s["cad_gait_d"] / 60.0), "init_vx": s["v_gait_d"]}
+    separation = s["v_gait_d"] / (s["cad_gait_d"] / 60.0) if s["init_separation"] == "auto" else s["init_separation"]
+    rear = separation / 2 + s["init_hip_ahead"]  # the rear toe's distance behind the hip
+    auto = {"init_separation": separation, "init_vx": s["v_gait_d"],
+            "init_hip_z": math.sqrt(max((0.99 * s["L_leg_nominal"]) ** 2 - rear ** 2, 0.0))}
     return {k: (auto[k] if v == "auto" else v) for k, v in s.items() if k.startswith("init_")}
