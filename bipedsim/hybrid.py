@@ -194,7 +194,7 @@ def interruptible():
         yield
     finally:
         for s, h in previous.items():
-            signal.signal(s, h)  # Result.info of a run stopped by a non-finite state or guard
+            signal.signal(s, h)
 
 
 class Stop(Exception):
