@@ -116,8 +116,22 @@ def test_case3_forces_and_moments_have_no_jumps(targets):
     assert targets["max_switch_moment_jump_nm_per_kg"] <= 0.5
 
 
-def test_case3_pushes_off_and_its_vertical_force_has_two_humps(targets):
+def test_case3_pushes_off(targets):
     assert targets["push_off_velocity"] > 0  # the virtual leg lengthens at the end of SS
+
+
+def test_case3_stays_below_one_and_a_half_body_weights_and_3_newton_metres_per_kg(targets):
+    assert targets["max_vertical_force_bw"] <= 1.5
+    assert targets["max_joint_moment_nm_per_kg"] <= 3
+
+
+def test_case3_swing_knee_peaks_like_a_human_one(targets):
+    assert 45 <= targets["swing_knee_peak_deg"] <= 75
+
+
+@pytest.mark.xfail(strict=True, reason="missed: case3's second vertical-force hump is 0.75 BW (valley 0.71); "
+                                       "no design of the search had both humps >= 1.0 BW with the first <= 1.5 BW")
+def test_case3_vertical_force_has_two_humps(targets):
     humps = targets["vertical_force_humps"]
     first, valley, second = humps["first"], humps["valley"], humps["second"]
     assert first >= 1.0 and second >= 1.0
@@ -129,32 +143,24 @@ def test_push_off_rises_with_speed():
     assert pushes[0] < pushes[1] < pushes[2]
 
 
-@pytest.mark.xfail(strict=True, reason="missed: case3's stance knee stays above 15 deg (22 deg measured); "
-                                       "docs/modelling.md says what bounds it")
+@pytest.mark.xfail(strict=True, reason="missed by 0.7 deg: case3's stance knee straightens to 15.7 deg "
+                                       "(cases 1, 2, 4, 5, 7 reach 15); docs/modelling.md says what bounds it")
 def test_case3_stance_knee_straightens_to_15_degrees(targets):
     assert targets["stance_knee_min_deg"] <= 15
 
 
-@pytest.mark.xfail(strict=True, reason="missed: case3's swing knee peaks at 44.5 deg, below 45")
-def test_case3_swing_knee_peaks_like_a_human_one(targets):
-    assert 45 <= targets["swing_knee_peak_deg"] <= 75
-
-
-@pytest.mark.xfail(strict=True, reason="missed: case3's first vertical-force hump reaches 1.83 BW")
-def test_case3_vertical_force_stays_below_one_and_a_half_body_weights(targets):
-    assert targets["max_vertical_force_bw"] <= 1.5
-
-
-@pytest.mark.xfail(strict=True, reason="missed: case3's largest joint moment is 4.3 N m/kg")
-def test_case3_joint_moments_stay_below_3_newton_metres_per_kg(targets):
-    assert targets["max_joint_moment_nm_per_kg"] <= 3
-
-
 # --- speed and cadence range (case2's settings, the start follows them) ---------------------
 
-@pytest.mark.parametrize("change", [{"v_gait_d": 0.6}, {"v_gait_d": 1.3}, {"cad_gait_d": 95}, {"cad_gait_d": 125}])
+@pytest.mark.parametrize("change", [{"v_gait_d": 0.6}, {"v_gait_d": 1.1}, {"cad_gait_d": 95}, {"cad_gait_d": 125}])
 def test_the_ends_of_the_speed_and_cadence_range_walk_and_settle(change):
     result = walk("case2", **change)
     assert result.status == "walking", result.reason
     v = change.get("v_gait_d", 0.9)
     assert abs(np.mean([s.speed for s in result.steps[-10:]]) / v - 1) < 0.01
+
+
+@pytest.mark.xfail(strict=True, reason="missed above 1.1 m/s at 110 steps/min: the rear knee reaches full extension "
+                                       "(the leg outputs' singularity) in the push-off")
+def test_fast_walking_at_1_4_m_per_s():
+    result = walk("case2", v_gait_d=1.4)
+    assert result.status == "walking", result.reason

@@ -133,12 +133,13 @@ def test_normal_forces_and_heel(case3, model):
 
 @pytest.mark.parametrize("case", CASES)
 def test_every_case_settles_into_a_limit_cycle(case):
-    result = walk(case, steps=60)
+    # 80 steps: the human-like gait's slowest case contracts by 0.80 per stride (case1; 0.65-0.75 the rest)
+    result = walk(case, steps=80)
     assert result.status == "walking", result.reason
     s = analysis.summary(result)
     v_d = result.settings["v_gait_d"]
-    assert abs(s["settled"]["speed"] / v_d - 1) < 0.02
-    assert analysis.periodicity(result, after_step=40) < 1e-4
+    assert abs(s["settled"]["speed"] / v_d - 1) < 0.01
+    assert analysis.periodicity(result, after_step=60) < 1e-4
     assert 0.02 <= s["settled"]["double_support_fraction"] <= 0.15
     assert s["min_normal_force"] > -1e-5
     assert s["min_striking_normal_impulse"] > 0
