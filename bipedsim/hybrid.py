@@ -215,7 +215,11 @@ class Result:
     post-reset state).  phase: the phase name of each sample.  status: "completed"
     (reached t_end), "max_events", "max_steps", "error" or a Stop's status, explained
     by reason; info is the Stop's info.  stats: n_steps (accepted), n_rejected,
-    n_step_calls (including root-finding), n_guard_evals.
+    n_step_calls (including root-finding), n_guard_evals.  entries: the phase runs in order,
+    (index of the first sample, phase name), one per start (the initial phase, then each reset
+    that started a phase): the samples of entry k are entries[k][0] to entries[k + 1][0].  A
+    reset that stops the run starts no entry, so a walker's own record of the phases it entered
+    may hold one more (entered by its reset map, stopped at its first sample) than this.
     """
 
     t: np.ndarray
@@ -226,6 +230,7 @@ class Result:
     reason: str
     info: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    entries: list[tuple[int, str]] = field(default_factory=list)
 
 
 def simulate(phases: Mapping[str, Phase],
@@ -605,4 +610,4 @@ class _Simulation:
         stats = {"n_steps": self.n_steps, "n_rejected": self.n_rejected,
                  "n_step_calls": self.n_step_calls, "n_guard_evals": self.n_guard_evals}
         return Result(np.array(self._t), np.array(self._x), phase, self.events, status, reason,
-                      dict(info or {}), stats)
+                      dict(info or {}), stats, list(self._segments))

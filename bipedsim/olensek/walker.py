@@ -346,7 +346,8 @@ class OlensekWalker:
         try:
             first = self._enter_single_support(leg, 0.0, x0, start_torques)
         except Stop as stop:  # the start itself is a fall: report it with the state it started from
-            res = Result(np.array([0.0]), x0[None, :], np.array([f"ss_{leg}"]), [], stop.status, stop.reason)
+            res = Result(np.array([0.0]), x0[None, :], np.array([f"ss_{leg}"]), [], stop.status, stop.reason,
+                         entries=[(0, f"ss_{leg}")])
             self.instances = [(f"ss_{leg}", self.phases[f"ss_{leg}"].c.copy())]
         else:
             res = simulate({k: p.engine_phase(in_c) for k, p in self.phases.items()}, self.reset, first, x0, 0.0,
@@ -387,11 +388,18 @@ class OlensekWalker:
         }
 
     def segments(self, res) -> list[tuple[str, np.ndarray, int, int]]:
-        """The run's phase entries as (phase, controller vector c, first sample, end sample)."""
-        change = [0] + [i for i in range(1, len(res.t)) if res.phase[i] != res.phase[i - 1]] + [len(res.t)]
-        out = [(name, c, a, b) for (name, c), a, b in zip(self.instances, change[:-1], change[1:])]
-        assert len(out) == len(self.instances) and all(res.phase[a] == name for name, _, a, _ in out), \
-            "the record's phases and the phase entries differ"
+        """The run's phase entries as (phase, controller vector c, first sample, end sample).
+
+        The k-th entry here is the engine's k-th (res.entries); an entry the run stopped in before
+        the engine started it (a fall at its first sample, found by _enter in the reset) has no
+        samples (first = end = the number of samples)."""
+        N = len(res.t)
+        bounds = [a for a, _ in res.entries] + [N]
+        out = [(name, c, bounds[k], bounds[k + 1]) if k < len(res.entries) else (name, c, N, N)
+               for k, (name, c) in enumerate(self.instances)]
+        assert len(res.entries) <= len(self.instances) and all(
+            e == name for (_, e), (name, _) in zip(res.entries, self.instances)), \
+            "the engine's phase entries and the walker's differ"
         return out
 
     def _loads(self, res):
