@@ -95,6 +95,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     cot = w_pos / (weight * distance) if distance > 0 else float("inf")
     cot_abs = w_abs / (weight * distance) if distance > 0 else float("inf")
     steps = step_records(walk, res, lam, active)
+    eq7_square = float(((u_eq7**2).sum(axis=1) * w).sum())  # 0 also when no time was simulated (one sample)
     # upper-body angle to the inertial horizontal (the slope of each sample's mode: a slope change)
     theta = x[:, 2] + np.array([walk.slope_of(walk.modes[name]) for name in res.phase])
     extra = {
@@ -109,9 +110,8 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         # how far the torques depart from eq. (7): the time share in which the feasible reading's
         # bounds bind, and the RMS of u - u_eq7 over the RMS of u_eq7 (both 0 under the other readings)
         "qp_binding_share": float(w[binding].sum() / T) if T > 0 else 0.0,
-        "torque_departure_from_eq7": (float(np.sqrt((((u - u_eq7) ** 2).sum(axis=1) * w).sum()
-                                                    / ((u_eq7**2).sum(axis=1) * w).sum()))
-                                      if (u_eq7**2).sum() > 0 else 0.0),
+        "torque_departure_from_eq7": (float(np.sqrt((((u - u_eq7) ** 2).sum(axis=1) * w).sum() / eq7_square))
+                                      if eq7_square > 0 else 0.0),
         "qp_worst_violation": walk.system.qp_worst_violation,
         "mean_speed": mean_speed,
         "paper_mean_speed": paper_speed,
