@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup codegen build run test test-all bench clean
+.PHONY: setup codegen build run test test-all fuzz bench clean
 
 setup: $(STAMP)
 
@@ -31,6 +31,15 @@ test: build
 # The long runs too (marked slow).
 test-all: build
 	$(PY) -m pytest -q -m ''
+
+# Property-based fuzzing (issue #15): thousands of hypothesis draws of tests/test_fuzz.py in FUZZ_JOBS
+# processes, niced; FUZZ_SCALE multiplies the draws of each test (1: 1500 walks, 2000 API and 6000 engine draws, about 20 minutes on 2 cores).
+# Failures are kept in tests/hypothesis-db (commit it) and replayed first by the next run.
+FUZZ_JOBS  ?= 2
+FUZZ_SCALE ?= 1
+fuzz: build
+	BIPEDSIM_FUZZ=1 BIPEDSIM_FUZZ_SCALE=$(FUZZ_SCALE) nice -n 10 $(PY) -m pytest -q -p xdist -n $(FUZZ_JOBS) \
+		--hypothesis-show-statistics tests/test_fuzz.py
 
 bench: build
 	$(PY) -m bipedsim bench
