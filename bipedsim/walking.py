@@ -83,6 +83,8 @@ class WalkResult:
     wall_time: float  # the simulation alone, s
     setup_time: float = 0.0  # loading, compiling, initial state, s
     extra: dict = field(default_factory=dict)
+    # the engine's phase runs (bipedsim.hybrid.Result.entries): (index of the first sample, phase)
+    entries: list[tuple[int, str]] = field(default_factory=list)
 
     def __post_init__(self):
         if self.status == "walking" and not self.steps:  # reaching t_end without a step is not walking

@@ -81,6 +81,7 @@ def test_a_fall_forced_at_any_phase_entry_is_a_result(monkeypatch, case3, entry)
     assert len(w.instances) == entry + 1
     N = len(result.t)
     segments = w.segments(engine[0])
+    assert w.segments(result) == segments  # the WalkResult carries the same entries
     # every sample in exactly one entry, in order; the entry that fell at its first sample has none
     # (at the start it has the state it started from)
     assert segments[0][2] == 0 and all(b == a for (*_, b), (_, _, a, _) in zip(segments, segments[1:]))

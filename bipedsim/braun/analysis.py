@@ -154,7 +154,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         model="braun7", case=case, status=status, reason=reason, coordinates=model.coordinates,
         inputs=model.inputs, t=t, x=x, phase=res.phase, torques=u, forces=forces, events=res.events,
         steps=steps, settings=dict(walk.settings), params=dict(walk.params), wall_time=wall, setup_time=setup,
-        extra=extra | {"lambda": lam, "lambda_desired": lam_d, "active": active},
+        extra=extra | {"lambda": lam, "lambda_desired": lam_d, "active": active}, entries=res.entries,
     )
 
 

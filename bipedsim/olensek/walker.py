@@ -369,7 +369,7 @@ class OlensekWalker:
             model="olensek8", case=self.case, status=status, reason=reason, coordinates=self.model.coordinates,
             inputs=self.model.inputs, t=res.t, x=res.x, phase=res.phase, torques=torques, forces=forces,
             events=res.events, steps=self.steps, settings=dict(self.settings0), params=dict(self.model.params),
-            wall_time=wall, setup_time=self.setup_time,
+            wall_time=wall, setup_time=self.setup_time, entries=res.entries,
             extra={"impacts": self.impacts, "decoupling_condition": cond, "stats": res.stats,
                    "strikes": self.strikes, "reference_x": xH, "in_contact": in_contact, "weight": weight,
                    "summary": self._summary_extras(cond)},
