@@ -3,8 +3,8 @@
 Two depths (profiles in tests/conftest.py): the default suite draws a few seeded examples of each
 (derandomized: the same every run); `make fuzz` (BIPEDSIM_FUZZ=1) draws thousands, in parallel, and
 keeps what fails in tests/hypothesis-db (committed, replayed first by the next `make fuzz`).  Each
-distinct failure a fuzz run found is also an explicit @example below, so the default suite replays
-it too.  Walks run in-process (cli.main) and short: a few steps or a second or two.
+distinct failure found is also an explicit @example below (or, for the walkers, whose draws go
+through st.data(), a test in tests/test_run_ends.py), so the default suite replays it too.  Walks run in-process (cli.main) and short: a few steps or a second or two.
 """
 
 from __future__ import annotations
@@ -147,6 +147,8 @@ def times(min_size=1, max_size=8, t_end=5.0):
 
 
 @settings(max_examples=examples(40, 2000))
+# found while writing this test: a guard at t_end exactly may be 1 ulp short of crossing there
+@example(ts=[1.0], t_end=1.0, h_max=math.inf, direction=-1)
 @given(ts=times(), t_end=st.floats(0.5, 5.0), h_max=st.sampled_from([math.inf, 0.3, 0.01]),
        direction=st.sampled_from([-1, 0]))
 def test_clock_guards_fire_once_each_in_order(ts, t_end, h_max, direction):
