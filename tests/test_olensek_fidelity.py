@@ -92,8 +92,6 @@ def test_without_the_hand_over_the_switches_jump():
     assert max(j for a, b, j in jumps if a.startswith("ds")) > 2.0
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=True,
-                   reason="until the early-end fix lands, a fall on a phase's first sample crashes the walker")
 def test_full_torque_continuity_at_toe_strike_would_need_a_pulling_front_toe():
     """handover=torques keeps the force rows continuous too: the SS torques, applied with both toes
     held, pull on the front toe, so the run falls as the first double support starts."""
