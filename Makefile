@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup codegen build run test test-all bench clean
+.PHONY: setup codegen build run test test-all bench dist clean
 
 setup: $(STAMP)
 
@@ -35,5 +35,9 @@ test-all: build
 bench: build
 	$(PY) -m bipedsim bench
 
+# The wheel and sdist of a release (dist/): what `pip install` gives a user, a CI job or a dask worker.
+dist: $(STAMP)
+	$(PY) -m build --outdir dist
+
 clean:
-	rm -rf build
+	rm -rf build dist

@@ -8,7 +8,11 @@ The runtime reads only generated/ (C source, serialized CasADi Functions and the
 manifest written by `make codegen`); it never imports sympy.
 """
 
-from .generated import StaleModelError, model_names
-from .model import Model, load_model
+# The version, in this one place: pyproject.toml reads it (dynamic), `python -m bipedsim --version`
+# prints it and every run's JSON records it.
+__version__ = "0.1.0"
 
-__all__ = ["Model", "StaleModelError", "load_model", "model_names"]
+from .generated import StaleModelError  # noqa: E402, model_names
+from .model import Model, load_model  # noqa: E402
+
+__all__ = ["Model", "StaleModelError", "__version__", "load_model", "model_names"]

@@ -1,8 +1,9 @@
 """Calling the generated functions: a compiled shared library, or serialized CasADi.
 
 The fast path compiles generated/<model>.c once into a shared library (cached under
-build/lib/, keyed by the source, compiler and flags; BIPEDSIM_BUILD_DIR moves it; a
-read-only checkout uses $XDG_CACHE_HOME/bipedsim, else ~/.cache/bipedsim) and calls each function through
+build/lib/ in a checkout, keyed by the source, compiler and flags; BIPEDSIM_BUILD_DIR moves it;
+an installed wheel, or a read-only checkout, uses the user's cache directory: $XDG_CACHE_HOME/bipedsim,
+else ~/.cache/bipedsim, ~/Library/Caches/bipedsim on macOS) and calls each function through
 ctypes with preallocated argument, result and work buffers: about a microsecond of
 Python overhead per call.  Without a C compiler the same functions are evaluated by
 CasADi's virtual machine from generated/<model>.casadi, which gives the same numbers
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .generated import ROOT, _sha256, generated_dir, model_entry
+from .generated import ROOT, _sha256, generated_dir, installed, model_entry
 
 CFLAGS = ("-O3", "-fPIC", "-shared")
 MAIN, DERIVATIVES = "main", "derivatives"  # the runtime's library; the benchmark's, built on demand
@@ -44,11 +45,19 @@ def build_dir() -> Path:
 
 def build_dirs() -> list[Path]:
     """Where libraries are looked for and compiled, in order: BIPEDSIM_BUILD_DIR alone when it is
-    set, else build/ in the checkout, then the user's cache directory (a read-only checkout)."""
+    set, else build/ in the checkout, then the user's cache directory (a read-only checkout); an
+    installed wheel uses the user's cache directory only (never site-packages)."""
     if os.environ.get("BIPEDSIM_BUILD_DIR"):
         return [Path(os.environ["BIPEDSIM_BUILD_DIR"])]
-    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "bipedsim"
-    return [ROOT / "build", cache]
+    return [user_cache_dir()] if installed() else [ROOT / "build", user_cache_dir()]
+
+
+def user_cache_dir() -> Path:
+    """The platform's per-user cache location for bipedsim: $XDG_CACHE_HOME/bipedsim, else
+    ~/Library/Caches/bipedsim on macOS, ~/.cache/bipedsim elsewhere."""
+    if os.environ.get("XDG_CACHE_HOME"):
+        return Path(os.environ["XDG_CACHE_HOME"]) / "bipedsim"
+    return Path.home() / ("Library/Caches" if sys.platform == "darwin" else ".cache") / "bipedsim"
 
 
 def compiler() -> str | None:

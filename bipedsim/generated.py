@@ -4,6 +4,13 @@ The manifest (generated/manifest.json, written by `make codegen`) lists the sha2
 every codegen source and model spec the C was generated from, and of the generated
 files themselves.  Here they are hashed again as plain files; the runtime never
 imports the symbolic side.
+
+Where they live: in a source checkout, generated/ beside bipedsim/; in an installed wheel,
+bipedsim/generated_models/ (setup.py maps the checkout's generated/ there at build time,
+after checking it is current).  A wheel carries no codegen sources, so there the staleness
+check can only compare the generated files with the manifest's hashes; the comparison with
+the sources was made when the wheel was built.  This module imports only the standard
+library: setup.py loads it on its own for that build-time check.
 """
 
 from __future__ import annotations
@@ -14,16 +21,34 @@ import os
 from functools import cache
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = Path(__file__).resolve().parent
+ROOT = PACKAGE.parent  # the checkout (in an installed wheel: site-packages, which is not ours)
+INSTALLED_GENERATED = PACKAGE / "generated_models"  # a wheel's copy of generated/
 MANIFEST_FORMAT = 2
+WHEEL_CHECK = ("generated files against the manifest only: an installed wheel carries no codegen sources "
+               "(they were checked when the wheel was built)")
 
 
 class StaleModelError(RuntimeError):
     """The generated code does not match the sources it claims to come from."""
 
 
+def installed() -> bool:
+    """True when running from an installed wheel (its own generated_models/), False in a checkout."""
+    return INSTALLED_GENERATED.is_dir()
+
+
 def generated_dir() -> Path:
-    return Path(os.environ.get("BIPEDSIM_GENERATED", ROOT / "generated"))
+    if os.environ.get("BIPEDSIM_GENERATED"):
+        return Path(os.environ["BIPEDSIM_GENERATED"])
+    return INSTALLED_GENERATED if installed() else ROOT / "generated"
+
+
+def source_check() -> str:
+    """What staleness() compares: with the codegen sources (a checkout), or the files only (a wheel)."""
+    if installed() or not (ROOT / "codegen").is_dir():
+        return WHEEL_CHECK if installed() else "generated files against the manifest only: no codegen/ here"
+    return "generated files and codegen sources against the manifest"
 
 
 def _sha256(path: Path) -> str:
@@ -70,9 +95,9 @@ def model_entry(name: str) -> dict:
 def staleness(name: str) -> list[str]:
     """Why the generated model `name` is out of date ([] when it is current).
 
-    Checks the generated files against their recorded hashes, and, where the codegen
-    sources are present (a source checkout), each source the model was generated from
-    and its spec files.
+    Checks the generated files against their recorded hashes, and, in a source checkout
+    (not in an installed wheel, which has no codegen sources: see source_check()), each
+    source the model was generated from and its spec files.
     """
     entry, data, gen = model_entry(name), manifest(), generated_dir()
     problems = []
@@ -82,7 +107,7 @@ def staleness(name: str) -> list[str]:
             problems.append(f"{path} is missing")
         elif _sha256(path) != f["sha256"]:
             problems.append(f"{path} was changed after generation")
-    if (ROOT / "codegen").is_dir():
+    if not installed() and (ROOT / "codegen").is_dir():
         recorded = dict(entry["codegen_sources"]) | entry["spec_files"]
         for rel, digest in recorded.items():
             path = ROOT / rel
@@ -102,3 +127,15 @@ def check_current(name: str) -> None:
     if problems:
         raise StaleModelError(
             f"the generated model {name!r} is stale ({'; '.join(problems)}): run `make codegen`")
+
+
+def provenance(name: str) -> dict:
+    """What a run's JSON records of the code it ran: bipedsim's version and the generated model's digests."""
+    from . import __version__
+
+    path = generated_dir() / "manifest.json"
+    entry = model_entry(name)
+    return {"version": __version__, "generated_model": name, "manifest_sha256": _sha256(path),
+            "codegen_hash": entry["codegen_hash"],
+            "files_sha256": {kind: f["sha256"] for kind, f in sorted(entry["files"].items())},
+            "staleness_check": source_check()}
