@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from .generated import provenance
 from .walking import WalkResult
 
 SETTLED_STEPS = 10
@@ -91,6 +92,7 @@ def summary(result: WalkResult) -> dict:
         "setup_time": result.setup_time,
         "realtime_factor": result.simulated_time / result.wall_time if result.wall_time > 0 else math.nan,
         "human_comparison": human_gait.compare(result),
+        "bipedsim": provenance(result.model),  # version and the generated model's digests
     }
     assert tuple(out) == CORE_KEYS
     extras = result.extra.get("summary", {})
@@ -103,7 +105,7 @@ def summary(result: WalkResult) -> dict:
 # the keys every walker's summary has (summary() builds exactly these; the rest are its walker's extras)
 CORE_KEYS = ("model", "case", "status", "reason", "steps", "simulated_time", "mean_speed", "settled", "per_step",
              "min_normal_force", "max_friction_ratio", "wall_time", "setup_time", "realtime_factor",
-             "human_comparison")
+             "human_comparison", "bipedsim")
 
 
 def clinical_angles(result: WalkResult, side: str = "L") -> dict[str, np.ndarray]:

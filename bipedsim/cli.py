@@ -174,8 +174,18 @@ def _build(args) -> int:
 
 
 def _bench(args) -> int:
-    from .bench import main as bench_main
+    from .generated import installed
     from .output import check_json_path
+
+    if installed():  # it times the code generation and sympy's lambdify too
+        print("bipedsim: bench needs a source checkout (`pip install -e '.[codegen,bench]'`): it times the code "
+              "generation too, and an installed wheel has no codegen/", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        from .bench import main as bench_main
+    except ModuleNotFoundError as exc:  # an optional dependency
+        print(f"bipedsim: bench needs {exc.name}: pip install -e '.[codegen,bench]'", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
     if args.json is not None:
         check_json_path(args.json)
@@ -183,7 +193,10 @@ def _bench(args) -> int:
 
 
 def main(argv=None) -> int:
+    from . import __version__
+
     ap = argparse.ArgumentParser(prog="python -m bipedsim", description="Planar biped models, compiled.")
+    ap.add_argument("--version", action="version", version=f"bipedsim {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("summary", help="coordinates, points and parameters of the generated models")
     p.add_argument("models", nargs="*", help="model names (default: all)")
@@ -243,7 +256,8 @@ def main(argv=None) -> int:
     p = sub.add_parser("params", help="list the settings of a case, or the parameters of a model")
     p.add_argument("name", help="a case (case3, braun-nominal, ...) or a model (olensek8, braun7)")
     p.set_defaults(func=_params)
-    p = sub.add_parser("build", help="compile the generated C into shared libraries (cached under build/)")
+    p = sub.add_parser("build", help="compile the generated C into shared libraries (cached under build/ in a "
+                                        "checkout, else the user's cache directory; BIPEDSIM_BUILD_DIR moves it)")
     p.set_defaults(func=_build)
     p = sub.add_parser("bench", help="per-call costs of the compiled functions, from Python and in C")
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
