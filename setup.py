@@ -32,4 +32,5 @@ setup(
     packages=[*find_packages(include=["bipedsim", "bipedsim.*"]), "bipedsim.generated_models"],
     package_dir={"bipedsim.generated_models": "generated"},
     cmdclass={"build_py": BuildPy},
+    options={"build": {"build_base": "build/setuptools"}},  # build/lib/ is the runtime's library cache
 )
