@@ -89,6 +89,26 @@ def test_run_json_records_version_and_digests(tmp_path):
     assert rec["codegen_hash"] == entry["codegen_hash"] and "codegen sources" in rec["staleness_check"]
 
 
+def test_installed_layout_uses_its_own_models_and_the_user_cache(tmp_path):
+    """The layout of an installed wheel, laid out by hand: bipedsim/ with generated_models/ in a
+    site-packages that also holds someone else's codegen/ and generated/."""
+    site = tmp_path / "site"
+    shutil.copytree(ROOT / "bipedsim", site / "bipedsim", ignore=shutil.ignore_patterns("__pycache__"))
+    (site / "bipedsim" / "generated_models").symlink_to(ROOT / "generated", target_is_directory=True)
+    (site / "codegen").mkdir()
+    (site / "codegen" / "other.py").write_text("# another package's top-level codegen\n")
+    (site / "generated").mkdir()
+    code = ("import json, bipedsim.generated as g, bipedsim.backend as b; "
+            "print(json.dumps([g.installed(), str(g.generated_dir()), g.staleness('olensek8'), "
+            "[str(d) for d in b.build_dirs()], g.source_check()]))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                          env=_env(PYTHONPATH=str(site), XDG_CACHE_HOME=str(tmp_path / "cache")))
+    assert proc.returncode == 0, proc.stderr
+    inst, gen, stale, dirs, check = json.loads(proc.stdout)
+    assert inst and gen == str(site / "bipedsim" / "generated_models") and stale == []
+    assert dirs == [str(tmp_path / "cache" / "bipedsim")] and "no codegen sources" in check
+
+
 # --- the wheel, installed (slow) -----------------------------------------------------------------
 
 @pytest.fixture(scope="module")
