@@ -162,14 +162,24 @@ def test_stride_map_sensitivities_agree_with_finite_differences():
     assert np.max(np.abs(ev)) < 1  # the settled gait is a stable limit cycle
 
 
-def test_right_phases_mirror_the_left(phase_states):
-    """The sensitivities of the right phases use the legs' mirror symmetry."""
-    from bipedsim.olensek.sensitivity import mirror_error
+def test_right_phases_mirror_the_left(phase_states, monkeypatch):
+    """The sensitivities of the right phases use the legs' mirror symmetry.
+
+    mirror_error is relative to the closed loop's size (max |F|, at least 1).  A mismatch a
+    hundredth of the integration tolerance cannot show in any integrated result, and a real
+    asymmetry (a wrong sign, a swapped index, the wrong toe held) is of order one; round-off
+    alone is ~1e-12 and moves with harmless reordering, so it is no limit."""
+    from bipedsim.cases import settings_table
+    from bipedsim.olensek import sensitivity
 
     model = bipedsim.load_model("olensek8")
+    rtol = settings_table("case3").resolve("case3", {})[0]["rtol"]
     x, t, c_ss = phase_states["ss_left"]
     _, _, c_ds = phase_states["ds_left"]
-    assert mirror_error(model, x, t, c_ss, c_ds) < 1e-12
+    assert sensitivity.mirror_error(model, x, t, c_ss, c_ds) < 1e-2 * rtol
+    # the measure sees an asymmetry: without the mirror the right phases do not match the left
+    monkeypatch.setattr(sensitivity, "mirror_matrix", lambda model: np.eye(2 * model.n))
+    assert sensitivity.mirror_error(model, x, t, c_ss, c_ds) > 1e-3
 
 
 @pytest.mark.slow

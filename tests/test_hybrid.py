@@ -373,3 +373,34 @@ def test_the_code_generator_uses_the_same_tableau():
     for row, ref in zip(integrators.A, DOPRI5_A):
         assert [float(a) for a in row] == pytest.approx(list(ref), abs=1e-16)
     assert [float(e) for e in integrators.E] == pytest.approx(list(DOPRI5_E), abs=1e-16)
+
+
+def scripted_step(norms):
+    """A step function whose error estimates follow `norms` (with rtol=0, atol=1: err = norm),
+    recording the step sizes it was asked for."""
+    sizes, script = [], iter(norms)
+
+    def step(x, t, h):
+        sizes.append(h)
+        return x + h, np.array([next(script, 1e-12)])
+
+    return step, sizes
+
+
+def test_step_size_growth_is_limited_to_one_right_after_a_rejection():
+    """Hairer's controller on its own: a rejected step shrinks by max(0.2, 0.9 norm^-1/5); the
+    accepted step right after it may not grow (factor at most 1) however small its error;
+    the one after that grows by at most 5."""
+    step, sizes = scripted_step([1e6, 1e-12, 1e-12, 1e-12])
+    ph = Phase("p", step, lambda x, t: NO_GUARDS, ())
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, rtol=0.0, atol=1.0, h0=1e-3, max_steps=3)
+    assert res.status == "max_steps" and res.stats["n_rejected"] == 1
+    np.testing.assert_allclose(sizes, [1e-3, 2e-4, 2e-4, 1e-3], rtol=1e-12)
+
+
+def test_step_size_follows_the_error_norm_within_its_limits():
+    # norm 32: factor 0.9 / 2 = 0.45 (rejected); norm 1/32 accepted: 0.9 * 2 = 1.8, but capped at 1 after the rejection
+    step, sizes = scripted_step([32.0, 1 / 32, 1 / 32, 0.5])
+    ph = Phase("p", step, lambda x, t: NO_GUARDS, ())
+    simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, rtol=0.0, atol=1.0, h0=1e-2, max_steps=3)
+    np.testing.assert_allclose(sizes, [1e-2, 4.5e-3, 4.5e-3, 4.5e-3 * 1.8], rtol=1e-12)

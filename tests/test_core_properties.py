@@ -1,0 +1,289 @@
+"""Properties the runtime's core exists for, each on data made for it (issue #17).
+
+Every test here was written against a mutant that the rest of the suite let through
+(docs/mutation.md): it asserts the property, with numbers computed by hand or by an
+independent route, so that the plausible bug fails it.  None depends on the tuned gait
+constants of bipedsim/olensek/cases.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import bipedsim
+from bipedsim import analysis
+from bipedsim.cases import settings_table
+from bipedsim.walking import (EXIT_FELL, EXIT_INTERRUPTED, EXIT_WALKING, StepRecord, WalkResult, check_run_length,
+                              integrator_limit)
+
+
+def made_up_walk(steps, t=None, reference_x=None, status="walking", forces=None, strikes=()):
+    t = np.linspace(0.0, 2.0, 21) if t is None else t
+    n = len(t)
+    return WalkResult(
+        model="olensek8", case="made-up", status=status, reason="", coordinates=("xH",), inputs=("u",),
+        t=t, x=np.zeros((n, 2)), phase=np.array(["ss_left"] * n), torques=np.zeros((n, 1)),
+        forces=np.zeros((n, 4)) if forces is None else forces, events=[], steps=steps, settings={}, params={},
+        wall_time=1.0,
+        extra={"reference_x": np.linspace(0, 1, n) if reference_x is None else reference_x, "strikes": list(strikes),
+               "in_contact": np.ones((n, 2), dtype=bool), "weight": 100.0})
+
+
+def step(k, t0, t1, ds, speed=1.0, length=0.5):
+    return StepRecord(k=k, leg="left" if k % 2 else "right", t_start=t0, t_end=t1, speed=speed, step_length=length,
+                      double_support=ds, min_normal_force=1.0)
+
+
+# --- analysis.py -----------------------------------------------------------------------
+
+def test_double_support_fraction_of_two_made_up_steps():
+    """Two steps of 0.5 s and 0.7 s with 0.06 s and 0.10 s of double support: each double
+    support is 0.08 / (2 * 0.6) of the gait cycle (two steps), cadence 60 / 0.6."""
+    s = analysis.settled(made_up_walk([step(1, 0.0, 0.5, 0.06, 1.0, 0.4), step(2, 0.5, 1.2, 0.10, 1.2, 0.6)]))
+    assert s["double_support_fraction"] == pytest.approx(0.08 / 1.2, rel=1e-12)
+    assert s["cadence"] == pytest.approx(100.0, rel=1e-12)
+    assert s["speed"] == pytest.approx(1.1, rel=1e-12) and s["step_length"] == pytest.approx(0.5, rel=1e-12)
+
+
+def test_settled_values_are_means_over_the_last_steps_only():
+    steps = [step(k, k - 1.0, k - 0.5, 0.1, speed=9.0) for k in range(1, 6)]
+    steps += [step(k, k - 1.0, k - 0.5, 0.05, speed=1.0) for k in range(6, 6 + analysis.SETTLED_STEPS)]
+    s = analysis.settled(made_up_walk(steps))
+    assert s["speed"] == pytest.approx(1.0, rel=1e-12)  # the five early steps are left out
+    assert s["double_support_fraction"] == pytest.approx(0.05, rel=1e-12)
+    assert all(math.isnan(v) for v in analysis.settled(made_up_walk([], status="fell")).values())
+
+
+def test_mean_speed_is_distance_over_time_from_a_start_away_from_the_origin():
+    t = np.linspace(1.0, 3.0, 11)
+    r = made_up_walk([step(1, 1.0, 3.0, 0.1)], t=t, reference_x=np.linspace(5.0, 6.0, 11))
+    assert analysis.mean_speed(r) == pytest.approx(0.5, rel=1e-12)
+
+
+def test_periodicity_compares_consecutive_left_contacts_after_the_given_step():
+    strikes = [{"leg": "left", "k": 1, "state": [0.0, 0.0], "t": 0.5},
+               {"leg": "right", "k": 2, "state": [9.0, 9.0], "t": 1.0},
+               {"leg": "left", "k": 3, "state": [0.5, 0.1], "t": 1.5},
+               {"leg": "left", "k": 5, "state": [0.6, -0.2], "t": 2.0}]
+    r = made_up_walk([step(1, 0, 1, 0.1)], strikes=strikes)
+    assert analysis.periodicity(r) == pytest.approx(0.5, rel=1e-12)
+    assert analysis.periodicity(r, after_step=1) == pytest.approx(0.3, rel=1e-12)
+    assert math.isnan(analysis.periodicity(r, after_step=3))
+    assert analysis.last_cycle(r) == slice(15, 21)  # samples from t = 1.5 to t = 2.0
+
+
+def test_friction_ratio_counts_only_loaded_contacts():
+    n = 21
+    f = np.zeros((n, 4))
+    f[:, 0], f[:, 1] = 30.0, 100.0  # left: |F_T / F_N| = 0.3
+    f[:, 2], f[:, 3] = 50.0, 0.5  # right: a ratio of 100, but below 1 % of the 100 N weight
+    ratio, normal = analysis.friction_and_normal(made_up_walk([step(1, 0, 1, 0.1)], forces=f))
+    assert ratio == pytest.approx(0.3, rel=1e-12) and normal == pytest.approx(0.5)
+
+
+# --- walking.py ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("status, code", [("walking", EXIT_WALKING), ("fell", EXIT_FELL), ("stalled", EXIT_FELL),
+                                          ("max_steps", EXIT_FELL), ("error", EXIT_FELL),
+                                          ("interrupted", EXIT_INTERRUPTED)])
+def test_each_status_has_its_exit_code(status, code):
+    """README's table: 0 walking, 3 fell/stalled/max_steps/error, 130 interrupted."""
+    assert made_up_walk([step(1, 0, 1, 0.1)], status=status).exit_code() == code
+    assert (EXIT_WALKING, EXIT_FELL, EXIT_INTERRUPTED) == (0, 3, 130)
+
+
+def test_walking_without_a_step_is_stalled():
+    r = made_up_walk([], status="walking")
+    assert r.status == "stalled" and r.exit_code() == 3 and "no step completed in 2.000 s" in r.reason
+
+
+def test_integrator_limit_is_the_larger_budget():
+    assert integrator_limit(3, None) == 60_000
+    assert integrator_limit(None, 2.5) == 125_000
+    assert integrator_limit(None, 0.1) == 50_000  # at least one second's budget
+    assert integrator_limit(10, 1.0) == 200_000 and integrator_limit(1, 2.0) == 100_000
+    assert integrator_limit(None, None) is None
+
+
+@pytest.mark.parametrize("steps, duration", [(0, None), (1.5, None), (None, 0.0), (None, -1.0), (None, math.inf)])
+def test_run_length_must_be_positive(steps, duration):
+    with pytest.raises(ValueError):
+        check_run_length(steps, duration)
+    check_run_length(1, None), check_run_length(None, 1e-3)
+
+
+# --- olensek/between_step.py -------------------------------------------------------------
+
+def test_push_off_adaptation_eq30_by_hand():
+    from bipedsim.olensek.between_step import PushOffAdaptation, gait_speed
+
+    a = PushOffAdaptation(v_d=1.0, kp=0.5, kd=0.25, Ldot=0.2)
+    assert a.step_done(0.8) == pytest.approx(0.2 + 0.5 * 0.2, rel=1e-12)  # no v^(k-2) yet: no kd term
+    assert a.step_done(0.9) == pytest.approx(0.3 + 0.5 * 0.1 + 0.25 * (0.8 - 0.9), rel=1e-12)
+    assert gait_speed(1.0, 1.6, 2.0, 2.5) == pytest.approx(1.2, rel=1e-12)
+
+
+# --- olensek/references.py ---------------------------------------------------------------
+
+def poly(coefs, s, order=0):
+    return sum(math.perm(i, order) * c * s ** (i - order) for i, c in enumerate(coefs) if i >= order)
+
+
+@pytest.fixture(scope="module")
+def olensek_walker():
+    from bipedsim.olensek.walker import OlensekWalker
+
+    settings, params = settings_table("case3").resolve("case3", {"qdot_st_min": 0.05})
+    return OlensekWalker("case3", settings, params)
+
+
+def test_single_support_polynomials_meet_their_boundary_conditions(olensek_walker):
+    """Eqs. (14), (15), (20) in s = q_st,v - q_st0: values at 0, S/2, S, and time slopes turned
+    into slopes in s by dividing by the stance rate, at both ends (the end slope of eq. (15)
+    is the between-step push-off Ldot)."""
+    from bipedsim.olensek import references
+
+    w = olensek_walker
+    s = dict(w.s)
+    ph = w.phases["ss_left"]
+    m, mdot = ph.monitors(w.x0)
+    mdot = dict(mdot, q_st_v=0.9, L_st_v=-0.05, q_P=0.3)  # a stance rate well away from 1 and qdot_st_min
+    Ldot_end = 0.37
+    c = dict(zip(ph.params, references.single_support(ph.params, m, mdot, 0.0, s, Ldot_end)))
+    S = c["q_std"] - c["q_st0"]
+    assert S > 0 and c["q_st0"] == m["q_st_v"]
+    leg = [c[f"c_leg{i}"] for i in range(5)]
+    rate = 0.9
+    assert poly(leg, 0) == pytest.approx(m["L_st_v"], abs=1e-12)
+    assert poly(leg, S / 2) == pytest.approx(s["L_st_v_nominal"], abs=1e-12)
+    assert poly(leg, S) == pytest.approx(s["L_st_nominal"], abs=1e-12)
+    assert poly(leg, 0, 1) * rate == pytest.approx(-0.05, rel=1e-9)
+    assert poly(leg, S, 1) * rate == pytest.approx(Ldot_end, rel=1e-9)  # eq. (15)'s end slope
+    pelvis = [c[f"c_pelvis{i}"] for i in range(6)]
+    assert poly(pelvis, 0, 1) * rate == pytest.approx(0.3, rel=1e-9)
+    assert poly(pelvis, S / 2, 1) == pytest.approx(0, abs=1e-9) and poly(pelvis, S, 1) == pytest.approx(0, abs=1e-9)
+    assert poly(pelvis, S / 2) == pytest.approx(s["k2"] * s["q_P_nominal"], abs=1e-12)
+    ankle = [c[f"c_ankle{i}"] for i in range(5)]
+    assert poly(ankle, S, 1) * rate == pytest.approx(s["Ldot_st_ankle_v_d"], rel=1e-9)
+    assert poly(ankle, S) == pytest.approx(s["kE"] * s["ankle_ref"], abs=1e-12)
+
+
+def test_slow_stance_rate_is_floored_at_qdot_st_min(olensek_walker):
+    from bipedsim.olensek import references
+
+    w = olensek_walker
+    ph = w.phases["ss_left"]
+    m, mdot = ph.monitors(w.x0)
+    c = dict(zip(ph.params, references.single_support(ph.params, m, dict(mdot, q_st_v=0.01), 0.0, w.s, 0.37)))
+    leg = [c[f"c_leg{i}"] for i in range(5)]
+    assert poly(leg, c["q_std"] - c["q_st0"], 1) * 0.05 == pytest.approx(0.37, rel=1e-9)
+
+
+def test_step_angle_of_eq13():
+    from bipedsim.olensek.references import step_angle
+
+    s = {"v_gait_d": 1.1, "cad_gait_d": 110.0, "L_leg_nominal": 0.9, "step_rule": "measured"}
+    stride = 2 * 1.1 / (110 / 60)
+    assert step_angle(s, 0.1) == pytest.approx(math.asin((stride - 0.1) / 1.8), rel=1e-12)
+    assert step_angle(s | {"step_rule": "desired"}, 0.1) == pytest.approx(math.asin(stride / 3.6), rel=1e-12)
+    with pytest.raises(ValueError):
+        step_angle(s | {"L_leg_nominal": 0.1}, 0.0)
+
+
+# --- the take-off map (olensek/walker.py, eq. 9) ----------------------------------------
+
+def test_take_off_releases_the_rear_toe_without_an_impulse():
+    """At take-off the front toe stays and the rear one lifts: a velocity that already holds
+    the front toe and lifts the rear one passes eq. (9) unchanged (no impulse on the lifting
+    toe), and the next phase stands on the front leg."""
+    from bipedsim.olensek.walker import OlensekWalker
+
+    settings, params = settings_table("case3").resolve("case3", {})
+    w = OlensekWalker("case3", settings, params)
+    res = w.run(steps=1)
+    ev = res.events[-1]
+    assert ev.name == "take_off" and ev.phase == "ds_left"  # left was the stance (rear) leg
+    model, n = w.model, w.model.n
+    x = ev.x_minus.copy()
+    q = x[:n]
+    Jf, Jr = model.point_jacobian("right_toe", q), model.point_jacobian("left_toe", q)
+    # a velocity change that keeps the front (right) toe still and lifts the rear (left) one at 0.1 m/s
+    N = np.eye(n) - np.linalg.pinv(Jf) @ Jf
+    d = N @ np.linalg.lstsq(Jr @ N, np.array([0.0, 0.1]), rcond=None)[0]
+    x[n:] += d
+    w.max_steps = None
+    name, x_plus, _ = w.reset("take_off", "ds_left", ev.t, x)
+    assert name == "ss_right"
+    np.testing.assert_allclose(Jr @ x_plus[n:], Jr @ x[n:], atol=1e-9)  # the lifting toe keeps its velocity
+    assert (Jr @ x_plus[n:])[1] == pytest.approx(0.1 + (Jr @ ev.x_minus[n:])[1], abs=1e-9)
+    np.testing.assert_allclose(Jf @ x_plus[n:], 0.0, atol=1e-9)
+
+
+# --- contact.py ------------------------------------------------------------------------
+
+def test_impact_impulses_are_the_ground_forces_that_stop_the_points():
+    """M (qd+ - qd-) = J^T F with J qd+ = 0 on a hand-made two-mass system: a unit mass
+    moving at (1, -2) hits a wall holding its y; the impulse is +2 (pushing up)."""
+    from bipedsim.contact import SingularContactError, energy_loss, impact_map
+
+    M = np.diag([1.0, 3.0])
+    qd_plus, F = impact_map(M, np.array([[0.0, 1.0]]), np.array([1.0, -2.0]))
+    np.testing.assert_allclose(qd_plus, [1.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(F, [6.0], rtol=1e-14)
+    assert energy_loss(M, np.array([1.0, -2.0]), qd_plus) == pytest.approx(6.0, rel=1e-14)
+    with pytest.raises(SingularContactError, match="impact with 2 contact rows"):
+        impact_map(M, np.array([[0.0, 1.0], [0.0, 2.0]]), np.array([1.0, -2.0]))
+
+
+# --- bench/jacobians.py ------------------------------------------------------------------
+
+def test_benchmark_error_is_measured_against_the_extended_precision_reference(monkeypatch, tmp_path):
+    """The compiled Jacobian's error against the 50-digit reference is a real, small number:
+    above 0 (it is not compared with itself) and below both finite differences' errors.
+    (The derivatives library is taken through CasADi's VM, the same expression graph, and the
+    timings are stubbed: this is about the errors, not the speed.)"""
+    from bipedsim.backend import DERIVATIVES, MAIN
+    from bipedsim.bench import jacobians
+    from bipedsim.bench.timing import build_harness
+
+    real_load, real_lib, real_loop = jacobians.load_functions, jacobians.shared_library, jacobians.c_loop_ns
+    monkeypatch.setattr(jacobians, "load_functions",
+                        lambda name, kind="compiled", library=MAIN: real_load(name, "casadi" if library == DERIVATIVES
+                                                                              else kind, library))
+    monkeypatch.setattr(jacobians, "shared_library",
+                        lambda name, library=MAIN: None if library == DERIVATIVES else real_lib(name))
+    monkeypatch.setattr(jacobians, "c_loop_ns",
+                        lambda exe, lib, *a, **k: (1.0, None) if lib is None else real_loop(exe, lib, *a, **k))
+    monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (f(), 1e-6)[1])
+    model = bipedsim.load_model("olensek8")
+    rng = np.random.default_rng(3)
+    q, qd = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n)
+    row = jacobians._jacobian_row(model, build_harness(tmp_path), "bias_forces", "bias_forces_jacobian",
+                                  [q, qd, model.p], 2, True)
+    err = row["jacobian_max_error"]
+    assert 0 < err < 1e-13
+    assert err < row["jacobian_fd_central_max_error"] < row["jacobian_fd_forward_max_error"]
+    sweep = row["fd_error_by_step"]["central"]
+    assert min(sweep.values()) > err and max(sweep.values()) < 1  # the sweep is against the reference too
+
+
+# --- braun/analysis.py -------------------------------------------------------------------
+
+def test_braun_mean_speed_is_the_distance_walked_from_a_start_away_from_the_origin():
+    """braun7 started 3 m from the origin walks as it does from x = 0 (the model is invariant
+    under horizontal translation): the same mean speed, (x[-1] - x[0]) / T of its trajectory."""
+    from bipedsim.braun import run
+
+    out = {}
+    for x0 in (0.0, 3.0):
+        settings, params = settings_table("braun-nominal").resolve("braun-nominal", {"init_x": x0})
+        out[x0] = r = run("braun-nominal", settings, params, steps=None, duration=2.0)
+        assert r.x[0, 0] == pytest.approx(x0)
+        assert r.extra["mean_speed"] == pytest.approx((r.x[-1, 0] - r.x[0, 0]) / r.simulated_time, rel=1e-12)
+    assert out[3.0].extra["mean_speed"] == pytest.approx(out[0.0].extra["mean_speed"], rel=1e-6)
+    assert 0.3 < out[0.0].extra["mean_speed"] < 1.5
+    step_speeds = [s.speed for s in out[3.0].steps]
+    assert step_speeds == pytest.approx([s.speed for s in out[0.0].steps], rel=1e-6)
