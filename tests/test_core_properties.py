@@ -16,7 +16,7 @@ import pytest
 import bipedsim
 from bipedsim import analysis
 from bipedsim.cases import settings_table
-from bipedsim.walking import (EXIT_FELL, EXIT_INTERRUPTED, EXIT_WALKING, StepRecord, WalkResult, check_run_length,
+from bipedsim.walking import (EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERRUPTED, EXIT_WALKING, StepRecord, WalkResult, check_run_length,
                               integrator_limit)
 
 
@@ -49,10 +49,12 @@ def test_double_support_fraction_of_two_made_up_steps():
 
 
 def test_settled_values_are_means_over_the_last_steps_only():
-    steps = [step(k, k - 1.0, k - 0.5, 0.1, speed=9.0) for k in range(1, 6)]
-    steps += [step(k, k - 1.0, k - 0.5, 0.05, speed=1.0) for k in range(6, 6 + analysis.SETTLED_STEPS)]
+    early = analysis.SETTLED_STEPS + 2
+    steps = [step(k, k - 1.0, k - 0.5, 0.1, speed=9.0) for k in range(1, early + 1)]
+    steps += [step(k, k - 1.0, k - 0.5, 0.05, speed=1.0) for k in range(early + 1, early + 1 + analysis.SETTLED_STEPS)]
     s = analysis.settled(made_up_walk(steps))
-    assert s["speed"] == pytest.approx(1.0, rel=1e-12)  # the five early steps are left out
+    assert analysis.SETTLED_STEPS == 10
+    assert s["speed"] == pytest.approx(1.0, rel=1e-12)  # the early steps are left out
     assert s["double_support_fraction"] == pytest.approx(0.05, rel=1e-12)
     assert all(math.isnan(v) for v in analysis.settled(made_up_walk([], status="fell")).values())
 
@@ -60,7 +62,13 @@ def test_settled_values_are_means_over_the_last_steps_only():
 def test_mean_speed_is_distance_over_time_from_a_start_away_from_the_origin():
     t = np.linspace(1.0, 3.0, 11)
     r = made_up_walk([step(1, 1.0, 3.0, 0.1)], t=t, reference_x=np.linspace(5.0, 6.0, 11))
+    assert r.simulated_time == pytest.approx(2.0, rel=1e-12)
     assert analysis.mean_speed(r) == pytest.approx(0.5, rel=1e-12)
+    short = made_up_walk([step(1, 1.0, 1.5, 0.1)], t=np.linspace(1.0, 1.5, 6), reference_x=np.linspace(5.0, 5.4, 6))
+    assert analysis.mean_speed(short) == pytest.approx(0.8, rel=1e-12)
+    assert math.isnan(analysis.mean_speed(made_up_walk([step(1, 0, 1, 0.1)], t=np.zeros(1), reference_x=np.ones(1))))
+    empty = made_up_walk([step(1, 0, 1, 0.1)], t=np.zeros(0), reference_x=np.zeros(0))
+    assert empty.simulated_time == 0.0 and empty.setup_time == 0.0
 
 
 def test_periodicity_compares_consecutive_left_contacts_after_the_given_step():
@@ -73,6 +81,25 @@ def test_periodicity_compares_consecutive_left_contacts_after_the_given_step():
     assert analysis.periodicity(r, after_step=1) == pytest.approx(0.3, rel=1e-12)
     assert math.isnan(analysis.periodicity(r, after_step=3))
     assert analysis.last_cycle(r) == slice(15, 21)  # samples from t = 1.5 to t = 2.0
+    two = made_up_walk([step(1, 0, 1, 0.1)], strikes=[strikes[0], strikes[2]])
+    assert analysis.last_cycle(two) == slice(5, 16)  # t = 0.5 .. 1.5
+    assert analysis.last_cycle(made_up_walk([step(1, 0, 1, 0.1)], strikes=strikes[:1])) == slice(0, 21)
+
+
+def test_settled_periodicity_and_friction_are_of_the_settled_steps_and_the_last_cycle():
+    """periodicity over the left contacts after the last SETTLED_STEPS steps' start (all of
+    them in a short walk); the friction ratio over the last cycle only."""
+    strikes = [{"leg": "left", "k": k, "state": [v], "t": 0.1 * k} for k, v in ((1, 5.0), (3, 1.0), (5, 0.1), (7, 0.3))]
+    f = np.zeros((21, 4))
+    f[:, 1] = 100.0
+    f[:5, 0] = 60.0  # a ratio of 0.6 before t = 0.5, outside the last cycle (t = 0.5 .. 0.7)
+    f[5:, 0] = 20.0
+    s = analysis.settled(made_up_walk([step(k, k - 1, k - 0.5, 0.1) for k in range(1, 8)], forces=f, strikes=strikes))
+    assert s["periodicity_residual"] == pytest.approx(4.0, rel=1e-12)  # 7 steps: every contact, k = 1 too
+    assert s["max_friction_ratio"] == pytest.approx(0.2, rel=1e-12)
+    many = [step(k, k - 1, k - 0.5, 0.1) for k in range(1, 14)]  # 13 steps: the contacts after step 3
+    s = analysis.settled(made_up_walk(many, forces=f, strikes=strikes))
+    assert s["periodicity_residual"] == pytest.approx(0.2, rel=1e-12)
 
 
 def test_friction_ratio_counts_only_loaded_contacts():
@@ -82,6 +109,27 @@ def test_friction_ratio_counts_only_loaded_contacts():
     f[:, 2], f[:, 3] = 50.0, 0.5  # right: a ratio of 100, but below 1 % of the 100 N weight
     ratio, normal = analysis.friction_and_normal(made_up_walk([step(1, 0, 1, 0.1)], forces=f))
     assert ratio == pytest.approx(0.3, rel=1e-12) and normal == pytest.approx(0.5)
+    f[:, 3] = 1.0  # exactly 1 % of the weight: still not loaded
+    assert analysis.friction_and_normal(made_up_walk([step(1, 0, 1, 0.1)], forces=f))[0] == pytest.approx(0.3)
+    # a foot off the ground counts for neither: the right one, pulling and sliding
+    f[:, 2], f[:, 3] = 500.0, -50.0
+    r = made_up_walk([step(1, 0, 1, 0.1)], forces=f)
+    r.extra["in_contact"][:, 1] = False
+    assert analysis.friction_and_normal(r) == pytest.approx((0.3, 100.0))
+    r.extra["in_contact"][:] = False
+    assert all(math.isnan(v) for v in analysis.friction_and_normal(r))
+
+
+def test_summary_figures_of_a_made_up_walk():
+    r = made_up_walk([step(1, 0.0, 0.5, 0.06), step(2, 0.5, 1.2, 0.10)], reference_x=np.linspace(2.0, 3.0, 21))
+    r.wall_time = 0.5
+    out = analysis.summary(r)
+    assert tuple(out) == analysis.CORE_KEYS and out["human_comparison"] is None  # no full cycle
+    assert out["realtime_factor"] == pytest.approx(4.0, rel=1e-12)  # 2 s simulated in 0.5 s
+    assert out["mean_speed"] == pytest.approx(0.5, rel=1e-12) and out["steps"] == 2
+    assert out["settled"]["double_support_fraction"] == pytest.approx(0.08 / 1.2, rel=1e-12)
+    r.wall_time = 0.0
+    assert math.isnan(analysis.summary(r)["realtime_factor"])
 
 
 # --- walking.py ------------------------------------------------------------------------
@@ -92,7 +140,7 @@ def test_friction_ratio_counts_only_loaded_contacts():
 def test_each_status_has_its_exit_code(status, code):
     """README's table: 0 walking, 3 fell/stalled/max_steps/error, 130 interrupted."""
     assert made_up_walk([step(1, 0, 1, 0.1)], status=status).exit_code() == code
-    assert (EXIT_WALKING, EXIT_FELL, EXIT_INTERRUPTED) == (0, 3, 130)
+    assert (EXIT_WALKING, EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERRUPTED) == (0, 2, 3, 130)
 
 
 def test_walking_without_a_step_is_stalled():
@@ -234,8 +282,8 @@ def test_impact_impulses_are_the_ground_forces_that_stop_the_points():
     np.testing.assert_allclose(qd_plus, [1.0, 0.0], atol=1e-15)
     np.testing.assert_allclose(F, [6.0], rtol=1e-14)
     assert energy_loss(M, np.array([1.0, -2.0]), qd_plus) == pytest.approx(6.0, rel=1e-14)
-    with pytest.raises(SingularContactError, match="impact with 2 contact rows"):
-        impact_map(M, np.array([[0.0, 1.0], [0.0, 2.0]]), np.array([1.0, -2.0]))
+    with pytest.raises(SingularContactError, match="impact with 2 contact rows"):  # dependent rows
+        impact_map(np.diag([1.0, 3.0, 2.0]), np.array([[0.0, 1.0, 0.0], [0.0, 2.0, 0.0]]), np.array([1.0, -2.0, 0.0]))
 
 
 # --- bench/jacobians.py ------------------------------------------------------------------
