@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup codegen build run test test-all bench clean
+.PHONY: setup codegen build run test test-all bench mutate clean
 
 setup: $(STAMP)
 
@@ -34,6 +34,18 @@ test-all: build
 
 bench: build
 	$(PY) -m bipedsim bench
+
+# Mutation testing of the runtime's core (docs/mutation.md; not part of `make test`): every
+# module with its own tests, two modules at a time, in scratch copies under build/mutation.
+# MUTATE_ARGS="--cap 100" samples at most 100 mutants a module; "--again" re-tests the survivors.
+MUTATE_ARGS ?=
+MUTATE_STAMP := $(VENV)/.mutate-stamp
+$(MUTATE_STAMP): $(STAMP) pyproject.toml
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,mutate]'
+	touch $(MUTATE_STAMP)
+
+mutate: build $(MUTATE_STAMP)
+	nice -n 10 $(PY) mutation/mutate.py $(MUTATE_ARGS)
 
 clean:
 	rm -rf build
