@@ -404,3 +404,110 @@ def test_step_size_follows_the_error_norm_within_its_limits():
     ph = Phase("p", step, lambda x, t: NO_GUARDS, ())
     simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, rtol=0.0, atol=1.0, h0=1e-2, max_steps=3)
     np.testing.assert_allclose(sizes, [1e-2, 4.5e-3, 4.5e-3, 4.5e-3 * 1.8], rtol=1e-12)
+
+
+def test_a_step_of_error_norm_exactly_one_is_accepted():
+    step, sizes = scripted_step([1.0, 1.0])
+    ph = Phase("p", step, lambda x, t: NO_GUARDS, ())
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, rtol=0.0, atol=1.0, h0=1e-2, max_steps=2)
+    assert res.stats["n_rejected"] == 0 and sizes == pytest.approx([1e-2, 9e-3])
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_a_state_beyond_1e154_is_non_finite_even_with_a_finite_error():
+    ph = Phase("p", lambda x, t, h: (np.full(2, 1e200), np.zeros(2)), lambda x, t: NO_GUARDS, ())
+    res = simulate({"p": ph}, None, "p", [0.0, 0.0], 0.0, 1.0)
+    assert res.status == "error" and "non-finite state" in res.reason and res.info == {"cause": "non_finite"}
+
+
+@pytest.mark.parametrize("bad", [{"t_end": -1.0}, {"h0": 0.0}, {"h_max": 0.0}, {"event_tol": 0.0},
+                                 {"guard_tol": -1e-9}, {"atol": np.ones(3)}, {"atol": 0.0}, {"rtol": -1e-8}])
+def test_invalid_integration_arguments_are_refused(bad):
+    args = {"t_end": 1.0} | bad
+    with pytest.raises(ValueError):
+        simulate({"osc": free_phase(oscillator())}, None, "osc", [1.0, 0.0], 0.0, **args)
+
+
+def test_event_location_converges_superlinearly():
+    """Illinois on the bouncing ball: 70 step calls locate the 10 impacts to 1e-10 s (7 per
+    impact; bisection of a 0.05 s step to 1e-10 s would take 29).  Every step call is counted:
+    accepted and rejected steps plus the locator's."""
+    calls = []
+    phase = ball_phase()
+    inner = phase.step
+    phase.step = lambda x, t, h: (calls.append(h), inner(x, t, h))[1]
+    res = simulate({"flight": phase}, bounce(0.8), "flight", [1.0, 0.0], 0.0, 10.0, h_max=0.05, max_events=10)
+    s = res.stats
+    assert s["n_step_calls"] == len(calls)
+    assert s["n_step_calls"] - s["n_steps"] - s["n_rejected"] < 75
+
+
+def test_progress_is_reported_at_most_every_interval(monkeypatch):
+    from bipedsim import hybrid
+
+    seen = []
+    monkeypatch.setattr(hybrid.INTERRUPTS, "progress", seen.append)
+    monkeypatch.setattr(hybrid.INTERRUPTS, "_last", 0.0)
+    for t in range(100):  # well within 0.2 s of wall time
+        hybrid.INTERRUPTS.poll(float(t))
+    assert seen == [0.0]
+
+
+def test_the_first_signal_asks_and_the_second_aborts(monkeypatch):
+    import signal
+
+    from bipedsim import hybrid
+    from bipedsim.hybrid import interrupt_requested, interruptible
+
+    monkeypatch.setattr(hybrid.INTERRUPTS, "signal", None)  # the request is cleared for the later tests
+
+    with pytest.raises(KeyboardInterrupt):
+        with interruptible():
+            assert interrupt_requested() is None
+            signal.raise_signal(signal.SIGINT)
+            assert interrupt_requested() == "SIGINT"
+            signal.raise_signal(signal.SIGINT)
+            pytest.fail("the second SIGINT did not abort")
+
+
+class FakeLoop:
+    """A compiled inner loop's interface, answering every call with one scripted code after
+    one accepted step to t + h (bipedsim.steploop.StepLoop)."""
+
+    def __init__(self, code, n=1):
+        self.code, self.calls, self.x, self.g = code, 0, np.zeros(n), np.zeros(0)
+
+    def advance(self, x, t, h, fac_max, g, ref, dirs, **kw):
+        from types import SimpleNamespace
+
+        self.calls += 1
+        self.x = x + h
+        st = SimpleNamespace(n_steps=1, n_rejected=0, n_step_calls=1, n_guard_evals=1, t=t + h, h=h, fac_max=5.0)
+        return self.code, st, np.array([t + h]), self.x[None, :].copy()
+
+
+@pytest.mark.parametrize("code, status, words", [("too_small", "error", "below h_min"),
+                                                 ("step_failed", "error", "compiled step"),
+                                                 ("state_nonfinite", "error", "non-finite state"),
+                                                 ("guard_nonfinite", "error", "non-finite guard value")])
+def test_each_code_of_the_compiled_loop_ends_the_run_as_it_says(code, status, words):
+    loop = FakeLoop(code)
+    ph = Phase("p", lambda x, t, h: pytest.fail("the Python step ran"), lambda x, t: NO_GUARDS, (), loop=loop)
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0)
+    assert loop.calls == 1 and res.status == status and words in res.reason
+    assert res.t.tolist() == [0.0, 1e-3]  # the loop's accepted sample is kept
+
+
+def test_the_compiled_loop_stops_at_max_steps_exactly():
+    loop = FakeLoop("max_steps")
+    ph = Phase("p", lambda x, t, h: pytest.fail("the Python step ran"), lambda x, t: NO_GUARDS, (), loop=loop)
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, max_steps=3)
+    assert res.status == "max_steps" and res.stats["n_steps"] == 3 and loop.calls == 3
+
+
+def test_a_phase_with_a_projection_never_runs_in_the_compiled_loop():
+    loop = FakeLoop("done", 2)
+    ph = free_phase(oscillator(), project=lambda x, t: x)
+    ph.loop = loop
+    res = simulate({"osc": ph}, None, "osc", [1.0, 0.0], 0.0, 0.1)
+    assert loop.calls == 0 and res.status == "completed"
