@@ -82,7 +82,7 @@ MODULES = {
         "tests/test_braun.py::test_nominal_walks_ten_seconds_and_reports_its_reading"],
     "bipedsim/bench/jacobians.py": [CORE, "tests/test_bench.py"],
     "bipedsim/settings.py": [
-        "tests/test_paper_tables.py", "tests/test_reliability.py::test_meaningless_settings_are_refused",
+        CORE, "tests/test_paper_tables.py", "tests/test_reliability.py::test_meaningless_settings_are_refused",
         "tests/test_reliability.py::test_booleans_are_not_numbers",
         "tests/test_reliability.py::test_repeated_set_and_settings_that_do_nothing_warn",
         "tests/test_olensek_walking.py::test_cli_bad_settings", "tests/test_braun.py::test_bad_input_names_the_value",

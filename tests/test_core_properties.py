@@ -335,3 +335,126 @@ def test_braun_mean_speed_is_the_distance_walked_from_a_start_away_from_the_orig
     assert 0.3 < out[0.0].extra["mean_speed"] < 1.5
     step_speeds = [s.speed for s in out[3.0].steps]
     assert step_speeds == pytest.approx([s.speed for s in out[0.0].steps], rel=1e-6)
+
+
+# --- settings.py -----------------------------------------------------------------------
+
+def test_numbers_are_checked_against_their_domain():
+    from bipedsim.settings import check_number
+
+    assert check_number("a", "1.5", "positive", "m", "") == 1.5 and check_number("a", 0, "nonnegative", "m", "") == 0
+    assert check_number("a", -3, "real", "m", "") == -3.0
+    for value, domain in ((0, "positive"), (-1e-300, "nonnegative"), (math.inf, "real"), (math.nan, "real"),
+                          (True, "real"), (np.bool_(False), "real"), (1 + 0j, "real"), ("x", "real"), (None, "real")):
+        with pytest.raises(ValueError, match="^a "):
+            check_number("a", value, domain, "m", "")
+    with pytest.raises(ValueError, match=r"a = -1 is not physical: it must be > 0 \(kg: mass\)"):
+        check_number("a", -1, "positive", "kg", "mass", physical=True)
+    with pytest.raises(ValueError, match=r"a = -1 must be >= 0"):
+        check_number("a", -1, "nonnegative", "kg", "mass")
+
+
+def test_limits_are_a_closed_interval():
+    from bipedsim.settings import SLOPE, TOLERANCE, Setting, check_limits
+
+    assert TOLERANCE == (0.0, 1e-2) and SLOPE == (-45.0, 45.0)
+    assert check_limits("s", 45.0, SLOPE, "deg") == 45.0 and check_limits("s", -45.0, SLOPE, "deg") == -45.0
+    assert check_limits("s", 1e9, None, "deg") == 1e9
+    with pytest.raises(ValueError, match=r"s = 45.1 is outside \[-45, 45\] deg"):
+        check_limits("s", 45.1, SLOPE, "deg")
+    tol = Setting("rtol", 1e-8, "-", "tolerance", "positive", "sim", TOLERANCE)
+    assert tol.check(1e-2) == 1e-2 and tol.check("1e-6") == 1e-6
+    for bad in (0.0, 0.011):
+        with pytest.raises(ValueError):
+            tol.check(bad)
+
+
+def test_a_choice_or_a_number():
+    from bipedsim.settings import Setting
+
+    rule = Setting("rule", "desired", "-", "", "desired|measured")
+    assert rule.check("measured") == "measured"
+    with pytest.raises(ValueError, match="rule = 'sometimes' is not one of desired, measured"):
+        rule.check("sometimes")
+    t = Setting("T", "auto", "s", "time", "positive|auto", limits=(0.0, 2.0))
+    assert t.check("auto") == "auto" and t.check("0.5") == 0.5 and t.check(2.0) == 2.0
+    with pytest.raises(ValueError, match=r"T = '-1': use a number > 0 \(s\) or auto"):
+        t.check("-1")
+    with pytest.raises(ValueError, match="outside"):
+        t.check(2.5)
+    with pytest.raises(ValueError):  # a plain numeric domain is not a choice of its own name
+        Setting("x", 0.0, "m", "", "positive").check("positive")
+
+
+def test_assignments_and_changes_are_parsed():
+    import warnings
+
+    from bipedsim.settings import parse_assignments, parse_changes
+
+    assert parse_assignments([" a = 1 ", "b=x=y"]) == {"a": "1", "b": "x=y"}
+    for bad in ("a", "=1", "a=", " =1", "a= "):
+        with pytest.raises(ValueError, match="--set takes NAME=VALUE"):
+            parse_assignments([bad])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert parse_assignments(["a=1", "a= 1"]) == {"a": "1"}  # the same value twice: no warning
+    with pytest.warns(UserWarning, match=r"--set a given twice \(1, then 2\): using 2"):
+        assert parse_assignments(["a=1", "a=2"]) == {"a": "2"}
+    assert parse_changes([["3", " kp = 0.5"]]) == [("3", "kp", "0.5")]
+    for bad in ("kp", "=1", "kp="):
+        with pytest.raises(ValueError, match="--at takes TIME NAME=VALUE"):
+            parse_changes([["1", bad]])
+
+
+def test_changes_apply_at_the_first_step_start_at_or_after_their_time():
+    from bipedsim.settings import ChangeSchedule, Setting
+
+    table = [Setting("kp", 0.1, "-", "", "real"), Setting("rule", "a", "-", "", "a|b"), Setting("m", 1.0, "kg", "")]
+    sched = ChangeSchedule([("2.0", "kp", "0.3"), (1.0, "rule", "b"), (1.0, "kp", 0.2), (9.0, "kp", 1.0)], table,
+                           ("kp", "rule"))
+    assert sched.due(0.5, 1) == {}
+    assert sched.due(1.0, 2) == {"rule": "b", "kp": 0.2}  # at its time exactly, in the given order
+    assert sched.at_step(2) == ["rule=b", "kp=0.2"] and sched.at_step(3) == []
+    assert sched.due(3.0, 4) == {"kp": 0.3}
+    rec = sched.record()
+    assert [(c["name"], c["t_applied"], c["step"]) for c in rec] == [("rule", 1.0, 2), ("kp", 1.0, 2), ("kp", 3.0, 4),
+                                                                     ("kp", None, None)]
+    for bad, match in ((("x", "kp", 1),), "must be a number"), (((-1, "kp", 1),), ">= 0"), \
+                      (((1, "m", 2),), "cannot change during a run"), (((1, "zz", 2),), "unknown setting"), \
+                      (((1, "kp"),), "a change is"), (((1, "rule", "c"),), "not one of"):
+        with pytest.raises(ValueError, match=match):
+            ChangeSchedule(bad, table, ("kp", "rule"))
+
+
+def test_a_settings_table_resolves_cases_overrides_and_model_parameters():
+    import warnings
+
+    from bipedsim.settings import Setting, SettingsTable
+
+    class Info:
+        def __init__(self, group=None):
+            self.group, self.default, self.unit, self.description = group, 1.0, "kg", "a mass"
+
+        def check(self, raw):
+            return float(raw)
+
+    table = SettingsTable([Setting("kp", 0.1, "-", "gain"), Setting("mode", "a", "-", "", "a|b"),
+                           Setting("mu", 0.5, "-", "friction", "nonnegative", only_under=("mode", ("b",)))],
+                          {"c1": {}, "c2": {"kp": 0.4}}, {"mass": Info(), "com_x": Info(("com", 0))})
+    assert table.names() == ["kp", "mode", "mu", "com_x", "mass"]
+    assert table.resolve("c2", {}) == ({"kp": 0.4, "mode": "a", "mu": 0.5}, {})
+    values, model = table.resolve("c2", {"kp": "0.7", "mass": "2", "com": "0.1,0.2"})
+    assert values["kp"] == 0.7 and model == {"mass": 2.0, "com": ("0.1", "0.2")}
+    with pytest.raises(ValueError, match="unknown case 'c3'; cases: c1, c2"):
+        table.resolve("c3", {})
+    with pytest.raises(ValueError, match="unknown setting 'kq'; allowed: kp, mode, mu, com_x, mass, com"):
+        table.resolve("c1", {"kq": 1})
+    with pytest.warns(UserWarning, match=r"mu=0.2 does nothing under mode=a \(it acts under mode=b\)"):
+        table.resolve("c1", {"mu": 0.2})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        table.resolve("c1", {"mu": 0.2, "mode": "b"})
+    listing = table.listing("c2", derive=lambda v: {}).splitlines()
+    assert listing[0].split() == ["name", "value", "unit", "description"] and "# controller" in listing
+    assert "kp                     0.4          -          gain" in listing
+    assert listing[-3] == "# model (physical parameters)" and listing[-1].split()[:3] == ["com_x", "1", "kg"]
