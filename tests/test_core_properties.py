@@ -458,3 +458,16 @@ def test_a_settings_table_resolves_cases_overrides_and_model_parameters():
     assert listing[0].split() == ["name", "value", "unit", "description"] and "# controller" in listing
     assert "kp                     0.4          -          gain" in listing
     assert listing[-3] == "# model (physical parameters)" and listing[-1].split()[:3] == ["com_x", "1", "kg"]
+
+
+def test_benchmark_error_measures_by_hand():
+    from bipedsim.bench.jacobians import _leading, multiplier_error, rel_err
+
+    assert rel_err([1.0, 2.5], np.array([1.0, 2.0])) == pytest.approx(0.25, rel=1e-15)  # max |a - ref| / max |ref|
+    assert rel_err([1e-301], np.zeros(1)) == pytest.approx(1e-301 / 1e-300)
+    ev = np.array([0.1, -0.5, 0.3 + 0.4j, 0.2, -0.05])
+    np.testing.assert_array_equal(_leading(ev), [-0.5, 0.3 + 0.4j, 0.2])  # |.|: 0.5, 0.5 (stable order), 0.2
+    assert len(_leading(ev, 4)) == 4
+    # the three largest of ev against their nearest in the reference
+    assert multiplier_error(ev, np.array([-0.49, 0.3 + 0.41j, 0.25, 0.0])) == pytest.approx(0.05, rel=1e-12)
+    assert multiplier_error(ev, np.array([-0.5, 0.3 + 0.4j, 0.2, 0.1]), k=4) == pytest.approx(0.0, abs=1e-15)
