@@ -471,3 +471,39 @@ def test_benchmark_error_measures_by_hand():
     # the three largest of ev against their nearest in the reference
     assert multiplier_error(ev, np.array([-0.49, 0.3 + 0.41j, 0.25, 0.0])) == pytest.approx(0.05, rel=1e-12)
     assert multiplier_error(ev, np.array([-0.5, 0.3 + 0.4j, 0.2, 0.1]), k=4) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_braun_impact_measures_by_hand():
+    from types import SimpleNamespace
+
+    from bipedsim.braun.analysis import impact_measures
+
+    ev = lambda imp: SimpleNamespace(info={"impulses": imp})
+    m = impact_measures([ev({"right_heel_x": -3.0, "right_heel_z": 8.0, "right_toe_z": 2.0, "left_toe_x": 0.4,
+                             "left_toe_z": 0.5, "right_knee": -0.7}),
+                         ev({"left_heel_z": -1.5, "left_heel_x": 1.0, "left_toe_x": 1.0, "left_toe_z": 4.0}),
+                         SimpleNamespace(info={})])
+    assert m["worst_pulling_normal_impulse"] == -1.5 and m["worst_pulling_knee_impulse"] == -0.7
+    assert m["max_impulse_friction_ratio"] == pytest.approx(0.8)  # left, 2nd event: 2 / 2.5 (right: 3 / 10)
+    assert m["max_tangential_impulse_light_foot"] == pytest.approx(0.4)  # left, 1st event: 0.5 N s < 1 N s
+    # exactly 1 N s counts as taking the impact
+    assert impact_measures([ev({"left_toe_x": 0.5, "left_toe_z": 1.0})])["max_impulse_friction_ratio"] == 0.5
+    assert impact_measures([]) == {"worst_pulling_normal_impulse": 0.0, "worst_pulling_knee_impulse": 0.0,
+                                   "max_impulse_friction_ratio": 0.0, "max_tangential_impulse_light_foot": 0.0}
+
+
+def test_braun_trapezoid_weights_and_upper_body_settling():
+    from bipedsim.braun.analysis import _dt_weights, theta_stats
+
+    t = np.array([0.0, 0.1, 0.3, 0.3, 0.6])  # an event repeats t = 0.3
+    np.testing.assert_allclose(_dt_weights(t), [0.05, 0.15, 0.1, 0.15, 0.15], atol=1e-15)
+    assert _dt_weights(t).sum() == pytest.approx(0.6)
+    t = np.linspace(0, 5, 51)
+    theta = np.radians(np.where(t < 2, 10.0, 1.0) + np.where(t >= 4, 0.5, 0.0))
+    steps = [step(k, float(k), k + 1.0, 0.1) for k in range(5)]
+    s = theta_stats(t, theta, steps)
+    assert s["settled_after_steps"] == 2 and s["final_mean"] == pytest.approx(s["per_step_mean"][-1])
+    assert s["per_step_mean"][0] == pytest.approx(10.0) and s["per_step_mean"][3] == pytest.approx(1.0 + 0.5 / 11)
+    assert theta_stats(t, theta, steps[:2])["settled_after_steps"] is None  # fewer than three steps
+    assert theta_stats(t, theta, [])["final_mean"] == pytest.approx(1.5)
+    assert theta_stats(t, theta, [step(9, 7.0, 8.0, 0.1)])["per_step_mean"] == []
