@@ -118,6 +118,12 @@ def test_friction_ratio_counts_only_loaded_contacts():
     assert analysis.friction_and_normal(r) == pytest.approx((0.3, 100.0))
     r.extra["in_contact"][:] = False
     assert all(math.isnan(v) for v in analysis.friction_and_normal(r))
+    # without a weight, forces are taken as shares of it: 0.005 is below 1 %, 0.02 above
+    f = np.zeros((21, 4))
+    f[:, 0], f[:, 1], f[:, 2], f[:, 3] = 0.001, 0.02, 0.1, 0.005
+    r = made_up_walk([step(1, 0, 1, 0.1)], forces=f)
+    del r.extra["weight"]
+    assert analysis.friction_and_normal(r)[0] == pytest.approx(0.05)
 
 
 def test_summary_figures_of_a_made_up_walk():
@@ -320,21 +326,67 @@ def test_benchmark_error_is_measured_against_the_extended_precision_reference(mo
 
 # --- braun/analysis.py -------------------------------------------------------------------
 
-def test_braun_mean_speed_is_the_distance_walked_from_a_start_away_from_the_origin():
-    """braun7 started 3 m from the origin walks as it does from x = 0 (the model is invariant
-    under horizontal translation): the same mean speed, (x[-1] - x[0]) / T of its trajectory."""
+@pytest.fixture(scope="module")
+def braun_runs():
+    """braun-nominal for 3 s from x = 0 and from x = 3 m."""
     from bipedsim.braun import run
 
     out = {}
     for x0 in (0.0, 3.0):
         settings, params = settings_table("braun-nominal").resolve("braun-nominal", {"init_x": x0})
-        out[x0] = r = run("braun-nominal", settings, params, steps=None, duration=2.0)
+        out[x0] = run("braun-nominal", settings, params, steps=None, duration=3.0)
+    return out
+
+
+def test_braun_mean_speed_is_the_distance_walked_from_a_start_away_from_the_origin(braun_runs):
+    """braun7 started 3 m from the origin walks as it does from x = 0 (the model is invariant
+    under horizontal translation): the same mean speed, (x[-1] - x[0]) / T of its trajectory."""
+    for x0, r in braun_runs.items():
         assert r.x[0, 0] == pytest.approx(x0)
         assert r.extra["mean_speed"] == pytest.approx((r.x[-1, 0] - r.x[0, 0]) / r.simulated_time, rel=1e-12)
-    assert out[3.0].extra["mean_speed"] == pytest.approx(out[0.0].extra["mean_speed"], rel=1e-6)
-    assert 0.3 < out[0.0].extra["mean_speed"] < 1.5
-    step_speeds = [s.speed for s in out[3.0].steps]
-    assert step_speeds == pytest.approx([s.speed for s in out[0.0].steps], rel=1e-6)
+        assert r.extra["distance_m"] == pytest.approx(r.x[-1, 0] - r.x[0, 0], rel=1e-12)
+        assert r.extra["speed_error_vs_paper"] == pytest.approx(r.extra["mean_speed"] / 0.88 - 1, rel=1e-12)
+    assert braun_runs[3.0].extra["mean_speed"] == pytest.approx(braun_runs[0.0].extra["mean_speed"], rel=1e-6)
+    assert 0.3 < braun_runs[0.0].extra["mean_speed"] < 1.5
+    step_speeds = [s.speed for s in braun_runs[3.0].steps]
+    assert step_speeds == pytest.approx([s.speed for s in braun_runs[0.0].steps], rel=1e-6)
+
+
+def test_braun_summary_figures_recomputed_from_the_run(braun_runs):
+    """The ground forces, contact flags, work, cost of transport, pulling share and steps of
+    a braun7 run, recomputed from its multipliers, active items, torques and states."""
+    from bipedsim.braun.analysis import _dt_weights
+    from bipedsim.braun.system import ITEM_ROW, ITEMS, ROWS
+
+    r = braun_runs[0.0]
+    lam, active, e = r.extra["lambda"], r.extra["active"], r.extra
+    col = lambda name: lam[:, ROWS.index(name)]
+    for k, (side, axis) in enumerate((("left", "x"), ("left", "z"), ("right", "x"), ("right", "z"))):
+        np.testing.assert_allclose(r.forces[:, k], col(f"{side}_toe_{axis}") + col(f"{side}_heel_{axis}"), atol=1e-9)
+    item = lambda name: active[:, ITEMS.index(name)]
+    for k, side in enumerate(("left", "right")):
+        np.testing.assert_array_equal(r.extra["in_contact"][:, k], item(f"{side}_toe") | item(f"{side}_heel"))
+    model = bipedsim.load_model("braun7")
+    n, w = model.n, _dt_weights(r.t)
+    power = r.torques * (r.x[:, n:] @ model.input_matrix(r.x[0, :n]))
+    w_pos, w_abs = (np.maximum(power, 0).sum(axis=1) * w).sum(), (np.abs(power).sum(axis=1) * w).sum()
+    W, d = model.total_mass() * 9.81, e["distance_m"]
+    assert e["positive_work_J"] == pytest.approx(w_pos, rel=1e-12)
+    assert (e["cost_of_transport"], e["cost_of_transport_abs"]) == pytest.approx((w_pos / (W * d), w_abs / (W * d)),
+                                                                                 rel=1e-12)
+    uni = np.array([lam[:, ITEM_ROW[k]] for k in ITEMS]).T
+    pulls = (active & (uni < -1e-6)).any(axis=1)
+    assert e["pulling_force_share"] == pytest.approx(w[pulls].sum() / w[active.any(axis=1)].sum(), rel=1e-12)
+    assert 0 < e["pulling_force_share"] < 1  # the default reading pulls, at times
+    steps = r.steps
+    assert len(steps) >= 3
+    for s in steps:
+        i0, i1 = (int(np.searchsorted(r.t, tt, side="right") - 1) for tt in (s.t_start, s.t_end))
+        assert s.speed == pytest.approx((r.x[i1, 0] - r.x[i0, 0]) / (s.t_end - s.t_start), rel=1e-9)
+        sel = (r.t >= s.t_start) & (r.t <= s.t_end)
+        both = r.extra["in_contact"][sel].all(axis=1)
+        assert s.double_support == pytest.approx(np.sum(np.diff(r.t[sel]) * both[:-1]), abs=1e-12)
+        assert 0 <= s.double_support < s.t_end - s.t_start
 
 
 # --- settings.py -----------------------------------------------------------------------
