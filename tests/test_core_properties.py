@@ -220,9 +220,33 @@ def test_single_support_polynomials_meet_their_boundary_conditions(olensek_walke
     assert poly(pelvis, 0, 1) * rate == pytest.approx(0.3, rel=1e-9)
     assert poly(pelvis, S / 2, 1) == pytest.approx(0, abs=1e-9) and poly(pelvis, S, 1) == pytest.approx(0, abs=1e-9)
     assert poly(pelvis, S / 2) == pytest.approx(s["k2"] * s["q_P_nominal"], abs=1e-12)
+    assert poly(pelvis, 0) == pytest.approx(m["q_P"], abs=1e-12) and poly(pelvis, S) == pytest.approx(s["q_P_nominal"])
     ankle = [c[f"c_ankle{i}"] for i in range(5)]
     assert poly(ankle, S, 1) * rate == pytest.approx(s["Ldot_st_ankle_v_d"], rel=1e-9)
     assert poly(ankle, S) == pytest.approx(s["kE"] * s["ankle_ref"], abs=1e-12)
+    swing = [c[f"c_swing_ankle{i}"] for i in range(2)]
+    assert poly(swing, 0) == pytest.approx(m["L_sw_ankle_v"], abs=1e-12)
+    assert poly(swing, S) == pytest.approx(s["ankle_ref"], abs=1e-12)
+    # the end angle of eq. (13) from the toes' separation, the symmetry and time references' starts
+    assert c["q_std"] == pytest.approx(references.step_angle(s, m["x_st_toe"] - m["x_sw_toe"]), rel=1e-12)
+    assert c["sigma0"] == pytest.approx(m["q_st_v"] + m["q_sw_v"], rel=1e-12)
+    assert c["sigma_rate0"] == pytest.approx(0.9 + mdot["q_sw_v"], rel=1e-12)
+    assert c["order"] == {"exponential": 1, "settling": 2}[s["ss_time_references"]]  # the references' order
+    gains = [k.removeprefix("kp_") for k in ph.params if k.startswith("kp_")]
+    assert gains and all(c[f"kp_{o}"] == pytest.approx(s["omega_ss"] ** 2) for o in gains)
+    assert all(c[f"kd_{o}"] == pytest.approx(2 * s["zeta_ss"] * s["omega_ss"]) for o in gains)
+
+
+@pytest.mark.parametrize("rule", ["exponential", "settling"])
+def test_the_time_references_order_follows_the_setting(olensek_walker, rule):
+    from bipedsim.olensek import references
+
+    w = olensek_walker
+    ph = w.phases["ss_left"]
+    m, mdot = ph.monitors(w.x0)
+    c = dict(zip(ph.params, references.single_support(ph.params, m, mdot, 0.0, w.s | {"ss_time_references": rule},
+                                                      0.3)))
+    assert c["order"] == {"exponential": 1, "settling": 2}[rule]
 
 
 def test_slow_stance_rate_is_floored_at_qdot_st_min(olensek_walker):
@@ -245,6 +269,11 @@ def test_step_angle_of_eq13():
     assert step_angle(s | {"step_rule": "desired"}, 0.1) == pytest.approx(math.asin(stride / 3.6), rel=1e-12)
     with pytest.raises(ValueError):
         step_angle(s | {"L_leg_nominal": 0.1}, 0.0)
+    exact = {"v_gait_d": 1.5, "cad_gait_d": 120.0, "L_leg_nominal": 0.5, "step_rule": "measured"}  # a 1.5 m stride
+    for separation in (0.5, 2.5, 0.0):  # (1.5 - separation) / 1 exactly 1, exactly -1, 1.5: no angle
+        with pytest.raises(ValueError, match="eq. \\(13\\) has no step angle"):
+            step_angle(exact, separation)
+    assert step_angle(exact, 0.75) == pytest.approx(math.asin(0.75), rel=1e-12)
 
 
 # --- the take-off map (olensek/walker.py, eq. 9) ----------------------------------------
