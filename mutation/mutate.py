@@ -68,7 +68,7 @@ MODULES = {
         "tests/test_braun.py::test_live_steps_equal_the_final_ones_and_partial_steps_are_left_out",
         "tests/test_braun.py::test_each_gait_walks_thirty_seconds_on_a_period_one_cycle"],
     "bipedsim/braun/system.py": [
-        "tests/test_braun.py::test_eq4_and_eq7_match_the_svd_pseudoinverse",
+        CORE, "tests/test_braun.py::test_eq4_and_eq7_match_the_svd_pseudoinverse",
         "tests/test_braun.py::test_flat_foot_redundant_rows_give_the_motion_of_an_independent_subset",
         "tests/test_braun.py::test_torque_map_reproduces_the_desired_motion_when_fully_actuated",
         "tests/test_braun.py::test_torque_map_minimizes_the_weighted_acceleration_error_when_underactuated",
@@ -77,6 +77,9 @@ MODULES = {
         "tests/test_braun.py::test_feasible_torques_never_pull_and_minimize_the_weighted_error",
         "tests/test_braun.py::test_active_rows_hold_to_1e9",
         "tests/test_braun.py::test_active_set_is_consistent",
+        "tests/test_braun.py::test_physical_reading_has_no_consistent_set_at_the_nominal_start",
+        "tests/test_braun.py::test_impacts_never_raise_kinetic_energy",
+        "tests/test_braun.py::test_initial_state_correction_is_small_and_consistent",
         "tests/test_braun.py::test_guards_are_gaps_when_inactive_and_forces_when_active",
         "tests/test_braun.py::test_hip_spring_in_the_upper_body_frame_acts_on_the_hip_joint_angle",
         "tests/test_braun.py::test_model_error_controller_computes_with_its_model_plant_moves_with_its_own",

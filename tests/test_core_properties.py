@@ -588,3 +588,32 @@ def test_braun_trapezoid_weights_and_upper_body_settling():
     assert theta_stats(t, theta, steps[:2])["settled_after_steps"] is None  # fewer than three steps
     assert theta_stats(t, theta, [])["final_mean"] == pytest.approx(1.5)
     assert theta_stats(t, theta, [step(9, 7.0, 8.0, 0.1)])["per_step_mean"] == []
+
+
+# --- braun/system.py ---------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def braun_system():
+    from bipedsim.braun.system import BraunSystem
+
+    settings, params = settings_table("braun-nominal").resolve("braun-nominal", {})
+    return BraunSystem(bipedsim.load_model("braun7", **params), settings), settings
+
+
+def test_braun_rows_are_gaps_with_their_rates_and_gradients(braun_system):
+    """The contact rows at a random state: the z row of a toe or heel is its height (flat
+    ground), a row's rate is its gradient times the velocity; counters start at zero."""
+    from bipedsim.braun.system import ROWS
+
+    system, _ = braun_system
+    assert (system.qp_infeasible_calls, system.inconsistent_events, system.qp_worst_violation) == (0, 0, 0.0)
+    assert system.use_desired == 1.0  # the default reading, desired
+    rng = np.random.default_rng(5)
+    q, qd = rng.uniform(-0.5, 0.5, 9), rng.normal(0, 1, 9)
+    q[1] = 1.0
+    gaps, rates, A = system.rows(q, qd)
+    np.testing.assert_allclose(rates, A @ qd, rtol=1e-10, atol=1e-12)
+    for point in ("right_toe", "left_heel"):
+        assert gaps[ROWS.index(f"{point}_z")] == pytest.approx(system.model.point_position(point, q)[1], abs=1e-12)
+    touch, g, v = system.touching(q, qd)
+    assert touch == [] and g["left_heel"] == gaps[ROWS.index("left_heel_z")]
