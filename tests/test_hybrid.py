@@ -471,19 +471,24 @@ def test_the_first_signal_asks_and_the_second_aborts(monkeypatch):
 
 
 class FakeLoop:
-    """A compiled inner loop's interface, answering every call with one scripted code after
-    one accepted step to t + h (bipedsim.steploop.StepLoop)."""
+    """A compiled inner loop's interface (bipedsim.steploop.StepLoop): each call answers the
+    next scripted code (the last one from then on) after one accepted step to t + h, or, for
+    "max_steps", after as many steps as it was allowed."""
 
     def __init__(self, code, n=1):
-        self.code, self.calls, self.x, self.g = code, 0, np.zeros(n), np.zeros(0)
+        self.codes = [code] if isinstance(code, str) else list(code)
+        self.calls, self.x, self.g = 0, np.zeros(n), np.zeros(0)
 
     def advance(self, x, t, h, fac_max, g, ref, dirs, **kw):
         from types import SimpleNamespace
 
+        code = self.codes[min(self.calls, len(self.codes) - 1)]
         self.calls += 1
+        steps = kw["max_steps"] if code == "max_steps" else 1
         self.x = x + h
-        st = SimpleNamespace(n_steps=1, n_rejected=0, n_step_calls=1, n_guard_evals=1, t=t + h, h=h, fac_max=5.0)
-        return self.code, st, np.array([t + h]), self.x[None, :].copy()
+        st = SimpleNamespace(n_steps=steps, n_rejected=0, n_step_calls=steps, n_guard_evals=steps, t=t + h, h=h,
+                             fac_max=5.0)
+        return code, st, np.array([t + h]), self.x[None, :].copy()
 
 
 @pytest.mark.parametrize("code, status, words", [("too_small", "error", "below h_min"),
@@ -499,10 +504,11 @@ def test_each_code_of_the_compiled_loop_ends_the_run_as_it_says(code, status, wo
 
 
 def test_the_compiled_loop_stops_at_max_steps_exactly():
-    loop = FakeLoop("max_steps")
+    """After a chunk of one step the loop may take only the 2 steps left of max_steps=3."""
+    loop = FakeLoop(["full", "max_steps"])
     ph = Phase("p", lambda x, t, h: pytest.fail("the Python step ran"), lambda x, t: NO_GUARDS, (), loop=loop)
     res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, max_steps=3)
-    assert res.status == "max_steps" and res.stats["n_steps"] == 3 and loop.calls == 3
+    assert res.status == "max_steps" and res.stats["n_steps"] == 3 and loop.calls == 2
 
 
 def test_a_phase_with_a_projection_never_runs_in_the_compiled_loop():
