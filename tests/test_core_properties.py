@@ -416,6 +416,15 @@ def test_braun_summary_figures_recomputed_from_the_run(braun_runs):
         both = r.extra["in_contact"][sel].all(axis=1)
         assert s.double_support == pytest.approx(np.sum(np.diff(r.t[sel]) * both[:-1]), abs=1e-12)
         assert 0 <= s.double_support < s.t_end - s.t_start
+        # the smallest normal force of an active toe or heel in the step
+        normals = np.column_stack([col(f"{p}_z") for p in ("right_toe", "right_heel", "left_toe", "left_heel")])
+        held = np.column_stack([item(p) for p in ("right_toe", "right_heel", "left_toe", "left_heel")])
+        assert s.min_normal_force == pytest.approx(normals[sel][held[sel]].min(), rel=1e-12)
+    # the step the run ended in: from the last heel strike to the end
+    p = e["partial_step"]
+    i0 = int(np.searchsorted(r.t, steps[-1].t_end, side="right") - 1)
+    assert (p["t_start"], p["t_end"]) == (steps[-1].t_end, r.t[-1])
+    assert p["speed"] == pytest.approx((r.x[-1, 0] - r.x[i0, 0]) / (r.t[-1] - steps[-1].t_end), rel=1e-12)
 
 
 # --- settings.py -----------------------------------------------------------------------
