@@ -339,8 +339,8 @@ def test_benchmark_error_is_measured_against_the_extended_precision_reference(mo
     monkeypatch.setattr(jacobians, "shared_library",
                         lambda name, library=MAIN: None if library == DERIVATIVES else real_lib(name))
     monkeypatch.setattr(jacobians, "c_loop_ns",
-                        lambda exe, lib, *a, **k: (1.0, None) if lib is None else real_loop(exe, lib, *a, **k))
-    monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (f(), 1e-6)[1])
+                        lambda exe, lib, *a, **k: (3000.0, None) if lib is None else real_loop(exe, lib, *a, **k))
+    monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (f(), 2e-6)[1])  # s per call
     model = bipedsim.load_model("olensek8")
     rng = np.random.default_rng(3)
     q, qd = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n)
@@ -349,6 +349,11 @@ def test_benchmark_error_is_measured_against_the_extended_precision_reference(mo
     err = row["jacobian_max_error"]
     assert 0 < err < 1e-13
     assert err < row["jacobian_fd_central_max_error"] < row["jacobian_fd_forward_max_error"]
+    # the units: c_loop_ns gives ns per call, median_time s per call; the row has microseconds
+    assert row["jacobian_c_us"] == pytest.approx(3.0) and row["jacobian_python_us"] == pytest.approx(2.0)
+    assert row["jacobian_vm_us"] == pytest.approx(2.0) and row["rhs_python_us"] == pytest.approx(2.0)
+    assert row["jacobian_fd_central_python_us"] == pytest.approx(2.0)
+    assert 0.005 < row["rhs_c_us"] < 1e3 and 0.005 < row["jacobian_fd_central_c_us"] < 1e4  # measured, in us
     sweep = row["fd_error_by_step"]["central"]
     assert min(sweep.values()) > err and max(sweep.values()) < 1  # the sweep is against the reference too
 
@@ -544,6 +549,8 @@ def test_a_settings_table_resolves_cases_overrides_and_model_parameters():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         table.resolve("c1", {"mu": 0.2, "mode": "b"})
+    auto = SettingsTable([Setting("T", "auto", "s", "a time", "positive|auto")], {"c": {}}, {})
+    assert "T                      auto=0.25    s          a time" in auto.listing("c", derive=lambda v: {"T": 0.25})
     listing = table.listing("c2", derive=lambda v: {}).splitlines()
     assert listing[0].split() == ["name", "value", "unit", "description"] and "# controller" in listing
     assert "kp                     0.4          -          gain" in listing
