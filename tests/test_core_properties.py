@@ -458,6 +458,10 @@ def test_limits_are_a_closed_interval():
     with pytest.raises(ValueError, match=r"s = 45.1 is outside \[-45, 45\] deg"):
         check_limits("s", 45.1, SLOPE, "deg")
     tol = Setting("rtol", 1e-8, "-", "tolerance", "positive", "sim", TOLERANCE)
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):  # a table's settings cannot be changed in place
+        tol.default = 1.0
     assert tol.check(1e-2) == 1e-2 and tol.check("1e-6") == 1e-6
     for bad in (0.0, 0.011):
         with pytest.raises(ValueError):
@@ -516,7 +520,7 @@ def test_changes_apply_at_the_first_step_start_at_or_after_their_time():
                                                                      ("kp", None, None)]
     for bad, match in ((("x", "kp", 1),), "must be a number"), (((-1, "kp", 1),), ">= 0"), \
                       (((1, "m", 2),), "cannot change during a run"), (((1, "zz", 2),), "unknown setting"), \
-                      (((1, "kp"),), "a change is"), (((1, "rule", "c"),), "not one of"):
+                      (((1, "kp"),), "a change is"), ((5,), "a change is"), (((1, "rule", "c"),), "not one of"):
         with pytest.raises(ValueError, match=match):
             ChangeSchedule(bad, table, ("kp", "rule"))
 
