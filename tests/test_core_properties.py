@@ -201,9 +201,11 @@ def test_single_support_polynomials_meet_their_boundary_conditions(olensek_walke
     from bipedsim.olensek import references
 
     w = olensek_walker
-    s = dict(w.s)
+    # settings pinned where the tuned values could hide a mistake (k2 q_P = k2 + q_P, zeta = 1, omega = 1)
+    s = dict(w.s, k2=1.3, q_P_nominal=0.05, zeta_ss=0.7, omega_ss=9.0, step_rule="measured")
     ph = w.phases["ss_left"]
     m, mdot = ph.monitors(w.x0)
+    m = dict(m, x_st_toe=m["x_st_toe"] + 0.4, x_sw_toe=m["x_sw_toe"] + 0.4)  # the same separation, 0.4 m on
     mdot = dict(mdot, q_st_v=0.9, L_st_v=-0.05, q_P=0.3)  # a stance rate well away from 1 and qdot_st_min
     Ldot_end = 0.37
     c = dict(zip(ph.params, references.single_support(ph.params, m, mdot, 0.0, s, Ldot_end)))
@@ -235,6 +237,26 @@ def test_single_support_polynomials_meet_their_boundary_conditions(olensek_walke
     gains = [k.removeprefix("kp_") for k in ph.params if k.startswith("kp_")]
     assert gains and all(c[f"kp_{o}"] == pytest.approx(s["omega_ss"] ** 2) for o in gains)
     assert all(c[f"kd_{o}"] == pytest.approx(2 * s["zeta_ss"] * s["omega_ss"]) for o in gains)
+
+
+def test_double_support_references_start_at_the_outputs_and_settle_to_their_targets(olensek_walker):
+    """The DS vector: each output's reference starts at its value and rate after the impact;
+    the torso settles to q_T,d, the others to where their rate would take them in T_ds_ref."""
+    from bipedsim.olensek import references
+
+    w = olensek_walker
+    s = dict(w.s, T_ds_ref=0.12, omega_ds=11.0, zeta_ds=0.6, q_T_d=0.05)
+    ph = w.phases["ds_left"]
+    rng = np.random.default_rng(2)
+    m = {k: float(rng.uniform(-1, 1)) for k in references.DS_VALUES.values()}
+    mdot = {k: float(rng.uniform(-1, 1)) for k in references.DS_VALUES.values()}
+    c = dict(zip(ph.params, references.double_support(ph.params, m, mdot, 0.3, s)))
+    assert (c["t0"], c["T_ds_ref"], c["T_ds"]) == (0.3, 0.12, s["T_ds"])
+    for o, key in references.DS_VALUES.items():
+        assert (c[f"y0_{o}"], c[f"yd0_{o}"]) == (m[key], mdot[key])
+        target = 0.05 if o == "torso" else m[key] + 0.12 * mdot[key]
+        assert c[f"ytgt_{o}"] == pytest.approx(target, rel=1e-12)
+        assert (c[f"kp_{o}"], c[f"kd_{o}"]) == pytest.approx((121.0, 2 * 0.6 * 11.0), rel=1e-12)
 
 
 @pytest.mark.parametrize("rule", ["exponential", "settling"])
@@ -274,6 +296,7 @@ def test_step_angle_of_eq13():
         with pytest.raises(ValueError, match="eq. \\(13\\) has no step angle"):
             step_angle(exact, separation)
     assert step_angle(exact, 0.75) == pytest.approx(math.asin(0.75), rel=1e-12)
+    assert step_angle(exact, 1.75) == pytest.approx(math.asin(-0.25), rel=1e-12)  # a negative angle is one too
 
 
 # --- the take-off map (olensek/walker.py, eq. 9) ----------------------------------------

@@ -442,6 +442,17 @@ def test_event_location_converges_superlinearly():
     assert s["n_step_calls"] - s["n_steps"] - s["n_rejected"] < 75
 
 
+def test_event_location_halves_the_end_that_stays():
+    """A convex guard (exp(-5 x) - 0.01 on x = t) keeps moving the same end of the bracket:
+    Illinois halves the other end's value and needs 10 trial steps (plain regula falsi: 20)."""
+    ph = Phase("p", dopri5_step(lambda t, x: np.array([1.0])), lambda x, t: np.array([math.exp(-5 * x[0]) - 0.01]),
+               (Guard("g"),))
+    res = simulate({"p": ph}, lambda g, p, t, x: ("p", x, {}), "p", [0.0], 0.0, 2.0, h_max=0.5, max_events=1)
+    s = res.stats
+    assert res.events[0].t == pytest.approx(math.log(100) / 5, abs=1e-10)
+    assert s["n_step_calls"] - s["n_steps"] - s["n_rejected"] <= 12
+
+
 def test_progress_is_reported_at_most_every_interval(monkeypatch):
     from bipedsim import hybrid
 
@@ -460,14 +471,15 @@ def test_the_first_signal_asks_and_the_second_aborts(monkeypatch):
     from bipedsim.hybrid import interrupt_requested, interruptible
 
     monkeypatch.setattr(hybrid.INTERRUPTS, "signal", None)  # the request is cleared for the later tests
-
-    with pytest.raises(KeyboardInterrupt):
-        with interruptible():
-            assert interrupt_requested() is None
+    with interruptible():
+        assert interrupt_requested() is None
+        try:
+            signal.raise_signal(signal.SIGINT)  # a request, no exception
+        except KeyboardInterrupt:
+            pytest.fail("the first SIGINT aborted")
+        assert interrupt_requested() == "SIGINT"
+        with pytest.raises(KeyboardInterrupt):
             signal.raise_signal(signal.SIGINT)
-            assert interrupt_requested() == "SIGINT"
-            signal.raise_signal(signal.SIGINT)
-            pytest.fail("the second SIGINT did not abort")
 
 
 class FakeLoop:
