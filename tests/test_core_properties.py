@@ -379,6 +379,16 @@ def test_benchmark_error_is_measured_against_the_extended_precision_reference(mo
     assert 0.005 < row["rhs_c_us"] < 1e3 and 0.005 < row["jacobian_fd_central_c_us"] < 1e4  # measured, in us
     sweep = row["fd_error_by_step"]["central"]
     assert min(sweep.values()) > err and max(sweep.values()) < 1  # the sweep is against the reference too
+    assert list(sweep) == [f"1e-{k:02d}" for k in range(2, 13)]
+    assert 1e-10 < min(row["fd_error_by_step"]["forward"].values()) < 1e-6  # forward differences: ~sqrt(eps)
+    # each entry is the error of differences with the step it names, against the reference
+    from bipedsim.backend import load_functions
+    from bipedsim.bench.precision import reference_jacobian
+
+    inputs = [q, qd, model.p]
+    ref = reference_jacobian(load_functions("olensek8", "casadi")[1]["bias_forces"]._f, inputs, wrt=2)
+    fd = jacobians._fd_python(model.functions["bias_forces"], inputs, 2, 1e-4, True)
+    assert sweep["1e-04"] == pytest.approx(jacobians.rel_err(fd, ref), rel=1e-9)
 
 
 # --- braun/analysis.py -------------------------------------------------------------------
