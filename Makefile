@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: setup codegen build run test test-all fuzz bench dist clean
+.PHONY: setup codegen build run test test-all fuzz bench dist mutate clean
 
 setup: $(STAMP)
 
@@ -47,6 +47,18 @@ bench: build
 # The wheel and sdist of a release (dist/): what `pip install` gives a user, a CI job or a dask worker.
 dist: $(STAMP)
 	$(PY) -m build --outdir dist
+
+# Mutation testing of the runtime's core (docs/mutation.md; not part of `make test`): every
+# module with its own tests, two modules at a time, in scratch copies under build/mutation.
+# MUTATE_ARGS="--cap 100" samples at most 100 mutants a module; "--again" re-tests the survivors.
+MUTATE_ARGS ?=
+MUTATE_STAMP := $(VENV)/.mutate-stamp
+$(MUTATE_STAMP): $(STAMP) pyproject.toml
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,mutate]'
+	touch $(MUTATE_STAMP)
+
+mutate: build $(MUTATE_STAMP)
+	nice -n 10 $(PY) mutation/mutate.py $(MUTATE_ARGS)
 
 clean:
 	rm -rf build dist

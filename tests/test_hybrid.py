@@ -373,3 +373,159 @@ def test_the_code_generator_uses_the_same_tableau():
     for row, ref in zip(integrators.A, DOPRI5_A):
         assert [float(a) for a in row] == pytest.approx(list(ref), abs=1e-16)
     assert [float(e) for e in integrators.E] == pytest.approx(list(DOPRI5_E), abs=1e-16)
+
+
+def scripted_step(norms):
+    """A step function whose error estimates follow `norms` (with rtol=0, atol=1: err = norm),
+    recording the step sizes it was asked for."""
+    sizes, script = [], iter(norms)
+
+    def step(x, t, h):
+        sizes.append(h)
+        return x + h, np.array([next(script, 1e-12)])
+
+    return step, sizes
+
+
+def test_step_size_growth_is_limited_to_one_right_after_a_rejection():
+    """Hairer's controller on its own: a rejected step shrinks by max(0.2, 0.9 norm^-1/5); the
+    accepted step right after it may not grow (factor at most 1) however small its error;
+    the one after that grows by at most 5."""
+    step, sizes = scripted_step([1e6, 1e-12, 1e-12, 1e-12])
+    ph = Phase("p", step, lambda x, t: NO_GUARDS, ())
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, rtol=0.0, atol=1.0, h0=1e-3, max_steps=3)
+    assert res.status == "max_steps" and res.stats["n_rejected"] == 1
+    np.testing.assert_allclose(sizes, [1e-3, 2e-4, 2e-4, 1e-3], rtol=1e-12)
+
+
+def test_step_size_follows_the_error_norm_within_its_limits():
+    # norm 32: factor 0.9 / 2 = 0.45 (rejected); norm 1/32 accepted: 0.9 * 2 = 1.8, but capped at 1 after the rejection
+    step, sizes = scripted_step([32.0, 1 / 32, 1 / 32, 0.5])
+    ph = Phase("p", step, lambda x, t: NO_GUARDS, ())
+    simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, rtol=0.0, atol=1.0, h0=1e-2, max_steps=3)
+    np.testing.assert_allclose(sizes, [1e-2, 4.5e-3, 4.5e-3, 4.5e-3 * 1.8], rtol=1e-12)
+
+
+def test_a_step_of_error_norm_exactly_one_is_accepted():
+    step, sizes = scripted_step([1.0, 1.0])
+    ph = Phase("p", step, lambda x, t: NO_GUARDS, ())
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, rtol=0.0, atol=1.0, h0=1e-2, max_steps=2)
+    assert res.stats["n_rejected"] == 0 and sizes == pytest.approx([1e-2, 9e-3])
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_a_state_beyond_1e154_is_non_finite_even_with_a_finite_error():
+    ph = Phase("p", lambda x, t, h: (np.full(2, 1e200), np.zeros(2)), lambda x, t: NO_GUARDS, ())
+    res = simulate({"p": ph}, None, "p", [0.0, 0.0], 0.0, 1.0)
+    assert res.status == "error" and "non-finite state" in res.reason and res.info == {"cause": "non_finite"}
+
+
+@pytest.mark.parametrize("bad", [{"t_end": -1.0}, {"h0": 0.0}, {"h_max": 0.0}, {"event_tol": 0.0},
+                                 {"guard_tol": -1e-9}, {"atol": np.ones(3)}, {"atol": 0.0}, {"rtol": -1e-8}])
+def test_invalid_integration_arguments_are_refused(bad):
+    args = {"t_end": 1.0} | bad
+    with pytest.raises(ValueError):
+        simulate({"osc": free_phase(oscillator())}, None, "osc", [1.0, 0.0], 0.0, **args)
+
+
+def test_event_location_converges_superlinearly():
+    """Illinois on the bouncing ball: 70 step calls locate the 10 impacts to 1e-10 s (7 per
+    impact; bisection of a 0.05 s step to 1e-10 s would take 29).  Every step call is counted:
+    accepted and rejected steps plus the locator's."""
+    calls = []
+    phase = ball_phase()
+    inner = phase.step
+    phase.step = lambda x, t, h: (calls.append(h), inner(x, t, h))[1]
+    res = simulate({"flight": phase}, bounce(0.8), "flight", [1.0, 0.0], 0.0, 10.0, h_max=0.05, max_events=10)
+    s = res.stats
+    assert s["n_step_calls"] == len(calls)
+    assert s["n_step_calls"] - s["n_steps"] - s["n_rejected"] < 75
+
+
+def test_event_location_halves_the_end_that_stays():
+    """A convex guard (exp(-5 x) - 0.01 on x = t) keeps moving the same end of the bracket:
+    Illinois halves the other end's value and needs 10 trial steps (plain regula falsi: 20)."""
+    ph = Phase("p", dopri5_step(lambda t, x: np.array([1.0])), lambda x, t: np.array([math.exp(-5 * x[0]) - 0.01]),
+               (Guard("g"),))
+    res = simulate({"p": ph}, lambda g, p, t, x: ("p", x, {}), "p", [0.0], 0.0, 2.0, h_max=0.5, max_events=1)
+    s = res.stats
+    assert res.events[0].t == pytest.approx(math.log(100) / 5, abs=1e-10)
+    assert s["n_step_calls"] - s["n_steps"] - s["n_rejected"] <= 12
+
+
+def test_progress_is_reported_at_most_every_interval(monkeypatch):
+    from bipedsim import hybrid
+
+    seen = []
+    monkeypatch.setattr(hybrid.INTERRUPTS, "progress", seen.append)
+    monkeypatch.setattr(hybrid.INTERRUPTS, "_last", 0.0)
+    for t in range(100):  # well within 0.2 s of wall time
+        hybrid.INTERRUPTS.poll(float(t))
+    assert seen == [0.0]
+
+
+def test_the_first_signal_asks_and_the_second_aborts(monkeypatch):
+    import signal
+
+    from bipedsim import hybrid
+    from bipedsim.hybrid import interrupt_requested, interruptible
+
+    monkeypatch.setattr(hybrid.INTERRUPTS, "signal", None)  # the request is cleared for the later tests
+    with interruptible():
+        assert interrupt_requested() is None
+        try:
+            signal.raise_signal(signal.SIGINT)  # a request, no exception
+        except KeyboardInterrupt:
+            pytest.fail("the first SIGINT aborted")
+        assert interrupt_requested() == "SIGINT"
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+
+
+class FakeLoop:
+    """A compiled inner loop's interface (bipedsim.steploop.StepLoop): each call answers the
+    next scripted code (the last one from then on) after one accepted step to t + h, or, for
+    "max_steps", after as many steps as it was allowed."""
+
+    def __init__(self, code, n=1):
+        self.codes = [code] if isinstance(code, str) else list(code)
+        self.calls, self.x, self.g = 0, np.zeros(n), np.zeros(0)
+
+    def advance(self, x, t, h, fac_max, g, ref, dirs, **kw):
+        from types import SimpleNamespace
+
+        code = self.codes[min(self.calls, len(self.codes) - 1)]
+        self.calls += 1
+        steps = kw["max_steps"] if code == "max_steps" else 1
+        self.x = x + h
+        st = SimpleNamespace(n_steps=steps, n_rejected=0, n_step_calls=steps, n_guard_evals=steps, t=t + h, h=h,
+                             fac_max=5.0)
+        return code, st, np.array([t + h]), self.x[None, :].copy()
+
+
+@pytest.mark.parametrize("code, status, words", [("too_small", "error", "below h_min"),
+                                                 ("step_failed", "error", "compiled step"),
+                                                 ("state_nonfinite", "error", "non-finite state"),
+                                                 ("guard_nonfinite", "error", "non-finite guard value")])
+def test_each_code_of_the_compiled_loop_ends_the_run_as_it_says(code, status, words):
+    loop = FakeLoop(code)
+    ph = Phase("p", lambda x, t, h: pytest.fail("the Python step ran"), lambda x, t: NO_GUARDS, (), loop=loop)
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0)
+    assert loop.calls == 1 and res.status == status and words in res.reason
+    assert res.t.tolist() == [0.0, 1e-3]  # the loop's accepted sample is kept
+
+
+def test_the_compiled_loop_stops_at_max_steps_exactly():
+    """After a chunk of one step the loop may take only the 2 steps left of max_steps=3."""
+    loop = FakeLoop(["full", "max_steps"])
+    ph = Phase("p", lambda x, t, h: pytest.fail("the Python step ran"), lambda x, t: NO_GUARDS, (), loop=loop)
+    res = simulate({"p": ph}, None, "p", [0.0], 0.0, 1.0, max_steps=3)
+    assert res.status == "max_steps" and res.stats["n_steps"] == 3 and loop.calls == 2
+
+
+def test_a_phase_with_a_projection_never_runs_in_the_compiled_loop():
+    loop = FakeLoop("done", 2)
+    ph = free_phase(oscillator(), project=lambda x, t: x)
+    ph.loop = loop
+    res = simulate({"osc": ph}, None, "osc", [1.0, 0.0], 0.0, 0.1)
+    assert loop.calls == 0 and res.status == "completed"
