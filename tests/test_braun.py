@@ -829,7 +829,8 @@ def test_at_applies_at_the_first_heel_strike_after_its_time_and_is_recorded():
     starts = [s.t_start for s in base.steps]
     k = next(i for i, t in enumerate(starts) if t >= 2.0)
     changes = analysis.summary(changed)["changes"]
-    assert [(c["name"], c["value"], c["step"]) for c in changes] == [("k_hip_s1", 800.0, k), ("theta_b", 82.5, k)]
+    assert [(c["name"], c["value"], c["step"]) for c in changes] == [("k_hip_s1", 800.0, k + 1),
+                                                                       ("theta_b", 82.5, k + 1)]  # steps from 1
     assert all(c["t_applied"] == pytest.approx(starts[k], abs=1e-9) and c["t_requested"] == 2.0 for c in changes)
     before = base.t <= starts[k]
     n = before.sum()
@@ -837,7 +838,7 @@ def test_at_applies_at_the_first_heel_strike_after_its_time_and_is_recorded():
     np.testing.assert_array_equal(changed.x[:n], base.x[:n])
     assert np.abs(changed.x[-1] - np.interp(changed.t[-1], base.t, base.x[:, 0])).max() > 1e-3
     marked = [s.k for s in changed.steps if s.extra.get("changes")]
-    assert marked == [k] and changed.steps[k].extra["changes"] == ["k_hip_s1=800", "theta_b=82.5"]
+    assert marked == [k + 1] and changed.steps[k].extra["changes"] == ["k_hip_s1=800", "theta_b=82.5"]
     assert analysis.summary(base)["changes"] == []
 
 

@@ -306,3 +306,30 @@ def test_sigint_keeps_the_finished_trends(tmp_path):
     data = json.loads(js.read_text())
     assert data["complete"] is False and "Traceback" not in err
     assert out.startswith("case")
+
+
+def test_an_interrupted_bench_keeps_its_finished_sections(tmp_path, monkeypatch):
+    """Ctrl-C during `bench` (the first one asks): the sections finished so far are written,
+    marked incomplete, and it exits 130; the section it was in finishes, the next never starts."""
+    import json
+
+    from bipedsim import bench, hybrid
+
+    if bench.compiler() is None:
+        pytest.skip("bench needs a C compiler")
+
+    def codegen_then_ctrl_c(tmp, chain_max):
+        hybrid.INTERRUPTS.signal = "SIGINT"  # as the handler of interruptible() does
+        return {"codegen_wall_s": 1.0}
+
+    started = []
+    monkeypatch.setattr(bench, "codegen_costs", codegen_then_ctrl_c)
+    monkeypatch.setattr(bench.jacobians, "closed_loop", lambda *a: started.append("closed_loop") or {})
+    try:
+        code = bench.main(quick=True, json_path=str(tmp_path / "bench.json"))
+    finally:
+        hybrid.INTERRUPTS.signal = None
+    assert code == 130 and not started
+    data = json.loads((tmp_path / "bench.json").read_text())
+    assert data["complete"] is False and data["interrupted_before"] == "derivatives_library_build_s"
+    assert data["codegen"] == {"codegen_wall_s": 1.0}

@@ -35,6 +35,8 @@ import numpy as np
 
 from ..backend import CFLAGS, DERIVATIVES, compiler, generated_source, library_path, load_functions, shared_library
 from ..generated import ROOT, model_entry, model_names
+from ..hybrid import interrupt_requested
+from ..walking import EXIT_INTERRUPTED
 from . import jacobians
 from .timing import build_harness, c_loop_ns, median_time
 
@@ -173,6 +175,21 @@ def _by(result_rows: dict, key: str) -> dict:
     return {model: {phase: row[key] for phase, row in rows.items()} for model, rows in result_rows.items()}
 
 
+def build_derivatives_library() -> float | None:
+    """Compile the benchmark's derivatives library; its build time, or None when it was cached."""
+    cached = all(library_path(generated_source(name, DERIVATIVES)).exists() for name in model_names())
+    t0 = time.perf_counter()
+    for name in model_names():
+        shared_library(name, library=DERIVATIVES)
+    return None if cached else time.perf_counter() - t0
+
+
+class _Interrupted(Exception):
+    def __init__(self, section: str):
+        super().__init__(section)
+        self.section = section
+
+
 def main(quick: bool = False, json_path: str | None = None) -> int:
     if compiler() is None:
         print("bench: needs a C compiler", file=sys.stderr)
@@ -180,25 +197,44 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
     from ..model import load_model
 
     OUT.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmpdir:
-        tmp = Path(tmpdir)
-        exe = build_harness(tmp)
-        costs = codegen_costs(tmp, chain_max=9 if quick else 15)
-        # the benchmark's derivatives library: its build time only when this run built it
-        cached = all(library_path(generated_source(name, DERIVATIVES)).exists() for name in model_names())
-        t0 = time.perf_counter()
-        for name in model_names():
-            shared_library(name, library=DERIVATIVES)
-        derivatives_build = None if cached else time.perf_counter() - t0
-        o8 = load_model("olensek8")
-        closed = {"olensek8": jacobians.closed_loop(o8, exe, quick),
-                  "braun7": jacobians.braun_closed_loop(load_model("braun7"), exe, quick)}
-        lie = {"olensek8": jacobians.lie_derivatives(o8, quick)}
-        aba = {name: jacobians.pinocchio_aba(load_model(name), exe, quick) for name in model_names()}
-        lambdified = {name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()}
-        calls = {name: per_call_costs(name, exe, quick) for name in model_names()}
-    runs = whole_runs()
-    poincare = jacobians.stride_map(quick)
+    path = Path(json_path) if json_path else OUT / "bench.json"
+    done: dict = {}
+
+    def section(key: str, compute):
+        """One section of the benchmark; after a Ctrl-C (the first one asks, it does not abort)
+        the sections finished so far are written, marked incomplete."""
+        if interrupt_requested():
+            raise _Interrupted(key)
+        done[key] = compute()
+        return done[key]
+
+    try:
+        with tempfile.TemporaryDirectory() as tmpdir:
+            tmp = Path(tmpdir)
+            exe = build_harness(tmp)
+            costs = section("codegen", lambda: codegen_costs(tmp, chain_max=9 if quick else 15))
+            # the benchmark's derivatives library: its build time only when this run built it
+            derivatives_build = section("derivatives_library_build_s", build_derivatives_library)
+            o8 = load_model("olensek8")
+            closed = section("closed_loop", lambda: {
+                "olensek8": jacobians.closed_loop(o8, exe, quick),
+                "braun7": jacobians.braun_closed_loop(load_model("braun7"), exe, quick)})
+            lie = section("lie_derivatives", lambda: {"olensek8": jacobians.lie_derivatives(o8, quick)})
+            aba = section("unconstrained_vs_pinocchio", lambda: {
+                name: jacobians.pinocchio_aba(load_model(name), exe, quick) for name in model_names()})
+            lambdified = section("bias_jacobian_vs_lambdify", lambda: {
+                name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()})
+            calls = section("per_call", lambda: {name: per_call_costs(name, exe, quick) for name in model_names()})
+        runs = section("runs", whole_runs)
+        poincare = section("poincare", lambda: jacobians.stride_map(quick))
+    except _Interrupted as stop:
+        from ..output import atomic_write
+
+        partial = {"complete": False, "interrupted_before": stop.section, "quick": quick} | done
+        atomic_write(path, lambda f: f.write(json.dumps(partial, indent=1, default=float)))
+        print(f"bench: interrupted before {stop.section}; wrote the finished sections "
+              f"({', '.join(done) or 'none'}) to {path}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     result = {
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count(), "python": sys.version.split()[0]},
@@ -229,9 +265,10 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         result[dst] = _by(closed, src)
     result["figures"] = [str(p) for p in figures(result, OUT)]
     print(render(result))
-    path = Path(json_path) if json_path else OUT / "bench.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=1, default=float))
+    from ..output import atomic_write
+
+    atomic_write(path, lambda f: f.write(json.dumps(result | {"complete": True}, indent=1, default=float)))
     print(f"\nwrote {path} and {', '.join(result['figures'])}")
     return 0
 

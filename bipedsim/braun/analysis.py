@@ -189,7 +189,7 @@ def theta_stats(t, theta, steps):
 
 
 def step_records(walk, res, lam, active) -> list[StepRecord]:
-    """Steps from heel strike to the next heel strike (step 0 from t = 0).
+    """Steps from heel strike to the next heel strike, numbered from 1 as olensek8's (step 1 from t = 0).
 
     Only complete steps: the partial one a duration-limited run (or a fall) ends in is
     left out (see partial_step)."""
@@ -207,7 +207,7 @@ def step_records(walk, res, lam, active) -> list[StepRecord]:
     for k in range(len(strikes) - 1):
         (t0, leg, i0), (t1, leg_next, i1) = strikes[k], strikes[k + 1]
         if t1 > t0:
-            out.append(one_step(walk, k, t, res.x, lam, active, t0, t1, i0, i1, leg, leg_next))
+            out.append(one_step(walk, k + 1, t, res.x, lam, active, t0, t1, i0, i1, leg, leg_next))
     return out
 
 
@@ -249,7 +249,7 @@ class LiveSteps:
     def __init__(self, walk, on_step, t0: float, leg0: str):
         self.walk, self.on_step = walk, on_step
         self.t, self.x, self.phase = [], [], []
-        self.k = 0
+        self.k = 1  # steps are numbered from 1
         self.start = (t0, leg0)
 
     def sample(self, phase: str, t: float, x: np.ndarray) -> None:

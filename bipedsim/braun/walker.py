@@ -426,7 +426,7 @@ class BraunWalk:
 
     def apply_changes(self, mode: Mode, t: float) -> Mode:
         """At a heel strike (a step start): the changes due (--at) start a new controller stage."""
-        due = self.schedule.due(t, self.step_count() + 1)
+        due = self.schedule.due(t, self.step_count() + 2)  # the step this heel strike starts (from 1)
         if not due:
             return mode
         self.stages.append(self.stages[mode.stage] | due)
@@ -443,7 +443,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     items touching there.  in_c=False runs every step in Python (the reference the C inner
     loop and the feasible reading's C step are tested against).  changes: [(TIME, NAME, VALUE)] of
     CHANGEABLE settings, each applied at the first heel strike at or after TIME (at TIME 0: from
-    the start, step 0)."""
+    the start, step 1)."""
     t_setup = time.perf_counter()
     check_run_length(steps, duration)
     schedule = ChangeSchedule(changes, SETTINGS, CHANGEABLE)
@@ -455,7 +455,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
         source = {"from": "given state"}
     walk = BraunWalk(settings, model_params, in_c)
     walk.schedule = schedule
-    walk.stages[0] = settings | schedule.due(0.0, 0)  # changes at TIME 0 act from the start (step 0)
+    walk.stages[0] = settings | schedule.due(0.0, 1)  # changes at TIME 0 act from the start (step 1)
     system = walk.system
     system.p = walk.p_of(Mode(frozenset(), (1, 1), 0))  # the ground at the start (flat before a slope change)
     if start is None:
