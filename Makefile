@@ -13,9 +13,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
 	touch $(STAMP)
 
-# Regenerate generated/ from the model specs (byte-identical for unchanged specs).
+# Regenerate generated/ from the model specs (byte-identical for unchanged specs); MODEL=NAME regenerates one.
 codegen: $(STAMP)
-	PYTHONHASHSEED=0 $(PY) -m codegen
+	PYTHONHASHSEED=0 $(PY) -m codegen $(MODEL)
 
 # Compile the generated C into shared libraries, cached under build/.
 build: $(STAMP)

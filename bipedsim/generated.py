@@ -78,6 +78,8 @@ def manifest() -> dict:
     if data.get("format") != MANIFEST_FORMAT:
         raise StaleModelError(
             f"{path} has format {data.get('format')!r}, this runtime reads {MANIFEST_FORMAT}: run `make codegen`")
+    if "spec_dir" not in data:
+        raise StaleModelError(f"{path} predates model discovery (no 'spec_dir'): run `make codegen`")
     return data
 
 
@@ -115,9 +117,11 @@ def staleness(name: str) -> list[str]:
                 problems.append(f"{rel} is gone")
             elif _sha256(path) != digest:
                 problems.append(f"{rel} changed since generation")
-        current = {str(p.relative_to(ROOT)) for p in (ROOT / "codegen").rglob("*.py")}
-        specs = {path for e in data["models"].values() for path in e["spec_files"]}
-        for rel in sorted(current - set(recorded) - specs):
+        # a new generic source is news to every model; a new spec file (another model's) to none
+        spec_dir = ROOT / data["spec_dir"]
+        current = {str(p.relative_to(ROOT)) for p in (ROOT / "codegen").rglob("*.py")
+                   if not (p.parent == spec_dir and not p.name.startswith("_"))}
+        for rel in sorted(current - set(recorded)):
             problems.append(f"{rel} is new since generation")
     return problems
 

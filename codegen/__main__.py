@@ -21,18 +21,18 @@ import sympy
 
 from .export import build_functions, sha256, write_manifest, write_model
 from .lagrangian import derive
-from .models import MODELS
+from .models import SPEC_DIR, discover, is_spec_file
 
 ROOT = Path(__file__).resolve().parent.parent
 FORMAT = 2
 
 
-def fingerprints() -> tuple[dict[str, str], dict[str, dict]]:
-    """sha256 of each generic codegen source, and of each model's spec files."""
-    specs = {name: [Path(m.__file__).resolve() for m in spec.modules] for name, spec in MODELS.items()}
-    spec_files = {p for files in specs.values() for p in files}
+def fingerprints(models: dict) -> tuple[dict[str, str], dict[str, dict]]:
+    """sha256 of each generic codegen source (every codegen file but the per-model spec files:
+    adding a model changes none of them), and of each model's own spec files."""
+    specs = {name: [Path(m.__file__).resolve() for m in spec.modules] for name, spec in models.items()}
     sources = {str(p.relative_to(ROOT)): sha256(p)
-               for p in sorted((ROOT / "codegen").rglob("*.py")) if p.resolve() not in spec_files}
+               for p in sorted((ROOT / "codegen").rglob("*.py")) if not is_spec_file(p.resolve())}
     return sources, {name: {str(p.relative_to(ROOT)): sha256(p) for p in files} for name, files in specs.items()}
 
 
@@ -46,26 +46,29 @@ def main(argv=None) -> int:
         raise RuntimeError("codegen needs PYTHONHASHSEED=0 (sympy's set order follows the hash seed); "
                            "run `make codegen` or `python -m codegen`")
     ap = argparse.ArgumentParser(prog="python -m codegen", description=__doc__.splitlines()[0])
-    ap.add_argument("models", nargs="*", help=f"models to regenerate (default: all of {sorted(MODELS)})")
+    ap.add_argument("models", nargs="*", help="models to regenerate, by name (default: every spec found in "
+                    "codegen/models/); the others' manifest entries are kept")
     ap.add_argument("--out", type=Path, default=ROOT / "generated")
     ap.add_argument("--timings", type=Path, default=ROOT / "build" / "codegen_timings.json",
                     help="where to write the per-model timings (JSON)")
     args = ap.parse_args(argv)
-    unknown = set(args.models) - set(MODELS)
+    models = discover()
+    unknown = set(args.models) - set(models)
     if unknown:
-        ap.error(f"unknown model(s) {sorted(unknown)}; known: {sorted(MODELS)}")
+        ap.error(f"unknown model(s) {sorted(unknown)}; known: {sorted(models)}")
     args.out.mkdir(parents=True, exist_ok=True)
     manifest_path = args.out / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    sources, specs = fingerprints()
-    manifest.update({"format": FORMAT})
+    sources, specs = fingerprints(models)
+    # the runtime's staleness check: files here (but helpers, `_*.py`) are per-model, never "new" to another model
+    manifest.update({"format": FORMAT, "spec_dir": str(SPEC_DIR.relative_to(ROOT))})
     manifest.setdefault("models", {})
     timings = {}
-    for name in args.models or sorted(MODELS):
+    for name in args.models or sorted(models):
         t0 = time.perf_counter()
-        derivation = derive(MODELS[name].model.MODEL)
+        derivation = derive(models[name].model.MODEL)
         t1 = time.perf_counter()
-        exported = build_functions(derivation, extensions(MODELS[name]))
+        exported = build_functions(derivation, extensions(models[name]))
         t2 = time.perf_counter()
         entry = write_model(exported, name, args.out)
         t3 = time.perf_counter()

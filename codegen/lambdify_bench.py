@@ -15,14 +15,14 @@ import numpy as np
 import sympy as sp
 
 from .lagrangian import derive
-from .models import MODELS
+from .models import discover
 
 
 def main() -> int:
     name = sys.argv[1]
     data = json.load(sys.stdin)
     t0 = time.perf_counter()
-    d = derive(MODELS[name].model.MODEL)
+    d = derive(discover()[name].model.MODEL)
     t1 = time.perf_counter()
     x = sp.Matrix.vstack(d.q, d.qd)
     J = d.bias_forces.jacobian(x)

@@ -112,3 +112,53 @@ def test_layers_do_not_cross():
         assert "sympy" not in _imports(path), path
     for path in (ROOT / "codegen").rglob("*.py"):
         assert "bipedsim" not in _imports(path), path
+
+
+THROWAWAY_SPEC = '''"""chain3: a throwaway two-link chain on a floating base, to test adding a model."""
+
+from ..multibody import Body, ConstraintSet, Joint, Parameter, PlanarModel
+
+PARAMETERS = (Parameter("link_mass", 1.0, "kg", "each link's mass", "positive"),
+              Parameter("link_length", 0.5, "m", "each link's length", "positive"),
+              Parameter("link_inertia", 0.02, "kg m^2", "each link's inertia", "nonnegative"),
+              Parameter("gravity", 9.81, "m/s^2", "gravitational acceleration", "nonnegative"),
+              Parameter("slope_deg", 0.0, "deg", "ground slope", "real"))
+s = {p.name: p.symbol for p in PARAMETERS}
+link = lambda name, angle, origin, end: Body(name, angle, origin, s["link_mass"], s["link_inertia"],  # noqa: E731
+                                             (s["link_length"] / 2, 0), {end: (s["link_length"], 0)})
+MODEL = PlanarModel(name="chain3", title="a throwaway two-link chain", convention="horizontal_ccw",
+                    coordinates=("x", "y", "a1", "a2"), base=("root", "x", "y"),
+                    bodies=(link("first", "a1", "root", "elbow"), link("second", "a2", "elbow", "tip")),
+                    joints=(Joint("u1", "first", "second"),), parameters=PARAMETERS,
+                    constraint_sets=(ConstraintSet("pinned", (("root", "x"), ("root", "z"))),))
+'''
+
+
+def test_a_model_added_in_new_files_is_found_generated_alone_and_loaded(tmp_path):
+    """A fourth model, added as new files in a copy of the checkout: `python -m codegen chain3`
+    generates it (only it: the other entries are kept as they were), bipedsim loads it, and the
+    existing models are still current."""
+    copy = tmp_path / "checkout"
+    for part in ("codegen", "bipedsim", "generated"):
+        shutil.copytree(ROOT / part, copy / part, ignore=shutil.ignore_patterns("__pycache__"))
+    (copy / "codegen" / "models" / "chain3.py").write_text(THROWAWAY_SPEC)
+    env = dict(os.environ, PYTHONHASHSEED="0", PYTHONPATH=str(copy), BIPEDSIM_BUILD_DIR=str(tmp_path / "build"))
+    env.pop("BIPEDSIM_GENERATED", None)
+    before = json.loads((copy / "generated" / "manifest.json").read_text())["models"]
+    subprocess.run([sys.executable, "-m", "codegen", "chain3", "--timings", str(tmp_path / "timings.json")],
+                   cwd=copy, env=env, check=True, capture_output=True)
+    after = json.loads((copy / "generated" / "manifest.json").read_text())["models"]
+    assert set(after) == set(before) | {"chain3"}
+    assert all(after[name] == entry for name, entry in before.items())
+    assert set(after["chain3"]["spec_files"]) == {"codegen/models/chain3.py"}
+    assert all("chain3" not in path for entry in before.values() for path in entry["spec_files"])
+    code = ("import numpy as np, bipedsim; from bipedsim import generated; "
+            "assert bipedsim.__file__.startswith(%r), bipedsim.__file__; "
+            "m = bipedsim.load_model('chain3'); "
+            "assert m.coordinates == ('x', 'y', 'a1', 'a2') and m.inputs == ('u1',), m.coordinates; "
+            "M = m.mass_matrix(np.zeros(4)); assert np.allclose(M, M.T) and np.all(np.linalg.eigvalsh(M) > 0); "
+            "stale = {n: generated.staleness(n) for n in generated.model_names()}; "
+            "assert stale == {n: [] for n in stale}, stale; print(sorted(stale))" % str(copy))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == str(sorted(after))
