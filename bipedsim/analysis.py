@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from .generated import provenance
+from .walkers import walker_of_model
 from .walking import WalkResult
 
 SETTLED_STEPS = 10
@@ -95,7 +96,7 @@ def summary(result: WalkResult) -> dict:
         "bipedsim": provenance(result.model),  # version and the generated model's digests
     }
     assert tuple(out) == CORE_KEYS
-    extras = result.extra.get("summary", {})
+    extras = walker_of_model(result.model).summary_extras(result)
     clash = set(extras) & set(out)
     if clash:
         raise ValueError(f"the {result.model} walker's summary extras would overwrite {sorted(clash)}")

@@ -1,18 +1,11 @@
-"""Which walker runs which case: case1..case7 (olensek8), braun-* (braun7)."""
+"""Which walker runs which case: every registered walker's CASES (bipedsim.walkers)."""
 
 from __future__ import annotations
 
-from functools import cache
 from types import ModuleType
 
 from .settings import SettingsTable
-
-
-@cache
-def walkers() -> dict[str, ModuleType]:
-    from . import braun, olensek
-
-    return {"olensek8": olensek, "braun7": braun}
+from .walkers import walkers
 
 
 def all_cases() -> list[str]:

@@ -48,9 +48,8 @@ def _params(args) -> int:
         raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
                          f"models: {', '.join(model_names())}")
     print(f"settings of {args.name} (change any with --set NAME=VALUE):")
-    # settings whose value is `auto` follow others (olensek8's start): show what they take
-    derive = getattr(walker_for(args.name), "derived_settings", None)
-    print(settings_table(args.name).listing(args.name, derive))
+    # settings whose value is `auto` follow others: show what they take
+    print(settings_table(args.name).listing(args.name, walker_for(args.name).derived_settings))
     return 0
 
 
@@ -161,11 +160,12 @@ def _build(args) -> int:
     names = model_names()
     for name in names:
         check_current(name)
-    from .braun.feasible_loop import library as feasible_library
     from .steploop import library
+    from .walkers import walkers
 
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # one compiler per core
-        loops = [pool.submit(library), pool.submit(feasible_library)]  # the inner loop, braun7's feasible step
+        # the engine's inner loop, and the walkers' own C (e.g. a feasible step)
+        loops = [pool.submit(build) for build in (library, *(b for w in walkers().values() for b in w.runtime_libraries()))]
         for name, lib in zip(names, pool.map(shared_library, names)):
             print(f"{name}: {lib}")
         for loop in loops:
@@ -202,42 +202,35 @@ def main(argv=None) -> int:
     p.add_argument("models", nargs="*", help="model names (default: all)")
     p.set_defaults(func=_summary)
     try:  # --help works without the generated models; a command that needs them says what to do
-        from .braun.cases import DEFAULT_RELEASE, RELEASE_READINGS
-        from .cases import walkers
+        from .walkers import walkers
 
         cases = "\n".join(f"  {w.MODEL}: {', '.join(w.CASES)}" for w in walkers().values())
+        walker_help = "\n".join(w.RUN_HELP for w in walkers().values()) + "\n"
         missing = None
     except StaleModelError as exc:
-        DEFAULT_RELEASE, RELEASE_READINGS, missing = "desired", ("desired", "physical", "physical_locked",
-                                                                 "feasible"), exc
+        missing, walker_help = exc, ""
         cases = f"  (unavailable: {exc})"
 
     p = sub.add_parser(
-        "run", help="walk a case: case1..case7 (olensek8), braun-nominal/fast/slow (braun7)",
+        "run", help="walk a case of a walker (the cases: `run --help`)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=f"cases:\n{cases}\n"
                "length: --steps N and --duration S may both be given: whichever is reached first ends the run\n"
-               "  (neither: olensek8 walks 60 steps, braun7 10 s).\n"
+               "  (neither: each walker's default, below).\n"
                "exit codes: 0 walking, 2 bad input (before any simulation), 3 fell, stalled (no step), max_steps\n"
                "  or error, 130 interrupted (Ctrl-C or SIGTERM: everything so far is analysed and written;\n"
                "  a second Ctrl-C aborts at once), 1 a bug.\n"
-               f"braun7 contact release (--set contact_release=..., one of {', '.join(RELEASE_READINGS)}):\n"
-               f"  {DEFAULT_RELEASE} (default) reproduces the paper's gaits best: release judged on the forces of\n"
-               "    the desired motion; its real contact forces would pull about 56-59% of the contact time\n"
-               "    (pulling_force_share in the JSON)\n"
-               "  feasible: the physically consistent variant (no pulling force): eq. (7) torques bounded by a\n"
-               "    QP; it falls from rest, so start it on the walking cycle: --set init_from=cycle\n"
-               "  physical, physical_locked: release on the real forces of eq. (7); they fall in the first step\n"
-               "docs/modelling.md gives each reading and what it measured.")
+               f"{walker_help}"
+               "docs/modelling.md gives each walker's settings and what they measured.")
     p.add_argument("case")
-    p.add_argument("--steps", type=int, help="steps to walk (olensek8 default: 60)")
+    p.add_argument("--steps", type=int, help="steps to walk (default: the walker's)")
     p.add_argument("--duration", type=float, help="simulated seconds to walk")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="change a case, controller, initial-state or model setting (repeatable); "
                         "`params CASE` lists them")
     p.add_argument("--at", nargs=2, action="append", default=[], metavar=("TIME", "NAME=VALUE"),
                    help="change a controller setting during the run (repeatable): applied at the first step start "
-                        "at or after TIME s (braun7: heel strike; olensek8: single-support start), recorded in the "
+                        "at or after TIME s (which step start: the walker's, below), recorded in the "
                         "JSON's changes and marked in the step table")
     p.add_argument("--out", metavar="DIR", help="write trajectory (.npz, .csv), events, summary and figures")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
@@ -254,7 +247,7 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(func=_readings)
     p = sub.add_parser("params", help="list the settings of a case, or the parameters of a model")
-    p.add_argument("name", help="a case (case3, braun-nominal, ...) or a model (olensek8, braun7)")
+    p.add_argument("name", help="a case or a model (`summary` lists the models)")
     p.set_defaults(func=_params)
     p = sub.add_parser("build", help="compile the generated C into shared libraries (cached under build/ in a "
                                         "checkout, else the user's cache directory; BIPEDSIM_BUILD_DIR moves it)")

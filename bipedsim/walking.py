@@ -104,3 +104,8 @@ class WalkResult:
 
     def exit_code(self) -> int:
         return {"walking": EXIT_WALKING, INTERRUPTED: EXIT_INTERRUPTED}.get(self.status, EXIT_FELL)
+
+
+def recorded_summary_extras(result: WalkResult) -> dict:
+    """A walker's summary extras as its run recorded them (result.extra["summary"]): the walkers' summary_extras."""
+    return dict(result.extra.get("summary", {}))

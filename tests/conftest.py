@@ -2,8 +2,14 @@ import numpy as np
 import pytest
 
 import bipedsim
+from bipedsim.walkers import walker_of_model, walkers
 
-MODEL_NAMES = ("olensek8", "braun7")
+MODEL_NAMES = tuple(walkers())  # every model with a registered walker
+
+
+def tables(model):
+    """The per-model tables kept beside its walker (bipedsim.walkers.ModelTables)."""
+    return walker_of_model(model.name).TABLES
 
 
 @pytest.fixture(scope="session", params=MODEL_NAMES)

@@ -7,6 +7,8 @@ import bipedsim
 from bipedsim.backend import compiler, shared_library
 from bipedsim.bench.timing import build_harness, c_loop_ns, median_time
 
+from .conftest import MODEL_NAMES
+
 pytestmark = pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
 
 
@@ -83,14 +85,14 @@ def test_lie_derivative_methods_agree(phase_states, derivatives_vm):
         assert rel_err(dLfh[:, 10:20] @ g, LgLfh) < 1e-5
 
 
-@pytest.mark.parametrize("name", ["olensek8", "braun7"])
+@pytest.mark.parametrize("name", MODEL_NAMES)
 def test_pinocchio_aba_derivatives_agree_with_compiled(name):
     pytest.importorskip("pinocchio")
     from bipedsim.backend import DERIVATIVES, load_functions
-    from bipedsim.bench.pinocchio_models import BUILDERS
+    from bipedsim.bench.pinocchio_models import builder
 
     model = bipedsim.load_model(name)
-    ref = BUILDERS[name](dict(model.params), model.coordinates)
+    ref = builder(name)(dict(model.params), model.coordinates)
     jac = load_functions(name, "casadi", DERIVATIVES)[1]["forward_dynamics_jacobian"]
     rng = np.random.default_rng(5)
     q, qd, u = rng.uniform(-0.5, 0.5, model.n), rng.normal(0, 1, model.n), rng.normal(0, 10, model.m)
@@ -193,7 +195,7 @@ def test_compiled_derivatives_library_matches_its_serialized_functions():
     from bipedsim.generated import model_entry
 
     rng = np.random.default_rng(9)
-    for name in ("olensek8", "braun7"):
+    for name in MODEL_NAMES:
         model = bipedsim.load_model(name)
         _, compiled = load_functions(name, "compiled", DERIVATIVES)
         _, vm = load_functions(name, "casadi", DERIVATIVES)

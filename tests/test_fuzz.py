@@ -24,6 +24,7 @@ from bipedsim import cli
 from bipedsim.cases import all_cases
 from bipedsim.hybrid import Guard, Phase, Stop, dopri5_step, simulate
 
+from .conftest import MODEL_NAMES
 from .strategies import assignments, fmt, parameter_values, run_length
 
 FUZZ = os.environ.get("BIPEDSIM_FUZZ") == "1"
@@ -90,7 +91,7 @@ def test_drawn_settings_give_a_result_never_a_traceback(tmp_path, capsys, case, 
 
 
 # --- the Python API: drawn parameters and states --------------------------------------------------------
-MODELS = ("olensek8", "braun7")
+MODELS = MODEL_NAMES
 DEFAULTS = {name: bipedsim.load_model(name) for name in MODELS}
 reals = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from .conftest import random_state
+from .conftest import MODEL_NAMES, random_state, tables
 
 N_STATES = 50
 
@@ -62,22 +62,6 @@ def test_gravity_is_gradient_of_potential(model):
         np.testing.assert_allclose(m.gravity_forces(q), grad, rtol=1e-7, atol=1e-6)
 
 
-# each body: its mass, its inertia about the mass centre, its mass-centre point and the
-# coordinate that is its absolute angle (a point mass has none), read from the papers' layouts
-BODIES = {
-    "olensek8": [(f"{side}_{seg}_mass", f"{seg}_inertia", f"{side}_{seg}_com", f"q{side[0].upper()}{k}")
-                 for side in ("left", "right") for k, seg in ((1, "foot"), (2, "shank"), (3, "thigh"))]
-    + [("pelvis_mass", "pelvis_inertia", "pelvis_com", "qP"), ("torso_mass", "torso_inertia", "torso_com", "qT"),
-       ("hip_mass", None, "hip", None)],
-    "braun7": [("upper_body_mass", "upper_body_inertia", "upper_body_com", "theta")]
-    + [(f"{side}_{seg}_mass", f"{seg}_inertia", f"{side}_{seg}_com", f"theta{k + 3 * j}")
-       for j, side in enumerate(("right", "left")) for k, seg in ((1, "thigh"), (2, "shank"), (3, "foot"))],
-}
-
-
-CCW = {"olensek8": -1.0, "braun7": 1.0}  # the sense of each model's absolute angles (docs/modelling.md)
-
-
 def test_kinetic_energy_is_that_of_the_bodies(model):
     """T = 1/2 q_dot^T M q_dot equals the sum over the bodies of 1/2 m |v_c|^2 + 1/2 I omega^2,
     computed from the mass-centre velocities and the absolute angle rates (not from M)."""
@@ -86,7 +70,7 @@ def test_kinetic_energy_is_that_of_the_bodies(model):
     for _ in range(10):
         q, qd = random_state(model, rng)
         T = 0.0
-        for mass, inertia, point, angle in BODIES[model.name]:
+        for mass, inertia, point, angle in tables(model).bodies:
             m = p[mass.removeprefix("left_").removeprefix("right_")]
             v = model.point_velocity(point, q, qd)
             T += 0.5 * m * v @ v
@@ -127,49 +111,14 @@ def test_free_fall_of_the_mass_centre(model):
     np.testing.assert_allclose(a, [-g * np.sin(s), -g * np.cos(s)], atol=1e-9)
 
 
-# Hand computations from the papers' tables, standing upright with the feet flat.
-def _upright(model):
-    q = np.zeros(model.n)
-    c = {k: i for i, k in enumerate(model.coordinates)}
-    if model.name == "olensek8":
-        q[c["qL1"]] = q[c["qR1"]] = -np.pi / 2
-        q[c["zH"]] = 1.0  # ankle at the ground: shank 0.5 + thigh 0.5
-    else:
-        for k in ("theta", "theta1", "theta2", "theta4", "theta5"):
-            q[c[k]] = np.pi / 2
-        q[c["y"]] = 0.039 * 1.8 + 0.246 * 1.8 + 0.245 * 1.8 + 0.626 * 0.288 * 1.8
-    return q
-
-
 def test_total_mass_and_mass_centre_match_tables(model):
-    q = _upright(model)
-    com = model.point_position("com", q)
-    if model.name == "olensek8":
-        assert model.total_mass() == pytest.approx(78.0, abs=1e-12)
-        # feet 2 x 1 kg at z = 0 (0.075 m ahead), shanks 2 x 5 at 0.25, thighs 2 x 7 at 0.75,
-        # hip 10 at 1.0, pelvis 7 at 1.075, torso 35 at 1.35
-        z = (2 * 5 * 0.25 + 2 * 7 * 0.75 + 10 * 1.0 + 7 * 1.075 + 35 * 1.35) / 78
-        np.testing.assert_allclose(com, [2 * 0.075 / 78, z], atol=1e-12)
-        np.testing.assert_allclose(model.point_position("left_toe", q), [0.15, 0.0], atol=1e-12)
-    else:
-        L, M = 1.8, 75.0
-        assert model.total_mass() == pytest.approx(M, abs=1e-12)
-        h, l3, l2 = 0.039 * L, 0.246 * L, 0.245 * L
-        parts = [  # (mass fraction, height of its mass centre), Table I
-            (0.678, h + l3 + l2 + 0.626 * 0.288 * L),
-            (2 * 0.1, h + l3 + l2 - 0.433 * l2),
-            (2 * 0.0465, h + l3 - 0.433 * l3),
-            (2 * 0.0145, h),  # foot mass centre at the ankle (docs/modelling.md)
-        ]
-        np.testing.assert_allclose(com, [0.0, sum(f * z for f, z in parts)], atol=1e-12)
-        np.testing.assert_allclose(model.point_position("right_toe", q), [0.75 * 0.152 * L, 0.0], atol=1e-12)
-        np.testing.assert_allclose(model.point_position("right_heel", q), [-0.25 * 0.152 * L, 0.0], atol=1e-12)
+    """The papers' tables by hand, standing upright with the feet flat (each walker's TABLES.hand_check)."""
+    tables(model).hand_check(model, tables(model).upright(model))
 
 
 def _mirror(model):
     """The permutation that swaps the left and right legs."""
-    pairs = ({"qL1": "qR1", "qL2": "qR2", "qL3": "qR3"} if model.name == "olensek8"
-             else {"theta1": "theta4", "theta2": "theta5", "theta3": "theta6"})
+    pairs = dict(tables(model).mirror)
     pairs |= {v: k for k, v in pairs.items()}
     idx = [model.coordinates.index(pairs.get(c, c)) for c in model.coordinates]
     return np.eye(model.n)[idx]
@@ -182,8 +131,9 @@ def test_left_right_symmetry(model):
         q, qd = random_state(model, rng)
         np.testing.assert_allclose(model.mass_matrix(P @ q), P @ model.mass_matrix(q) @ P.T, atol=1e-12)
         np.testing.assert_allclose(model.bias_forces(P @ q, P @ qd), P @ model.bias_forces(q, qd), atol=1e-10)
-        np.testing.assert_allclose(model.point_position("left_toe", P @ q), model.point_position("right_toe", q),
-                                   atol=1e-13)
+        left = tables(model).mirrored_point
+        np.testing.assert_allclose(model.point_position(left, P @ q),
+                                   model.point_position(left.replace("left_", "right_", 1), q), atol=1e-13)
 
 
 def test_input_matrix_maps_joint_torques(model):
@@ -203,19 +153,19 @@ def test_input_matrix_maps_joint_torques(model):
         qdd = m0.forward_dynamics(q, np.zeros(m0.n), u)  # at rest: accelerations are J q_dd
         r_c = m0.point_position("com", q)
         force, moment = np.zeros(2), 0.0
-        for mass, inertia, point, angle in BODIES[m0.name]:
+        for mass, inertia, point, angle in tables(m0).bodies:
             m = p[mass.removeprefix("left_").removeprefix("right_")]
             a = m0.point_jacobian(point, q) @ qdd
             r = m0.point_position(point, q) - r_c
             force += m * a
             moment += m * (r[0] * a[1] - r[1] * a[0])
-            if inertia is not None:  # counter-clockwise: olensek8's angles turn clockwise, braun7's the other way
-                moment += CCW[m0.name] * p[inertia] * qdd[m0.coordinates.index(angle)]
+            if inertia is not None:  # counter-clockwise: angle_sense says which way the model's angles turn
+                moment += tables(m0).angle_sense * p[inertia] * qdd[m0.coordinates.index(angle)]
         scale = np.abs(u).max()
         assert np.abs(force).max() < 1e-9 * scale and abs(moment) < 1e-9 * scale
 
 
-@pytest.mark.parametrize("name", ["olensek8", "braun7"])
+@pytest.mark.parametrize("name", MODEL_NAMES)
 def test_constrained_dynamics_hold_the_contacts(name):
     import bipedsim
 

@@ -5,8 +5,8 @@ import pytest
 
 import bipedsim
 
-from .conftest import random_state
-from bipedsim.bench.pinocchio_models import BUILDERS
+from .conftest import random_state, tables
+from bipedsim.bench.pinocchio_models import builder
 
 N_STATES = 200
 TOL = 1e-10
@@ -30,7 +30,7 @@ def _varied(model):
 @pytest.fixture(scope="module", params=["defaults", "varied"])
 def pair(request, model):
     m = model if request.param == "defaults" else _varied(model)
-    return m, BUILDERS[m.name](dict(m.params), m.coordinates)
+    return m, builder(m.name)(dict(m.params), m.coordinates)
 
 
 def test_mass_matrix_and_bias_forces(pair):
@@ -62,7 +62,7 @@ def test_points_and_jacobians(pair):
 
 def test_point_names_cover_spec(model):
     required = {f"{s}_{p}" for s in ("left", "right") for p in ("toe", "heel", "ankle", "knee")} | {"hip", "com"}
-    required |= {"lumbar", "torso_top"} if model.name == "olensek8" else {"upper_body_com"}
+    required |= set(tables(model).required_points)
     assert required <= set(model.points)
     segments = {"foot", "shank", "thigh"}
     assert {f"{s}_{g}_com" for s in ("left", "right") for g in segments} <= set(model.points)

@@ -206,9 +206,9 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
         import pinocchio as pin
     except ImportError:
         return None
-    from .pinocchio_models import BUILDERS
+    from .pinocchio_models import builder
 
-    ref_model = BUILDERS[model.name](dict(model.params), model.coordinates)
+    ref_model = builder(model.name)(dict(model.params), model.coordinates)
     _, vm_main = load_functions(model.name, "casadi")
     rng = np.random.default_rng(3)
     n = model.n

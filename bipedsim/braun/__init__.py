@@ -1,4 +1,5 @@
-"""braun7 walking (Braun & Goldfarb 2009): the walker plugged into `python -m bipedsim run`.
+"""braun7 walking (Braun & Goldfarb 2009): the walker plugged into `python -m bipedsim run`
+(the members of bipedsim.walkers.Walker).
 
     SETTINGS, CASES            the settings table and the three gaits (bipedsim/braun/cases.py)
     run(case, settings, model_params, *, steps, duration, on_step, changes) -> WalkResult
@@ -8,9 +9,43 @@ The default contact-release reading is CONTACT_RELEASE_DEFAULT ("desired": the o
 reproduces the paper's gaits; docs/modelling.md).
 """
 
-from .cases import CASES, CHANGEABLE, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT, PAPER_SPEED, SETTINGS
+from ..walking import recorded_summary_extras as summary_extras
+from .cases import CASES, CHANGEABLE, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT, PAPER_SPEED, RELEASE_READINGS, SETTINGS
+from .model_tables import TABLES
 from .walker import run
 
 MODEL = "braun7"
+CASE_SOURCES = {"braun-nominal": "Braun & Goldfarb (2009), Fig. 4 and Table II",
+                "braun-fast": "Braun & Goldfarb (2009), Fig. 5 and Table II",
+                "braun-slow": "Braun & Goldfarb (2009), Fig. 6 and Table II"}
+RUN_HELP = (
+    "braun7: 10 s unless --steps or --duration; --at changes apply at a heel strike at or after TIME.\n"
+    f"braun7 contact release (--set contact_release=..., one of {', '.join(RELEASE_READINGS)}):\n"
+    f"  {CONTACT_RELEASE_DEFAULT} (default) reproduces the paper's gaits best: release judged on the forces of\n"
+    "    the desired motion; its real contact forces would pull about 56-59% of the contact time\n"
+    "    (pulling_force_share in the JSON)\n"
+    "  feasible: the physically consistent variant (no pulling force): eq. (7) torques bounded by a\n"
+    "    QP; it falls from rest, so start it on the walking cycle: --set init_from=cycle\n"
+    "  physical, physical_locked: release on the real forces of eq. (7); they fall in the first step")
 
-__all__ = ["CASES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "MODEL", "PAPER_SPEED", "SETTINGS", "run"]
+
+def derived_settings(values: dict) -> dict:
+    return {}  # no `auto` settings
+
+
+def figures(result, out):
+    """Figs. 4-6 of the paper from a run (bipedsim/plotting/braun.py)."""
+    from ..plotting import braun
+
+    return braun.figures(result, out)
+
+
+def runtime_libraries() -> tuple:
+    """The feasible reading's C step (feasible.c)."""
+    from .feasible_loop import library
+
+    return (library,)
+
+
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "MODEL", "PAPER_SPEED", "RUN_HELP",
+           "SETTINGS", "TABLES", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]

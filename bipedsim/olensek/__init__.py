@@ -1,18 +1,36 @@
-"""olensek8 walking (Olensek & Matjacic 2010): cases case1..case7 of Table 2."""
+"""olensek8 walking (Olensek & Matjacic 2010): cases case1..case7 of Table 2.
+
+The walker plugged into `python -m bipedsim run` (the members of bipedsim.walkers.Walker).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..walking import StepRecord, WalkResult, check_run_length
+from ..walking import StepRecord, WalkResult, check_run_length, recorded_summary_extras as summary_extras
 from ..settings import ChangeSchedule
 from . import fidelity
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .cases import start as derived_settings
+from .model_tables import TABLES
 from .walker import OlensekWalker
 
 MODEL = "olensek8"
 DEFAULT_STEPS = 60
+CASE_SOURCES = {case: "Olensek & Matjacic (2010), Table 2" for case in CASES}
+RUN_HELP = (f"olensek8: {DEFAULT_STEPS} steps unless --steps or --duration; --at changes apply at the first "
+            "single-support start at or after TIME")
+
+
+def figures(result, out):
+    """Figs. 7-12 of the paper from a run (bipedsim/plotting/olensek.py)."""
+    from ..plotting import olensek
+
+    return olensek.figures(result, out)
+
+
+def runtime_libraries() -> tuple:
+    return ()  # no C of its own beyond the engine's inner loop
 
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None, duration: float | None,
@@ -32,4 +50,5 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["CASES", "CHANGEABLE", "MODEL", "SETTINGS", "derived_settings", "run"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
+           "figures", "run", "runtime_libraries", "summary_extras"]

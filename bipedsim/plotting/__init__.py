@@ -10,12 +10,8 @@ matplotlib.use("Agg")
 
 
 def figures(result, out: Path) -> list[Path]:
-    """Write the figures of `result` into `out`; which ones depends on the model."""
+    """Write the figures of `result` into `out`: its model's walker's figures."""
+    from ..walkers import walker_of_model
+
     out.mkdir(parents=True, exist_ok=True)
-    if result.model == "olensek8":
-        from . import olensek
-
-        return olensek.figures(result, out)
-    from . import braun
-
-    return braun.figures(result, out)
+    return walker_of_model(result.model).figures(result, out)

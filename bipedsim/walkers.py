@@ -1,0 +1,131 @@
+"""The walker interface, and the walkers found: what the CLI, analysis, plotting, tests and bench use.
+
+A walker package is a subpackage `bipedsim/<package>/` whose `__init__.py` assigns `MODEL` (the
+generated model it walks); the package module itself is the walker and must provide every
+member of `Walker` below.  It is checked when it is registered: one missing is refused with a
+message naming what is missing.  Nothing here names a model: adding a walker is adding a package
+(docs/adding-a-model.md).
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Protocol
+
+from .settings import Setting
+
+PACKAGE = Path(__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class ModelTables:
+    """What the tests and the benchmark know of a model by hand, kept beside its walker.
+
+    bodies:   (mass parameter, inertia parameter or None, mass-centre point, absolute-angle coordinate
+              or None) of every body; a `left_`/`right_` prefix on the mass is dropped to read it
+    angle_sense: +1 when the absolute angles turn counter-clockwise, -1 clockwise
+    mirror:   left-leg coordinate -> the right leg's (the left/right swap)
+    mirrored_point: a left point whose mirror is the same name with `right_`
+    required_points: named points the spec promises besides the legs' toe, heel, ankle, knee, hip, com
+    upright(model) -> q: standing upright, feet flat on the ground (the hand checks' state)
+    hand_check(model, q): asserts the papers' tables by hand at upright(model) (mass, mass centre, points)
+    pinocchio: "module:function" of the independent Pinocchio build (params, coordinates) -> PinModel
+    """
+
+    bodies: tuple[tuple[str, str | None, str, str | None], ...]
+    angle_sense: float
+    mirror: Mapping[str, str]
+    mirrored_point: str
+    required_points: tuple[str, ...]
+    upright: Callable
+    hand_check: Callable
+    pinocchio: str
+
+    def pinocchio_builder(self) -> Callable:
+        module, function = self.pinocchio.split(":")
+        return getattr(importlib.import_module(module), function)
+
+
+class Walker(Protocol):
+    """What a walker provides (module attributes of its package)."""
+
+    MODEL: str  # the generated model it walks
+    CASES: Mapping[str, dict]  # case name -> its settings
+    CASE_SOURCES: Mapping[str, str]  # case name -> where it comes from (paper, table, figure)
+    SETTINGS: Sequence[Setting]  # the settings table
+    CHANGEABLE: Sequence[str]  # the settings `--at` may change during a run
+    RUN_HELP: str  # what `run --help` says of it: default length, when changes apply, its options
+    TABLES: ModelTables  # the tests' and bench's per-model tables
+
+    def run(self, case: str, settings: dict, model_params: dict, *, steps: int | None, duration: float | None,
+            on_step=None, changes=()) -> Any: ...  # a WalkResult
+
+    def figures(self, result, out: Path) -> list[Path]: ...  # the figures of a run, written into out
+
+    def summary_extras(self, result) -> dict: ...  # the walker's own summary keys beside analysis.CORE_KEYS
+
+    def derived_settings(self, values: dict) -> dict: ...  # what `auto` settings take ({} when none)
+
+    def runtime_libraries(self) -> Sequence[Callable]: ...  # its own C code's builders (`bipedsim build`)
+
+
+MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
+           "run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
+CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
+
+
+class WalkerError(TypeError):
+    """A walker package that does not provide the whole interface."""
+
+
+def check_walker(walker: ModuleType) -> ModuleType:
+    """`walker` if it provides every member of Walker, else WalkerError naming what is missing."""
+    name = getattr(walker, "__name__", repr(walker))
+    missing = [m for m in MEMBERS if not hasattr(walker, m)]
+    if missing:
+        raise WalkerError(f"walker {name} is missing {', '.join(missing)} (a walker provides {', '.join(MEMBERS)}; "
+                          "see bipedsim/walkers.py)")
+    not_callable = [m for m in CALLABLE if not callable(getattr(walker, m))]
+    if not_callable:
+        raise WalkerError(f"walker {name}: {', '.join(not_callable)} must be callable")
+    if not isinstance(walker.TABLES, ModelTables):
+        raise WalkerError(f"walker {name}: TABLES must be a bipedsim.walkers.ModelTables")
+    unsourced = sorted(set(walker.CASES) - set(walker.CASE_SOURCES))
+    if unsourced:
+        raise WalkerError(f"walker {name}: no CASE_SOURCES for {', '.join(unsourced)}")
+    return walker
+
+
+def declares_walker(package: Path) -> bool:
+    """True if the package's __init__.py assigns MODEL at top level (read, not imported)."""
+    init = package / "__init__.py"
+    if not init.is_file():
+        return False
+    tree = ast.parse(init.read_text())
+    return any(isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "MODEL" for t in node.targets)
+               for node in tree.body)
+
+
+@cache
+def walkers() -> dict[str, ModuleType]:
+    """Every walker package under bipedsim/, checked, by the name of the model it walks."""
+    found = {}
+    for package in sorted(p for p in PACKAGE.iterdir() if p.is_dir() and declares_walker(p)):
+        walker = check_walker(importlib.import_module(f"{__package__}.{package.name}"))
+        if walker.MODEL in found:
+            raise WalkerError(f"two walkers for model {walker.MODEL}: {found[walker.MODEL].__name__}, {walker.__name__}")
+        found[walker.MODEL] = walker
+    return found
+
+
+def walker_of_model(model: str) -> ModuleType:
+    try:
+        return walkers()[model]
+    except KeyError:
+        raise ValueError(f"no walker for model {model!r}; walkers: {', '.join(walkers())}") from None
