@@ -167,6 +167,27 @@ def c_library(src: Path, *int_functions: str) -> ctypes.CDLL:
     return lib
 
 
+class CallBinding(ctypes.Structure):
+    """One function in CasADi's C calling convention with its buffers (C's fn_t in steploop.c and
+    feasible.c): what C loops call directly; `call()` calls it once from Python."""
+
+    _fields_ = [("f", ctypes.c_void_p), ("arg", ctypes.POINTER(_c_double_p)), ("res", ctypes.POINTER(_c_double_p)),
+                ("iw", ctypes.POINTER(ctypes.c_longlong)), ("w", _c_double_p)]
+
+    @classmethod
+    def of(cls, f, arg, res, iw, w) -> "CallBinding":
+        binding = cls(ctypes.cast(f, ctypes.c_void_p).value, ctypes.cast(arg, ctypes.POINTER(_c_double_p)),
+                      ctypes.cast(res, ctypes.POINTER(_c_double_p)), ctypes.cast(iw, ctypes.POINTER(ctypes.c_longlong)),
+                      ctypes.cast(w, _c_double_p))
+        binding.keep = (f, arg, res, iw, w)  # the buffers live as long as the binding
+        binding.call_c = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(_c_double_p), ctypes.POINTER(_c_double_p),
+                                          ctypes.POINTER(ctypes.c_longlong), _c_double_p, ctypes.c_int)(binding.f)
+        return binding
+
+    def call(self) -> int:
+        return self.call_c(self.arg, self.res, self.iw, self.w, 0)
+
+
 class _Buffers:
     """A generated function's preallocated buffers: `inputs` are dense float64 vectors the
     caller may fill in place, `outputs` dense column-major arrays reused by every call (tuples:
@@ -208,6 +229,10 @@ class CompiledFunction(_Buffers):
         if self._f(*self._args):
             raise RuntimeError(f"{self.name} returned an error")
         return self.outputs
+
+    def binding(self) -> CallBinding:
+        """The function and its buffers for C code to call (the engine's inner loop, the feasible step)."""
+        return CallBinding.of(self._f, self._arg, self._res, self._iw, self._w)
 
 
 class CasadiFunction(_Buffers):

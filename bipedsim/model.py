@@ -81,6 +81,11 @@ class Model:
         self.backend, self.functions = load_functions(name, backend)
         self._point_index = {k: i for i, k in enumerate(self.points)}
 
+    def workspace(self) -> "Workspace":
+        """A run's own data on this Model: fresh buffers of every function (on the same loaded library),
+        so that runs sharing one Model never overwrite each other's parameters or controller vectors."""
+        return Workspace(self)
+
     @property
     def n(self) -> int:
         return len(self.coordinates)
@@ -234,6 +239,15 @@ class Model:
         lines += [f"    {k:<18} {self.params[k]:<10.6g} {i.unit:<7} {i.description}"
                   for k, i in self.parameter_info.items()]
         return "\n".join(lines)
+
+
+class Workspace:
+    """One run's function buffers and parameter vector (Pinocchio's Data to the Model's Model)."""
+
+    def __init__(self, model: Model):
+        self.model = model
+        self.p = model.p.copy()
+        _, self.functions = load_functions(model.name, model.backend)
 
 
 def load_model(name: str, backend: str | None = None, **params) -> Model:

@@ -14,18 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .backend import c_library
+from .backend import CallBinding as FnStruct, c_library
 
 SOURCE = Path(__file__).with_name("steploop.c")
 CAPACITY = 4096  # samples per call; a fuller buffer only costs one more call
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 CODES = {0: "done", 1: "crossed", 2: "full", 3: "max_steps", -1: "nonfinite", -2: "too_small", -3: "guard_nonfinite",
          -4: "step_failed"}
-
-
-class FnStruct(ctypes.Structure):  # fn_t: a function with the CasADi calling convention and its buffers
-    _fields_ = [("f", ctypes.c_void_p), ("arg", ctypes.POINTER(DOUBLE_P)), ("res", ctypes.POINTER(DOUBLE_P)),
-                ("iw", ctypes.POINTER(ctypes.c_longlong)), ("w", DOUBLE_P)]
 
 
 class _Options(ctypes.Structure):
@@ -49,10 +44,8 @@ def library() -> ctypes.CDLL:
 
 
 def fn_struct(cf) -> FnStruct:
-    """The fn_t of a compiled function (anything with _f, _arg, _res, _iw, _w: bipedsim.backend.CompiledFunction)."""
-    return FnStruct(ctypes.cast(cf._f, ctypes.c_void_p).value, ctypes.cast(cf._arg, ctypes.POINTER(DOUBLE_P)),
-               ctypes.cast(cf._res, ctypes.POINTER(DOUBLE_P)), ctypes.cast(cf._iw, ctypes.POINTER(ctypes.c_longlong)),
-               ctypes.cast(cf._w, DOUBLE_P))
+    """The fn_t of a compiled function: its public binding (bipedsim.backend.CompiledFunction.binding)."""
+    return cf.binding()
 
 
 def _ptr(a: np.ndarray):

@@ -39,16 +39,17 @@ def library() -> ctypes.CDLL:
 
 
 class _Step:
-    """A C step with the buffers StepLoop reads (as bipedsim.backend.CompiledFunction)."""
+    """A C step with its buffers, bound as StepLoop calls it (as bipedsim.backend.CompiledFunction.binding)."""
 
     def __init__(self, f, ctx_ptr, sizes: list[int], n_out: list[int]):
-        self._f = f
         self.inputs = tuple(np.zeros(n) for n in sizes)
         self.outputs = tuple(np.zeros((n, 1), order="F") for n in n_out)
-        self._arg = (DOUBLE_P * len(sizes))(*[a.ctypes.data_as(DOUBLE_P) for a in self.inputs])
-        self._res = (DOUBLE_P * len(n_out))(*[a.ctypes.data_as(DOUBLE_P) for a in self.outputs])
-        self._iw = (ctypes.c_longlong * 1)()
-        self._w = ctypes.cast(ctx_ptr, DOUBLE_P)
+        arg = (DOUBLE_P * len(sizes))(*[a.ctypes.data_as(DOUBLE_P) for a in self.inputs])
+        res = (DOUBLE_P * len(n_out))(*[a.ctypes.data_as(DOUBLE_P) for a in self.outputs])
+        self._binding = FnStruct.of(f, arg, res, (ctypes.c_longlong * 1)(), ctypes.cast(ctx_ptr, DOUBLE_P))
+
+    def binding(self) -> FnStruct:
+        return self._binding
 
 
 class FeasibleSteps:
@@ -95,7 +96,7 @@ class FeasibleSteps:
         st.inputs[1][0], st.inputs[2][0] = t, h
         for buf, value in zip(st.inputs[3:], inputs, strict=True):
             buf[:] = value
-        if st._f(st._arg, st._res, st._iw, st._w, 0):
+        if st.binding().call():
             raise RuntimeError(f"the feasible step's generated functions failed at t={t:.6g}")
         return st.outputs[0][:, 0].copy(), st.outputs[1][:, 0].copy()  # non-finite: the engine says so
 

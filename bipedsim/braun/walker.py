@@ -204,6 +204,7 @@ class BraunWalk:
         self.in_c = in_c  # False: every step in Python (the reference for the C paths)
         self.params = model_parameters(settings, model_params)
         self.model = load_model("braun7", **self.params)
+        self.workspace = self.model.workspace()  # this run's buffers
         self.controller_params = controller_parameters(settings, self.params)
         self.system = BraunSystem(self.model, settings,
                                   [self.controller_params[k] for k in self.model.parameter_info])
@@ -272,7 +273,7 @@ class BraunWalk:
 
     def phase(self, name: str) -> Phase:
         mode = self.modes[name]
-        f_step, f_guard = self.model.functions["gauss_step"], self.model.functions["gauss_guards"]
+        f_step, f_guard = self.workspace.functions["gauss_step"], self.workspace.functions["gauss_guards"]
         p, c, m = self.p_of(mode), self.control_vector(mode), row_mask(mode.items)
         lock = self.system.locked(mode.states)
         big = 1e9
@@ -345,13 +346,13 @@ class BraunWalk:
 
     def _feasible_mode_loop(self, mode: Mode, inputs) -> "ModeLoop | None":
         """The C inner loop on the feasible reading's C step, when the model is compiled."""
-        fns = self.model.functions["gauss_affine"], self.model.functions["gauss_guards"]
+        fns = self.workspace.functions["gauss_affine"], self.workspace.functions["gauss_guards"]
         if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
             return None
         if self._feasible_steps is None:
             from .feasible_loop import FeasibleSteps
 
-            self._feasible_steps = FeasibleSteps(self.model, self.system.watch_omega, self.system.friction_limit)
+            self._feasible_steps = FeasibleSteps(self.workspace, self.system.watch_omega, self.system.friction_limit)
             self._feasible_loop = StepLoop(self._feasible_steps.step, self._feasible_steps.fsal,
                                            margin=np.zeros(len(GUARD_SPECS)))
         steps = self._feasible_steps
@@ -359,7 +360,7 @@ class BraunWalk:
 
     def _mode_loop(self, inputs) -> "ModeLoop | None":
         """The engine's C inner loop for a mode, when the model is compiled."""
-        fns = self.model.functions["gauss_loop_step"], self.model.functions["gauss_loop_step_fsal"]
+        fns = self.workspace.functions["gauss_loop_step"], self.workspace.functions["gauss_loop_step_fsal"]
         if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
             return None
         if self._loop is None:

@@ -60,14 +60,14 @@ def other(side: str) -> str:
 class CompiledPhase:
     """The compiled functions of one controlled phase, with its controller vector c."""
 
-    def __init__(self, model, name: str):
+    def __init__(self, model, name: str, workspace=None):
         self.name = name
         meta = model.phases[name]
         self.params = tuple(meta["params"])
         self.guard_names = tuple(meta["guards"])
         self.monitor_names = tuple(meta["monitors"])
         self.outputs, self.force_outputs = tuple(meta["outputs"]), tuple(meta["force_outputs"])
-        fn = model.functions
+        fn = (workspace or model.workspace()).functions  # this run's buffers: c is written into them
         self._step, self._guards = fn[f"{name}_step"], fn[f"{name}_guards"]
         self._step_fsal = fn[f"{name}_step_fsal"]
         self._closed, self._monitors = fn[f"{name}_closed_loop"], fn[f"{name}_monitors"]
@@ -211,7 +211,8 @@ class OlensekWalker:
         self.case, self.s = case, settings
         self.settings0 = settings  # the run's settings at its start (--at changes replace self.s)
         self.model = load_model("olensek8", **model_params)
-        self.phases = {name: CompiledPhase(self.model, name) for name in self.model.phases}
+        workspace = self.model.workspace()
+        self.phases = {name: CompiledPhase(self.model, name, workspace) for name in self.model.phases}
         self.adaptation = PushOffAdaptation(settings["v_gait_d"], settings["kp_step"], settings["kd_step"],
                                             settings["Ldot_init"])
         self.x0 = initial_state(self.model, settings)
