@@ -7,7 +7,7 @@ A control module defines `export(sxm, function_set) -> dict`: it adds its Functi
 from dataclasses import dataclass
 from types import ModuleType
 
-from . import braun7, braun7_control, olensek8, olensek8_control
+from . import braun7, braun7_control, olensek8, olensek8_control, rabbit, rabbit_control
 
 
 @dataclass(frozen=True)
@@ -20,4 +20,5 @@ class Spec:
         return tuple(m for m in (self.model, self.control) if m is not None)
 
 
-MODELS = {"olensek8": Spec(olensek8, olensek8_control), "braun7": Spec(braun7, braun7_control)}
+MODELS = {"olensek8": Spec(olensek8, olensek8_control), "braun7": Spec(braun7, braun7_control),
+          "rabbit": Spec(rabbit, rabbit_control)}
