@@ -10,9 +10,9 @@ from .settings import SettingsTable
 
 @cache
 def walkers() -> dict[str, ModuleType]:
-    from . import braun, olensek
+    from . import braun, olensek, rabbit
 
-    return {"olensek8": olensek, "braun7": braun}
+    return {"olensek8": olensek, "braun7": braun, "rabbit": rabbit}
 
 
 def all_cases() -> list[str]:

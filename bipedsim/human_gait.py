@@ -260,6 +260,8 @@ def compare(result: WalkResult) -> dict | None:
     """The last full gait cycle of the left leg against normal walking; None without one."""
     if len([s for s in result.extra.get("strikes", []) if s["leg"] == "left"]) < 2:
         return None
+    if result.extra.get("human_comparison") is False:  # a walker without clinical joint angles (rabbit)
+        return None
     cyc = last_cycle(result)
     pct = cycle_percent(result.t[cyc])
     values = {k: v[cyc] for k, v in joint_quantities(result).items()}
