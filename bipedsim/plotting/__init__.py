@@ -16,6 +16,10 @@ def figures(result, out: Path) -> list[Path]:
         from . import olensek
 
         return olensek.figures(result, out)
+    if result.model == "rabbit":
+        from ..rabbit.figures import figures as rabbit_figures
+
+        return rabbit_figures(result, out)
     from . import braun
 
     return braun.figures(result, out)

@@ -1,0 +1,43 @@
+"""RABBIT built independently in Pinocchio (relative joints, 3-D bodies), for the tests and the bench.
+
+The plane is x-z with revolute joints about +y (a positive rotation tilts +z towards +x: the
+spec's clockwise-forward angles); the floating base is two prismatic joints at the hip, the
+torso and both femurs hang from it by their absolute angles, each tibia from its femur by the
+knee angle q_tibia - q_femur.  bipedsim.bench.pinocchio_models maps our coordinates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..bench.pinocchio_models import PinModel, _Builder
+
+
+def rabbit(params: dict, coordinates) -> PinModel:
+    c = {k: i for i, k in enumerate(coordinates)}
+    P = params
+    a = np.radians(P["slope_deg"])
+    g = P["gravity"]
+    b = _Builder(len(coordinates), (0, 2), (-g * np.sin(a), 0.0, -g * np.cos(a)))
+    jx = b.joint(0, pin.JointModelPX(), [0, 0, 0], "base_x", {c["x_hip"]: 1})
+    b.body(jx, 0.0, [0, 0, 0], 0.0)
+    hip = b.joint(jx, pin.JointModelPZ(), [0, 0, 0], "base_z", {c["z_hip"]: 1})
+    b.body(hip, 0.0, [0, 0, 0], 0.0)
+    b.frame("hip", hip, [0, 0, 0])
+    tor = b.joint(hip, pin.JointModelRY(), [0, 0, 0], "torso", {c["q_torso"]: 1})
+    b.body(tor, P["torso_mass"], [0, 0, P["torso_com"]], P["torso_inertia"])
+    b.frame("torso_top", tor, [0, 0, P["torso_length"]])
+    b.frame("torso_com", tor, [0, 0, P["torso_com"]])
+    for side in ("left", "right"):
+        lf, lt = P["femur_length"], P["tibia_length"]
+        fe = b.joint(hip, pin.JointModelRY(), [0, 0, 0], f"{side}_hip", {c[f"q_{side}_femur"]: 1})
+        b.body(fe, P["femur_mass"], [0, 0, -P["femur_com"]], P["femur_inertia"])
+        b.frame(f"{side}_knee", fe, [0, 0, -lf])
+        b.frame(f"{side}_femur_com", fe, [0, 0, -P["femur_com"]])
+        ti = b.joint(fe, pin.JointModelRY(), [0, 0, -lf], f"{side}_knee_j",
+                     {c[f"q_{side}_tibia"]: 1, c[f"q_{side}_femur"]: -1})
+        b.body(ti, P["tibia_mass"], [0, 0, -P["tibia_com"]], P["tibia_inertia"])
+        b.frame(f"{side}_toe", ti, [0, 0, -lt])
+        b.frame(f"{side}_tibia_com", ti, [0, 0, -P["tibia_com"]])
+    return b.done()
