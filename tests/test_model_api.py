@@ -118,6 +118,10 @@ def test_casadi_fallback_gives_the_same_numbers(name):
             a, b = f(*inputs), vm.functions[fname](*inputs)
             for x, y in zip(a, b):
                 assert x.shape == y.shape, fname
+                # random inputs can blow a whole integration step up (rabbit's at h ~ 1 s): the same
+                # overflow in both is the same number
+                assert np.array_equal(np.isfinite(x), np.isfinite(y)), fname
+                x, y = x[np.isfinite(x)], y[np.isfinite(y)]
                 if x.size:  # (an empty output: a phase with no force rows has no force residuals)
                     assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x))), fname
 

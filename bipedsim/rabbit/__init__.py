@@ -4,12 +4,30 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..walking import StepRecord, WalkResult, check_run_length
+from ..walking import StepRecord, WalkResult, check_run_length, recorded_summary_extras as summary_extras
 from .cases import CASES, CHANGEABLE, SETTINGS
+from .model_tables import TABLES
 from .walker import RabbitWalker
 
 MODEL = "rabbit"
 DEFAULT_STEPS = 30
+CASE_SOURCES = {case: "RABBIT (Chevallereau et al. 2003; Westervelt et al. 2007); gait: Bezier virtual "
+                      "constraints of our design (docs/modelling.md)" for case in CASES}
+RUN_HELP = f"rabbit: {DEFAULT_STEPS} steps unless --steps or --duration; no --at changes yet"
+
+
+def figures(result, out):
+    from ..plotting.rabbit import figures as rabbit_figures
+
+    return rabbit_figures(result, out)
+
+
+def derived_settings(values: dict) -> dict:
+    return {}  # no `auto` settings
+
+
+def runtime_libraries() -> tuple:
+    return ()  # no C of its own beyond the engine's inner loop
 
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None, duration: float | None,
@@ -23,4 +41,5 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return RabbitWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
 
 
-__all__ = ["CASES", "CHANGEABLE", "MODEL", "SETTINGS", "run"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
+           "figures", "run", "runtime_libraries", "summary_extras"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..bench.pinocchio_models import PinModel, _Builder
+from ..bench.pinocchio_models import Builder, PinModel
 
 
 def rabbit(params: dict, coordinates) -> PinModel:
@@ -19,7 +19,7 @@ def rabbit(params: dict, coordinates) -> PinModel:
     P = params
     a = np.radians(P["slope_deg"])
     g = P["gravity"]
-    b = _Builder(len(coordinates), (0, 2), (-g * np.sin(a), 0.0, -g * np.cos(a)))
+    b = Builder(len(coordinates), (0, 2), (-g * np.sin(a), 0.0, -g * np.cos(a)))
     jx = b.joint(0, pin.JointModelPX(), [0, 0, 0], "base_x", {c["x_hip"]: 1})
     b.body(jx, 0.0, [0, 0, 0], 0.0)
     hip = b.joint(jx, pin.JointModelPZ(), [0, 0, 0], "base_z", {c["z_hip"]: 1})
@@ -38,6 +38,7 @@ def rabbit(params: dict, coordinates) -> PinModel:
         ti = b.joint(fe, pin.JointModelRY(), [0, 0, -lf], f"{side}_knee_j",
                      {c[f"q_{side}_tibia"]: 1, c[f"q_{side}_femur"]: -1})
         b.body(ti, P["tibia_mass"], [0, 0, -P["tibia_com"]], P["tibia_inertia"])
-        b.frame(f"{side}_toe", ti, [0, 0, -lt])
+        for point in ("toe", "ankle", "heel"):  # a point foot: the three coincide
+            b.frame(f"{side}_{point}", ti, [0, 0, -lt])
         b.frame(f"{side}_tibia_com", ti, [0, 0, -P["tibia_com"]])
     return b.done()

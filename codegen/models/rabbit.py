@@ -8,7 +8,8 @@ with the stance leg first; absolute angles and a floating base keep the mass mat
 and let one spec serve both stances (the walker swaps the legs' roles at impact).
 Torques u = (u_left_hip, u_left_knee, u_right_hip, u_right_knee): hip between torso
 (parent) and femur, knee between femur and tibia; positive on the child segment.
-Point feet: `left_toe`, `right_toe` are the tibias' lower ends.
+Point feet: `left_toe`, `right_toe` are the tibias' lower ends; `<side>_ankle` and `<side>_heel`
+name the same point (the names every model has, SPEC.md §3).
 Mass centres measured from each segment's proximal joint (the hip for torso and femur,
 the knee for the tibia): up the torso, down the femur and tibia.
 """
@@ -43,7 +44,8 @@ def _model() -> PlanarModel:
             Body(f"{side}_femur", f"q_{side}_femur", "hip", s["femur_mass"], s["femur_inertia"],
                  (-s["femur_com"], 0), {f"{side}_knee": (-s["femur_length"], 0)}),
             Body(f"{side}_tibia", f"q_{side}_tibia", f"{side}_knee", s["tibia_mass"], s["tibia_inertia"],
-                 (-s["tibia_com"], 0), {f"{side}_toe": (-s["tibia_length"], 0)}),
+                 (-s["tibia_com"], 0), {f"{side}_{point}": (-s["tibia_length"], 0)  # a point foot: the
+                                        for point in ("toe", "ankle", "heel")}),  # names scripts rely on
         ]
 
     bodies = (
