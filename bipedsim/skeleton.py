@@ -79,7 +79,8 @@ class Skeleton:
         """(N, n) q -> the tree's coordinates: root angle phi, base x, base z, then each joint's
         relative angle (bodies order), in radians and metres."""
         q = np.atleast_2d(q)
-        s, cols = self.sign, [s * q[:, self.root.index], q[:, self.base[0]], q[:, self.base[1]]]
+        s = self.sign
+        cols = [s * q[:, self.root.index], q[:, self.base[0]], q[:, self.base[1]]]
         cols += [s * (q[:, b.index] - q[:, self.body(b.parent).index]) for b in self.bodies[1:]]
         return np.column_stack(cols)
 

@@ -85,6 +85,11 @@ class WalkResult:
     extra: dict = field(default_factory=dict)
     # the engine's phase runs (bipedsim.hybrid.Result.entries): (index of the first sample, phase)
     entries: list[tuple[int, str]] = field(default_factory=list)
+    # q_dd at each sample from its phase's dynamics (N, n), and the ground reaction on the robot at
+    # each contact point (name -> (N, 2): along, normal to the ground; zero off contact): what
+    # exporters (bipedsim/opensim_export.py) and animations read; None / {} when a walker has none
+    accelerations: np.ndarray | None = None
+    contact_forces: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self):
         if self.status == "walking" and not self.steps:  # reaching t_end without a step is not walking

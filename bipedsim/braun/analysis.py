@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..walking import StepRecord, WalkResult
-from .system import ITEM_ROW, ITEMS, SIDES, row_mask
+from .system import ITEM_ROW, ITEMS, ROWS, SIDES, row_mask
 
 
 def sample_outputs(walk, phases, x):
@@ -69,6 +69,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     model = walk.model
     t, x = res.t, res.x
     u, lam, lam_d, active, u_eq7, binding = sample_outputs(walk, res.phase, res.x)
+    qdd = np.array([walk.outputs(name, res.x[i])["qdd"] for i, name in enumerate(res.phase)]).reshape(len(t), n)
     forces = np.column_stack([lam[:, 4] + lam[:, 6], lam[:, 5] + lam[:, 7], lam[:, 0] + lam[:, 2],
                               lam[:, 1] + lam[:, 3]])
     w = _dt_weights(t)
@@ -155,6 +156,8 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         inputs=model.inputs, t=t, x=x, phase=res.phase, torques=u, forces=forces, events=res.events,
         steps=steps, settings=dict(walk.settings), params=dict(walk.params), wall_time=wall, setup_time=setup,
         extra=extra | {"lambda": lam, "lambda_desired": lam_d, "active": active}, entries=res.entries,
+        accelerations=qdd, contact_forces={f"{side}_{p}": lam[:, [ROWS.index(f"{side}_{p}_x"), ROWS.index(f"{side}_{p}_z")]]
+                                           for side in SIDES for p in ("heel", "toe")},
     )
 
 

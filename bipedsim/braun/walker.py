@@ -315,12 +315,12 @@ class BraunWalk:
         c = self.control_vector(mode)
         fast = self._feasible_steps is not None
         d = self.system.dynamics(x[:n], x[n:], c, mode.items, mode.watch, feasible=self.system.feasible and not fast)
-        out = {k: d[k] for k in ("u", "u_eq7", "lam", "lam_d")} | {"qp_binding": bool(d["qp"].active) if "qp" in d
+        out = {k: d[k] for k in ("u", "u_eq7", "lam", "lam_d", "qdd")} | {"qp_binding": bool(d["qp"].active) if "qp" in d
                                                                     else False}
         if fast:
             steps = self._feasible_steps
-            out |= {k: v for k, v in steps.outputs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch)
-                                                   ).items() if k != "xdot"}
+            fo = steps.outputs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch))
+            out |= {k: v for k, v in fo.items() if k != "xdot"} | {"qdd": fo["xdot"][n:]}
         self._outputs[key] = out
         return out
 

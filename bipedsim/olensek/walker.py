@@ -369,7 +369,8 @@ class OlensekWalker:
             model="olensek8", case=self.case, status=status, reason=reason, coordinates=self.model.coordinates,
             inputs=self.model.inputs, t=res.t, x=res.x, phase=res.phase, torques=torques, forces=forces,
             events=res.events, steps=self.steps, settings=dict(self.settings0), params=dict(self.model.params),
-            wall_time=wall, setup_time=self.setup_time, entries=res.entries,
+            wall_time=wall, setup_time=self.setup_time, entries=res.entries, accelerations=self.accelerations,
+            contact_forces={"left_toe": forces[:, :2], "right_toe": forces[:, 2:]},
             extra={"impacts": self.impacts, "decoupling_condition": cond, "stats": res.stats,
                    "strikes": self.strikes, "reference_x": xH, "in_contact": in_contact, "weight": weight,
                    "summary": self._summary_extras(cond)},
@@ -406,11 +407,13 @@ class OlensekWalker:
         """Torques, ground reaction forces and decoupling conditioning at every sample."""
         N = len(res.t)
         torques, forces, cond = np.zeros((N, self.model.m)), np.zeros((N, 4)), np.ones(N)
+        self.accelerations = np.zeros((N, self.model.n))
         for name, c, a, b in self.segments(res):
             self.phases[name].set_controller(c)
             for i in range(a, b):
                 out = self.phases[name].closed_loop(res.x[i], res.t[i])
                 torques[i], cond[i] = out["u"], out["cond"]
+                self.accelerations[i] = out["xdot"][self.model.n:]
                 if name.startswith("ss"):
                     forces[i, (0, 1) if name.endswith("left") else (2, 3)] = out["lam"]
                 else:
