@@ -60,11 +60,13 @@ def _run(args) -> int:
     from .hybrid import INTERRUPTS
     from .settings import ChangeSchedule, parse_assignments, parse_changes
 
+    _apply_config(args)
     walker = walker_for(args.case)
-    settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
-    changes = parse_changes(args.at)
+    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
+    changes = args.file_changes + parse_changes(args.at)
     ChangeSchedule(changes, walker.SETTINGS, walker.CHANGEABLE)  # checked before any work
     json_path = output.check_json_path(args.json) if args.json is not None else None
+    extras = _field_extras(args)
     run_dir = output.RunDir.open(args.out) if args.out is not None else None  # locked until the end
     try:
         bar = output.progress(total=args.duration if args.steps is None and args.duration is not None else None,
@@ -92,6 +94,9 @@ def _run(args) -> int:
             result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
                                 on_step=on_step, changes=changes)
         INTERRUPTS.progress = None
+        from .config import run_record
+
+        result.extra["run"] = run_record(args.case, args.steps, args.duration, changes)
         summary = analysis.summary(result)
         if not args.quiet:
             print(output.summary_text(summary))
@@ -102,7 +107,7 @@ def _run(args) -> int:
         if run_dir is not None:
             from .plotting import figures
 
-            written = run_dir.write(result, summary, figures)
+            written = run_dir.write(result, summary, lambda r, d: figures(r, d) + [p for f in extras for p in f(r, d)])
             if not args.quiet:
                 print(f"wrote {', '.join(str(p) for p in written)}")
     finally:
@@ -112,6 +117,81 @@ def _run(args) -> int:
     if interrupt_requested():
         return EXIT_INTERRUPTED
     return result.exit_code()
+
+
+def _apply_config(args) -> None:
+    """--config FILE: the case, settings, --at changes and run length from the file (--set wins,
+    --steps / --duration replace, --at adds)."""
+    args.overrides, args.file_changes = {}, []
+    if args.config is None:
+        if args.case is None:
+            raise ValueError("run needs a case (`python -m bipedsim cases`) or --config FILE")
+        return
+    from .config import load_config
+
+    cfg = load_config(args.config)
+    if args.case is not None and args.case != cfg["case"]:
+        raise ValueError(f"--config {args.config} is for case {cfg['case']}, not {args.case}")
+    args.case, args.overrides, args.file_changes = cfg["case"], cfg["overrides"], cfg["changes"]
+    if args.steps is None and args.duration is None:
+        args.steps, args.duration = cfg["steps"], cfg["duration"]
+
+
+def _field_extras(args) -> list:
+    """--export opensim and --animate: writers of files into the run directory (checked now)."""
+    extras = []
+    if (args.export or args.animate) and args.out is None:
+        raise ValueError("--export and --animate write into the run directory: give --out DIR")
+    if args.export == "opensim":
+        from .opensim_export import export_opensim, require_opensim
+
+        require_opensim()
+        extras.append(export_opensim)
+    if args.animate:
+        from .animation import animate, check_animation_path
+
+        name = "walk.mp4"
+        try:
+            check_animation_path(name, args.speed)
+        except ValueError:  # no imageio-ffmpeg: a GIF
+            name = "walk.gif"
+        extras.append(lambda r, d: [animate(r, d / name, speed=args.speed)["path"]])
+    return extras
+
+
+def _animate(args) -> int:
+    from . import output
+    from .animation import animate, check_animation_path
+    from .cases import settings_table, walker_for
+    from .config import run_record
+    from .settings import ChangeSchedule, parse_assignments, parse_changes
+
+    _apply_config(args)
+    walker = walker_for(args.case)
+    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
+    changes = args.file_changes + parse_changes(args.at)
+    ChangeSchedule(changes, walker.SETTINGS, walker.CHANGEABLE)
+    path = check_animation_path(args.out, args.speed, args.fps)
+    if path.exists() and not path.is_file():
+        raise ValueError(f"--out {args.out} exists and is not a file")
+    with output.progress(desc=args.case, unit=" steps") as bar:
+        result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
+                            on_step=lambda r: bar.update(1), changes=changes)
+    result.extra["run"] = run_record(args.case, args.steps, args.duration, changes)
+    info = animate(result, path, speed=args.speed, fps=args.fps)
+    print(f"wrote {info['path']}: {info['frames']} frames of {info['simulated_s']:.2f} s simulated "
+          f"({result.status}), rendered in {info['render_s']:.1f} s")
+    return result.exit_code()
+
+
+def _cases(args) -> int:
+    from .cases import walkers
+
+    print(f"{'case':<15} {'model':<9} source")
+    for w in walkers().values():
+        for case in w.CASES:
+            print(f"{case:<15} {w.MODEL:<9} {w.SOURCES.get(case, 'not recorded')}")
+    return 0
 
 
 def _trends(args) -> int:
@@ -192,6 +272,11 @@ def _bench(args) -> int:
     return bench_main(quick=args.quick, json_path=args.json)
 
 
+def _config_arguments(p) -> None:
+    p.add_argument("--config", metavar="FILE", help="the case, settings, --at changes and run length from a TOML "
+                   "file or a run's settings.json (--set wins over it)")
+
+
 def main(argv=None) -> int:
     from . import __version__
 
@@ -229,7 +314,8 @@ def main(argv=None) -> int:
                "    QP; it falls from rest, so start it on the walking cycle: --set init_from=cycle\n"
                "  physical, physical_locked: release on the real forces of eq. (7); they fall in the first step\n"
                "docs/modelling.md gives each reading and what it measured.")
-    p.add_argument("case")
+    p.add_argument("case", nargs="?", help="the case (`python -m bipedsim cases`); optional with --config")
+    _config_arguments(p)
     p.add_argument("--steps", type=int, help="steps to walk (olensek8 default: 60)")
     p.add_argument("--duration", type=float, help="simulated seconds to walk")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -242,7 +328,26 @@ def main(argv=None) -> int:
     p.add_argument("--out", metavar="DIR", help="write trajectory (.npz, .csv), events, summary and figures")
     p.add_argument("--json", metavar="FILE", help="write the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no table, no summary")
+    p.add_argument("--export", choices=["opensim"], help="also write an OpenSim model, motion, ground reactions "
+                   "and joint moments into DIR (model.osim, motion.mot, grf.mot, ...; needs bipedsim[field])")
+    p.add_argument("--animate", action="store_true", help="also write an animation, DIR/walk.mp4 (walk.gif "
+                   "without imageio-ffmpeg)")
+    p.add_argument("--speed", type=float, default=1.0, help="animation speed, a factor of real time (default 1)")
     p.set_defaults(func=_run)
+    p = sub.add_parser("animate", help="walk a case and write its animation (a stick figure, .mp4 or .gif)")
+    p.add_argument("case", nargs="?", help="the case; optional with --config")
+    _config_arguments(p)
+    p.add_argument("--steps", type=int, help="steps to walk")
+    p.add_argument("--duration", type=float, help="simulated seconds to walk")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a setting (repeatable)")
+    p.add_argument("--at", nargs=2, action="append", default=[], metavar=("TIME", "NAME=VALUE"),
+                   help="change a controller setting during the run (as in run)")
+    p.add_argument("--out", default="walk.mp4", metavar="FILE", help="walk.mp4 (default) or walk.gif")
+    p.add_argument("--speed", type=float, default=1.0, help="a factor of real time (default 1)")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second of the file (default 25)")
+    p.set_defaults(func=_animate)
+    p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
+    p.set_defaults(func=_cases)
     p = sub.add_parser("trends", help="olensek8: the paper's trends across case1..case7 on settled cycles")
     p.add_argument("--steps", type=int, default=60)
     p.add_argument("--json", metavar="FILE")

@@ -184,7 +184,9 @@ def write_run(result: WalkResult, summary: dict, out: Path) -> list[Path]:
     atomic_write(out / "trajectory.csv", trajectory)
     atomic_write(out / "events.csv", events)
     write_json(out / "summary.json", summary)
-    write_json(out / "settings.json", {"settings": result.settings, "params": result.params})
+    # with the case, run length and --at changes (bipedsim/config.py): `run --config settings.json` repeats it
+    write_json(out / "settings.json", {"model": result.model, "case": result.case, **result.extra.get("run", {}),
+                                       "settings": result.settings, "params": result.params})
     return [out / k for k in RUN_FILES]
 
 

@@ -12,6 +12,8 @@ from .cases import start as derived_settings
 from .walker import OlensekWalker
 
 MODEL = "olensek8"
+SOURCES = {case: f"Olensek & Matjacic (2010), Table 2, {case.replace('case', 'case ')} (v_gait_d {c['v_gait_d']} m/s, "
+                 f"q_T_d {c['q_T_d']} rad, Ldot_st_ankle_v_d {c['Ldot_st_ankle_v_d']} m/s)" for case, c in CASES.items()}
 DEFAULT_STEPS = 60
 
 
@@ -32,4 +34,4 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["CASES", "CHANGEABLE", "MODEL", "SETTINGS", "derived_settings", "run"]
+__all__ = ["CASES", "CHANGEABLE", "MODEL", "SETTINGS", "SOURCES", "derived_settings", "run"]
