@@ -45,6 +45,10 @@ def require_opensim():
     try:
         import opensim
     except ImportError as exc:
+        if "casadi" in str(exc):  # opensim's wheel bundles its own casadi: the two cannot share a process
+            raise ValueError("opensim cannot load in a process that has loaded casadi (its wheel carries another "
+                             "casadi build); export from a fresh process (bipedsim's compiled models do not import "
+                             f"casadi): {exc}") from None
         raise ValueError(f"OpenSim export needs the opensim package ({exc}): pip install 'bipedsim[field]'") from None
     return opensim
 

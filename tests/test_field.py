@@ -14,6 +14,31 @@ from bipedsim.cli import main
 
 HAVE_OPENSIM = importlib.util.find_spec("opensim") is not None
 needs_opensim = pytest.mark.skipif(not HAVE_OPENSIM, reason="opensim is not installed: pip install 'bipedsim[field]'")
+FRESH = "runs in a fresh process (test_opensim_tests_in_a_fresh_process): opensim's bundled casadi cannot load " \
+        "beside the casadi other tests imported"
+
+
+def opensim_here():
+    """opensim, or a skip when this process has loaded casadi (the fresh-process test runs it then)."""
+    try:
+        import opensim
+    except ImportError as exc:
+        if "casadi" in str(exc):
+            pytest.skip(FRESH)
+        raise
+    return opensim
+
+
+@needs_opensim
+def test_opensim_tests_in_a_fresh_process():
+    """The OpenSim tests in a process of their own when this one has casadi loaded."""
+    import subprocess
+
+    if "casadi" not in sys.modules:
+        pytest.skip("the OpenSim tests run in this process")
+    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__, "-k",
+                          "(opensim or timeseriestable or exported_moments) and not fresh_process", "-rs"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and " skipped" not in out.stdout.splitlines()[-1], out.stdout[-3000:]
 RUNS = {"case3": {"steps": 8, "duration": None}, "braun-nominal": {"steps": None, "duration": 4.0}}
 
 
@@ -29,6 +54,9 @@ def walk(request):
 @pytest.fixture(scope="module")
 def exported(walk, tmp_path_factory):
     from bipedsim.opensim_export import export_opensim
+
+    if HAVE_OPENSIM:
+        opensim_here()
 
     out = tmp_path_factory.mktemp(walk.case)
     export_opensim(walk, out)
@@ -54,7 +82,7 @@ def test_opensim_inverse_dynamics_equals_the_torques(exported):
     """OpenSim's InverseDynamicsSolver on the exported model, kinematics (motion, speeds,
     accelerations) and ground reactions (external_loads.xml) over a settled cycle: its joint
     moments are ours to 1e-6 of each joint's peak, its base forces vanish."""
-    import opensim as osim
+    osim = opensim_here()
 
     result, out = exported
     m = osim.Model(str(out / "model.osim"))
@@ -111,7 +139,7 @@ def test_opensim_inverse_dynamics_tool(exported):
     numerics allow agreement to about 0.1-0.5% of a joint's peak (median over the cycle); the
     velocity jumps at impacts defeat a spline near them (speeds.sto and accelerations.sto hold
     the exact rates: the test above)."""
-    import opensim as osim
+    osim = opensim_here()
 
     result, out = exported
     t0, t1 = _cycle_times(result)
@@ -136,7 +164,7 @@ def test_opensim_inverse_dynamics_tool(exported):
 
 @needs_opensim
 def test_files_read_by_timeseriestable(exported):
-    import opensim as osim
+    osim = opensim_here()
 
     from bipedsim.opensim_export import coordinate_names
 
