@@ -62,7 +62,10 @@ def walk(tmp_path, case, length, values, out: bool, capsys) -> int:
         assert summary["reason"].strip() and summary["status"] in err, err
     if out:
         assert strict_json(od / "summary.json") == {k: v for k, v in summary.items() if k not in ("settings", "params")}
-        assert strict_json(od / "settings.json") == {"settings": summary["settings"], "params": summary["params"]}
+        saved = strict_json(od / "settings.json")  # with the case, length and --at changes (run --config repeats it)
+        assert {k: saved[k] for k in ("settings", "params")} == {"settings": summary["settings"],
+                                                                 "params": summary["params"]}
+        assert saved["case"] == case
         with np.load(od / "trajectory.npz") as npz:
             t = npz["t"]
             for k in ("t", "q", "qd", "torques", "forces"):
