@@ -42,6 +42,12 @@ FILES = ("model.osim", "motion.mot", "speeds.sto", "accelerations.sto", "grf.mot
 
 
 def require_opensim():
+    """The opensim module (a ValueError saying how to install it).  Importing it puts its own folder
+    on LD_LIBRARY_PATH and PATH of os.environ (its __init__, Linux too): restored here, or every
+    later subprocess would load its bundled libcasadi instead of casadi's."""
+    import os
+
+    saved = {k: os.environ.get(k) for k in ("LD_LIBRARY_PATH", "PATH", "SIMBODY_HOME")}
     try:
         import opensim
     except ImportError as exc:
@@ -50,6 +56,12 @@ def require_opensim():
                              "casadi build); export from a fresh process (bipedsim's compiled models do not import "
                              f"casadi): {exc}") from None
         raise ValueError(f"OpenSim export needs the opensim package ({exc}): pip install 'bipedsim[field]'") from None
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     return opensim
 
 

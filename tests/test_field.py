@@ -20,13 +20,14 @@ FRESH = "runs in a fresh process (test_opensim_tests_in_a_fresh_process): opensi
 
 def opensim_here():
     """opensim, or a skip when this process has loaded casadi (the fresh-process test runs it then)."""
+    from bipedsim.opensim_export import require_opensim
+
     try:
-        import opensim
-    except ImportError as exc:
+        return require_opensim()  # it also keeps opensim's LD_LIBRARY_PATH out of later subprocesses
+    except ValueError as exc:
         if "casadi" in str(exc):
             pytest.skip(FRESH)
         raise
-    return opensim
 
 
 @needs_opensim
@@ -163,6 +164,15 @@ def test_opensim_inverse_dynamics_tool(exported):
 
 
 @needs_opensim
+@needs_opensim
+def test_opensim_leaves_the_environment_alone():
+    import os
+
+    before = dict(os.environ)
+    opensim_here()
+    assert dict(os.environ) == before
+
+
 def test_files_read_by_timeseriestable(exported):
     osim = opensim_here()
 
