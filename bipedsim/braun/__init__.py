@@ -15,9 +15,9 @@ from .model_tables import TABLES
 from .walker import run
 
 MODEL = "braun7"
-CASE_SOURCES = {"braun-nominal": "Braun & Goldfarb (2009), Fig. 4 and Table II",
-                "braun-fast": "Braun & Goldfarb (2009), Fig. 5 and Table II",
-                "braun-slow": "Braun & Goldfarb (2009), Fig. 6 and Table II"}
+CASE_SOURCES = {"braun-nominal": "Braun & Goldfarb (2009), Table II, Fig. 4 (nominal gait, 0.88 m/s)",
+                "braun-fast": "Braun & Goldfarb (2009), Table II, Fig. 5 (fast gait, 0.96 m/s)",
+                "braun-slow": "Braun & Goldfarb (2009), Table II, Fig. 6 (slow gait, 0.6 m/s)"}
 RUN_HELP = (
     "braun7: 10 s unless --steps or --duration; --at changes apply at a heel strike at or after TIME.\n"
     f"braun7 contact release (--set contact_release=..., one of {', '.join(RELEASE_READINGS)}):\n"

@@ -17,7 +17,9 @@ from .walker import OlensekWalker
 
 MODEL = "olensek8"
 DEFAULT_STEPS = 60
-CASE_SOURCES = {case: "Olensek & Matjacic (2010), Table 2" for case in CASES}
+CASE_SOURCES = {case: f"Olensek & Matjacic (2010), Table 2, {case.replace('case', 'case ')} (v_gait_d {c['v_gait_d']} "
+                      f"m/s, q_T_d {c['q_T_d']} rad, Ldot_st_ankle_v_d {c['Ldot_st_ankle_v_d']} m/s)"
+                for case, c in CASES.items()}
 RUN_HELP = (f"olensek8: {DEFAULT_STEPS} steps unless --steps or --duration; --at changes apply at the first "
             "single-support start at or after TIME")
 

@@ -30,7 +30,7 @@ from ..contact import hold_points
 from ..hybrid import DOPRI5_A, DOPRI5_C
 from . import references
 from .between_step import gait_speed
-from .walker import OlensekWalker, other
+from .walker import other
 
 _A = [np.array(row) for row in DOPRI5_A]
 
