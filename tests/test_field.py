@@ -12,6 +12,8 @@ from bipedsim.analysis import last_cycle
 from bipedsim.cases import settings_table, walker_for
 from bipedsim.cli import main
 
+from .conftest import tables
+
 HAVE_OPENSIM = importlib.util.find_spec("opensim") is not None
 needs_opensim = pytest.mark.skipif(not HAVE_OPENSIM, reason="opensim is not installed: pip install 'bipedsim[field]'")
 FRESH = "runs in a fresh process (test_opensim_tests_in_a_fresh_process): opensim's bundled casadi cannot load " \
@@ -70,7 +72,7 @@ def test_skeleton_rebuilds_the_mass_matrix(model):
     sk = skeleton(model)  # raises unless M(q) rebuilt from the bodies is the model's
     assert len(sk.bodies) == model.m + 1 and sk.root.parent is None
     assert sorted(b.input for b in sk.bodies[1:]) == sorted(model.inputs)
-    assert sk.sign == (-1 if model.name == "olensek8" else 1)
+    assert sk.sign == tables(model).angle_sense  # clockwise (olensek8, rabbit) or counter-clockwise (braun7)
 
 
 def _cycle_times(result):

@@ -11,8 +11,8 @@ from .walker import RabbitWalker
 
 MODEL = "rabbit"
 DEFAULT_STEPS = 30
-CASE_SOURCES = {case: "RABBIT (Chevallereau et al. 2003; Westervelt et al. 2007); gait: Bezier virtual "
-                      "constraints of our design (docs/modelling.md)" for case in CASES}
+CASE_SOURCES = {case: "RABBIT: Chevallereau et al. (2003), Table 1; Westervelt et al. (2007), Table 6.3; the gait: "
+                      "Bezier virtual constraints of our design (docs/modelling.md)" for case in CASES}
 RUN_HELP = f"rabbit: {DEFAULT_STEPS} steps unless --steps or --duration; no --at changes yet"
 
 
