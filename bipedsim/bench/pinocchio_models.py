@@ -96,6 +96,19 @@ class Builder:
     def done(self):
         return PinModel(self.model, self.model.createData(), np.array(self.rows), self.plane, self.frames)
 
+    @classmethod
+    def floating_base(cls, params: dict, coordinates, x: str, z: str, base_mass: float = 0.0):
+        """A builder for a planar floating base: prismatic x and z joints on coordinates x, z in
+        the x-z plane, gravity tilted by slope_deg; returns (builder, the base's joint id)."""
+        c = {k: i for i, k in enumerate(coordinates)}
+        a, g = np.radians(params["slope_deg"]), params["gravity"]
+        b = cls(len(coordinates), (0, 2), (-g * np.sin(a), 0.0, -g * np.cos(a)))
+        jx = b.joint(0, pin.JointModelPX(), [0, 0, 0], "base_x", {c[x]: 1})
+        b.body(jx, 0.0, [0, 0, 0], 0.0)
+        base = b.joint(jx, pin.JointModelPZ(), [0, 0, 0], "base_z", {c[z]: 1})
+        b.body(base, base_mass, [0, 0, 0], 0.0)
+        return b, base
+
 
 def builder(name: str):
     """The independent Pinocchio build of model `name`, kept beside its walker (its TABLES.pinocchio)."""

@@ -6,7 +6,6 @@ rigid bodies; bipedsim/bench/pinocchio_models.py has the shared builder): the pl
 
 from __future__ import annotations
 
-import numpy as np
 import pinocchio as pin
 
 from ..bench.pinocchio_models import Builder, PinModel
@@ -15,13 +14,7 @@ from ..bench.pinocchio_models import Builder, PinModel
 def build(params: dict, coordinates) -> PinModel:
     c = {k: i for i, k in enumerate(coordinates)}
     P = params
-    a = np.radians(P["slope_deg"])
-    g = P["gravity"]
-    b = Builder(len(coordinates), (0, 2), (-g * np.sin(a), 0.0, -g * np.cos(a)))
-    jx = b.joint(0, pin.JointModelPX(), [0, 0, 0], "base_x", {c["xH"]: 1})
-    b.body(jx, 0.0, [0, 0, 0], 0.0)
-    hip = b.joint(jx, pin.JointModelPZ(), [0, 0, 0], "base_z", {c["zH"]: 1})
-    b.body(hip, P["hip_mass"], [0, 0, 0], 0.0)
+    b, hip = Builder.floating_base(P, coordinates, "xH", "zH", P["hip_mass"])
     b.frame("hip", hip, [0, 0, 0])
     pel = b.joint(hip, pin.JointModelRY(), [0, 0, 0], "hip_pelvis", {c["qP"]: 1})
     b.body(pel, P["pelvis_mass"], [0, 0, P["pelvis_com"]], P["pelvis_inertia"])

@@ -8,7 +8,6 @@ knee angle q_tibia - q_femur.  bipedsim.bench.pinocchio_models maps our coordina
 
 from __future__ import annotations
 
-import numpy as np
 import pinocchio as pin
 
 from ..bench.pinocchio_models import Builder, PinModel
@@ -17,13 +16,7 @@ from ..bench.pinocchio_models import Builder, PinModel
 def rabbit(params: dict, coordinates) -> PinModel:
     c = {k: i for i, k in enumerate(coordinates)}
     P = params
-    a = np.radians(P["slope_deg"])
-    g = P["gravity"]
-    b = Builder(len(coordinates), (0, 2), (-g * np.sin(a), 0.0, -g * np.cos(a)))
-    jx = b.joint(0, pin.JointModelPX(), [0, 0, 0], "base_x", {c["x_hip"]: 1})
-    b.body(jx, 0.0, [0, 0, 0], 0.0)
-    hip = b.joint(jx, pin.JointModelPZ(), [0, 0, 0], "base_z", {c["z_hip"]: 1})
-    b.body(hip, 0.0, [0, 0, 0], 0.0)
+    b, hip = Builder.floating_base(P, coordinates, "x_hip", "z_hip")
     b.frame("hip", hip, [0, 0, 0])
     tor = b.joint(hip, pin.JointModelRY(), [0, 0, 0], "torso", {c["q_torso"]: 1})
     b.body(tor, P["torso_mass"], [0, 0, P["torso_com"]], P["torso_inertia"])

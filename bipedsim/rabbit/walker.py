@@ -21,7 +21,7 @@ import numpy as np
 from ..contact import energy_loss, hold_points
 from ..hybrid import NON_FINITE, Result, Stop, simulate
 from ..model import load_model
-from ..olensek.walker import CompiledPhase
+from ..olensek.walker import CompiledPhase, other
 from ..walking import KEPT_STATUSES, StepRecord, WalkResult, integrator_limit
 from . import cases
 
@@ -37,10 +37,6 @@ FALLS = {
     "torso_down": "the torso touched the ground",
     "singular_decoupling": "the decoupling matrix became singular (conditioning below cond_min)",
 }
-
-
-def other(side: str) -> str:
-    return SIDES[1 - SIDES.index(side)]
 
 
 def relabel(model, x: np.ndarray) -> np.ndarray:
