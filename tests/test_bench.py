@@ -159,10 +159,10 @@ def test_stride_map_sensitivities_agree_with_finite_differences():
     z = sm.settle(10)
     ev, J = StrideSensitivity(sm, backend="casadi").jacobian(z)
     ev_fd, J_fd = sm.multipliers(z, eps=1e-4)
-    assert rel_err(J, J_fd) < 1e-4  # the sharp check: measured 3e-6 on the human-like gait
-    # eigenvalues amplify J's differences (the map is far from normal): the differences' own leading
-    # multipliers move by 3.5e-3 between eps 1e-4 and 1e-5 (integration noise), the sensitivities' lie
-    # within 4.3e-4 of those at 1e-4
+    assert rel_err(J, J_fd) < 1e-4  # the sharp check: measured 3.1e-6 on the human-like gait
+    # eigenvalues amplify J's differences (the map is far from normal): the differences' own
+    # multipliers move by 1.0e-2 between eps 1e-4 and 1e-5 (integration noise), the sensitivities'
+    # lie within 1.6e-4 of those at 1e-4
     assert multiplier_error(ev, ev_fd) < 1e-3
     assert np.max(np.abs(ev)) < 1  # the settled gait is a stable limit cycle
 

@@ -267,3 +267,27 @@ def test_at_applies_at_a_single_support_start_and_the_gait_settles_at_the_new_sp
     assert np.mean([s.speed for s in changed.steps[k - 4:k - 1]]) > 0.95  # before: near the old target 1.0
     with pytest.raises(ValueError, match="cannot change during a run.*v_gait_d"):
         run("case3", dict(settings), params, steps=3, duration=None, changes=[(1.0, "init_vx", 0.9)])
+
+
+def test_the_leading_multiplier_is_the_rate_at_which_simulation_forgets_a_perturbation():
+    """Along the leading eigenvector a small perturbation's left-eigenvector component shrinks by
+    |lambda| per stride in simulation: the multipliers are the map's on the section, not those of
+    a sheared chart (with the plain null-space basis case3's came out 0.70, simulation says 0.60)."""
+    import scipy.linalg as sl
+
+    settings, params = settings_table("case3").resolve("case3", {})
+    P = StrideMap("case3", settings, params)
+    z = P.settle(40)
+    _, J = P.multipliers(z, eps=1e-4)
+    lam, left, right = sl.eig(J, left=True)
+    i = int(np.argmax(np.abs(lam)))
+    B = P.tangent_basis(z)
+    zk = z + 1e-3 * B @ np.real(right[:, i])
+    zk[: 2 * P.n] = P.consistent(zk[: 2 * P.n])
+    c = []
+    for _ in range(5):
+        c.append(np.vdot(left[:, i], B.T @ (zk - z)))
+        zk, status = P(zk)
+        assert status == "walking"
+    rates = np.abs(np.array(c[1:]) / np.array(c[:-1]))
+    assert np.allclose(rates, abs(lam[i]), rtol=0.01), (rates, abs(lam[i]))

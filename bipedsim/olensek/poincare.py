@@ -17,6 +17,7 @@ import numpy as np
 from scipy.linalg import null_space
 
 from ..contact import hold_points
+from .sensitivity import numeric_jacobian
 from .walker import OlensekWalker
 
 
@@ -74,15 +75,26 @@ class StrideMap:
         return self.section(w, res)
 
     def tangent_basis(self, z: np.ndarray) -> np.ndarray:
-        """Directions in z that keep the stance toe on the ground (configurations to first
-        order; velocities made consistent by `consistent`), and the controller memory."""
+        """An orthonormal basis of the section's tangent space at z, and the controller memory.
+
+        The section holds the stance toe at rest on the ground: J(q) dq = 0 and
+        J dqd + (dJ dq) qd = 0.  Its tangent space is the image of the null-space directions
+        (dq, dqd) in null(J) x null(J) under the derivative of `consistent` (which corrects the
+        velocity of a moved configuration), orthonormalized.  Only then are the input chart
+        w -> consistent(z + B w) and the output coordinates B^T (z' - z) inverse to each other
+        to first order, and the Jacobian's eigenvalues the map's: with the plain null-space
+        directions the velocity correction of a configuration direction has a component along
+        the velocity directions, a shear that changes the eigenvalues (case3: 0.70 against 0.60)."""
         n, m = self.n, z.size - 2 * self.n - 2
         J = self.model.point_jacobian("left_toe", z[:n])
         Nq = null_space(J)
         k = Nq.shape[1]
+        N = np.zeros((2 * n, 2 * k))
+        N[:n, :k] = Nq
+        N[n:, k:] = Nq  # velocity directions of the toe at rest (J qd = 0 is linear in qd)
+        tangent, _ = np.linalg.qr(numeric_jacobian(self.consistent, z[:2 * n]) @ N)
         B = np.zeros((2 * n + 2 + m, 2 * k + 2 + m))
-        B[:n, :k] = Nq
-        B[n:2 * n, k:2 * k] = Nq  # velocity directions (J qd = 0 is linear in qd)
+        B[:2 * n, :2 * k] = tangent
         B[2 * n:, 2 * k:] = np.eye(2 + m)  # the controller's memory: Ldot, v_prev, the torques
         return B
 
