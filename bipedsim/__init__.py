@@ -15,4 +15,14 @@ __version__ = "0.1.0"
 from .generated import StaleModelError  # noqa: E402, model_names
 from .model import Model, load_model  # noqa: E402
 
-__all__ = ["Model", "StaleModelError", "__version__", "load_model", "model_names"]
+
+
+def cycle(case: str, **settings):
+    """The periodic gait of `case` (settings as `--set`): bipedsim.periodic.Cycle (fixed point, period,
+    Floquet multipliers); `python -m bipedsim cycle CASE`."""
+    from .periodic import cycle as _cycle
+
+    return _cycle(case, **settings)
+
+
+__all__ = ["Model", "StaleModelError", "__version__", "cycle", "load_model", "model_names"]

@@ -1,4 +1,4 @@
-"""The command line: `python -m bipedsim {run,params,summary,build,bench} ...`.
+"""The command line: `python -m bipedsim {run,cycle,params,summary,build,bench} ...`.
 
     python -m bipedsim run case3 [--steps N] [--duration S] [--set NAME=VALUE ...]
                                  [--out DIR] [--json FILE] [--quiet]
@@ -116,6 +116,21 @@ def _run(args) -> int:
     if interrupt_requested():
         return EXIT_INTERRUPTED
     return result.exit_code()
+
+
+def _cycle(args) -> int:
+    from . import output
+    from .cases import settings_table
+    from .periodic import find_cycle
+    from .settings import parse_assignments
+
+    settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
+    json_path = output.check_json_path(args.json) if args.json is not None else None
+    result = find_cycle(args.case, settings, model_params)
+    print(result.text())
+    if json_path is not None:
+        output.write_json(json_path, result.to_json() | {"settings": settings, "params": model_params})
+    return 0 if result.status == "converged" else 3
 
 
 def _apply_config(args) -> None:
@@ -339,6 +354,13 @@ def main(argv=None) -> int:
     p.add_argument("--speed", type=float, default=1.0, help="a factor of real time (default 1)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per second of the file (default 25)")
     p.set_defaults(func=_animate)
+    p = sub.add_parser("cycle", help="the periodic gait: a fixed point of the stride map (Newton), its period "
+                       "and Floquet multipliers (olensek8, rabbit)")
+    p.add_argument("case", help="the case (`python -m bipedsim cases`)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a setting (repeatable)")
+    p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "
+                   "max_multiplier, residual, status as JSON")
+    p.set_defaults(func=_cycle)
     p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
     p.set_defaults(func=_cases)
     p = sub.add_parser("trends", help="olensek8: the paper's trends across case1..case7 on settled cycles")

@@ -74,6 +74,8 @@ class Cycle:
     def halving_steps(self) -> float:
         """Steps for a perturbation along the leading eigenvector to halve (inf if it does not)."""
         m = self.max_multiplier
+        if math.isnan(m):
+            return m
         if not 0 < m < 1:
             return math.inf if m >= 1 else 0.0
         return self.period_steps * math.log(2) / -math.log(m)
@@ -87,11 +89,14 @@ class Cycle:
             "multipliers": [[float(v.real), float(v.imag)] for v in self.multipliers],
             "max_multiplier": self.max_multiplier,
             "halving_steps": self.halving_steps if math.isfinite(self.halving_steps) else None,
+            "max_multiplier_finite": bool(math.isfinite(self.max_multiplier)),
             "residual": self.residual, "newton_iterations": self.iterations,
             "settle_strides": self.settle_strides, "jacobian": self.jacobian_method, "wall_s": self.wall_s,
         }
 
     def text(self) -> str:
+        if not self.multipliers.size:
+            return f"{self.case}: {self.status} ({self.reason})"
         lead = ", ".join(f"{complex(v):.4f}".strip("()") for v in self.multipliers[:4])
         return "\n".join([
             f"{self.case}: {self.status} ({self.reason})",
