@@ -133,7 +133,7 @@ def test_normal_forces_and_heel(case3, model):
 
 @pytest.mark.parametrize("case", CASES)
 def test_every_case_settles_into_a_limit_cycle(case):
-    # 80 steps: the human-like gait's slowest case contracts by 0.80 per stride (case1; 0.65-0.75 the rest)
+    # 80 steps: the human-like gait's slowest case contracts by 0.73 per stride (case1; 0.57-0.66 the rest)
     result = walk(case, steps=80)
     assert result.status == "walking", result.reason
     s = analysis.summary(result)
