@@ -836,7 +836,8 @@ def test_at_applies_at_the_first_heel_strike_after_its_time_and_is_recorded():
     n = before.sum()
     np.testing.assert_array_equal(changed.t[:n], base.t[:n])
     np.testing.assert_array_equal(changed.x[:n], base.x[:n])
-    assert np.abs(changed.x[-1] - np.interp(changed.t[-1], base.t, base.x[:, 0])).max() > 1e-3
+    unchanged_end = np.array([np.interp(changed.t[-1], base.t, col) for col in base.x.T])
+    assert np.abs(changed.x[-1] - unchanged_end).max() > 1e-3  # the change changed the walk
     marked = [s.k for s in changed.steps if s.extra.get("changes")]
     assert marked == [k + 1] and changed.steps[k].extra["changes"] == ["k_hip_s1=800", "theta_b=82.5"]
     assert analysis.summary(base)["changes"] == []

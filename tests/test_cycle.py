@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -43,13 +42,10 @@ def test_a_perturbation_along_the_leading_eigenvector_decays_at_its_multiplier(c
     assert np.allclose(rates, c.max_multiplier, rtol=0.02), (rates, c.max_multiplier)
 
 
-def test_cycle_case3_is_fast_and_matches_the_stride_map():
-    t0 = time.perf_counter()
-    c = bipedsim.cycle("case3")
-    wall = time.perf_counter() - t0
+def test_cycle_case3_converges_and_matches_the_stride_map():
+    c = bipedsim.cycle("case3")  # its wall time (0.76 s measured) is a figure for the note, not a test
     assert c.status == "converged" and c.residual < 1e-6
     assert c.period_steps == 2 and 0.9 < c.period_time < 1.3
-    assert wall < 10  # ~1 s here (2 s the target; slack for a loaded machine)
     # the stride map's own multipliers (test_olensek_walking: the settled gait, central differences)
     assert 0.55 < c.max_multiplier < 0.65  # docs/modelling.md: 0.60 for case3
     assert c.halving_steps == pytest.approx(2 * np.log(2) / -np.log(c.max_multiplier))

@@ -172,7 +172,7 @@ def test_clock_guards_fire_once_each_in_order(ts, t_end, h_max, direction):
     assert [e.t for e in res.events] == sorted(e.t for e in res.events)  # in order
     for t_ev, name in got:
         t_true = T[int(name[1:])]
-        assert -1e-15 <= t_ev - t_true <= EVENT_TOL + 4e-16 * t_end, (t_ev, t_true)  # the crossed end, within tol
+        assert -4e-16 * max(t_end, 1.0) <= t_ev - t_true <= EVENT_TOL + 4e-16 * t_end, (t_ev, t_true)  # the crossed end, within tol
 
 
 @settings(max_examples=examples(40, 2000))

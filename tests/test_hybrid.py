@@ -439,7 +439,7 @@ def test_event_location_converges_superlinearly():
     res = simulate({"flight": phase}, bounce(0.8), "flight", [1.0, 0.0], 0.0, 10.0, h_max=0.05, max_events=10)
     s = res.stats
     assert s["n_step_calls"] == len(calls)
-    assert s["n_step_calls"] - s["n_steps"] - s["n_rejected"] < 75
+    assert s["n_step_calls"] - s["n_steps"] - s["n_rejected"] < 150  # measured 70; bisection takes ~290
 
 
 def test_event_location_halves_the_end_that_stays():

@@ -10,6 +10,7 @@ from bipedsim.rabbit import run, stride
 from bipedsim.rabbit.walker import RabbitWalker, controller, relabel, relabel_torques
 
 from .conftest import random_state
+from .test_model_pinocchio import rel_err
 
 TOL = 1e-10
 POINTS = ("left_toe", "right_toe", "left_knee", "right_knee", "hip", "torso_top", "torso_com",
@@ -25,10 +26,6 @@ def model():
 def settled_run():
     s, mp = settings_table("rabbit").resolve("rabbit", {})
     return run("rabbit", s, mp, steps=30, duration=None)
-
-
-def rel_err(a, b):
-    return np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b)))
 
 
 @pytest.mark.parametrize("varied", [False, True])

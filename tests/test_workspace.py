@@ -23,10 +23,12 @@ def test_two_runs_on_one_model_interleaved_give_the_separate_results():
         buf[:] = a
     interleaved = []
     for _ in range(3):
-        interleaved.append([o.copy() for o in first._step.call()])
-        second._step.call()
+        out = first._step.call()
+        second._step.call()  # between the call and the read: shared output buffers would show here
+        interleaved.append([o.copy() for o in out])
     separate = [o.copy() for o in alone._step(*args)]
     for got in interleaved:
         for a, b in zip(got, separate):
             np.testing.assert_array_equal(a, b)
     assert first._step.inputs[0] is not second._step.inputs[0]
+    assert first._step.outputs[0] is not second._step.outputs[0]
