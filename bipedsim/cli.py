@@ -106,7 +106,7 @@ def _run(args) -> int:
         if run_dir is not None:
             from .plotting import figures
 
-            written = run_dir.write(result, summary, lambda r, d: figures(r, d) + [p for f in extras for p in f(r, d)])
+            written = run_dir.write(result, summary, [figures, *extras])
             if not args.quiet:
                 print(f"wrote {', '.join(str(p) for p in written)}")
     finally:
@@ -164,6 +164,7 @@ def _field_extras(args) -> list:
     if args.animate:
         from .animation import animate, check_animation_path
 
+        check_animation_path("walk.gif", args.speed)  # a bad --speed is bad input, before the run
         name = "walk.mp4"
         try:
             check_animation_path(name, args.speed)

@@ -188,13 +188,14 @@ def interruptible():
             raise KeyboardInterrupt
         INTERRUPTS.signal = signal.Signals(signum).name
 
+    INTERRUPTS.signal = None  # before the handlers: a signal from here on is kept
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    INTERRUPTS.signal = None
     try:
         yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+        INTERRUPTS.signal = None  # a later run in this process (a notebook, the tests) is not interrupted
 
 
 class Stop(Exception):

@@ -18,7 +18,8 @@ import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -236,12 +237,25 @@ class RunDir:
             return [e for e in os.listdir(path) if e in RUN_FILES or e.endswith(".png")]
         return None
 
-    def write(self, result: WalkResult, summary: dict, figures: Callable[[WalkResult, Path], list[Path]]) -> list[Path]:
-        """The run's files and figures, written into a staging directory, then renamed into place;
-        the previous run's files that this one did not write again are removed."""
+    def write(self, result: WalkResult, summary: dict,
+              extras: Sequence[Callable[[WalkResult, Path], list[Path]]] = ()) -> list[Path]:
+        """The run's data files and its extras (figures, exports, videos), written into a staging
+        directory, then renamed into place; the previous run's files that this one did not write
+        again are removed.  An extra that fails is reported (a warning naming it and why) and
+        leaves out only its own files: the data is never lost to a figure."""
         staging = Path(tempfile.mkdtemp(dir=self.path, prefix=".staging-"))
         try:
-            names = [p.name for p in write_run(result, summary, staging) + figures(result, staging)]
+            names = [p.name for p in write_run(result, summary, staging)]
+            for extra in extras:
+                before = set(os.listdir(staging))
+                try:
+                    names += [p.name for p in extra(result, staging)]
+                except Exception as exc:  # noqa: BLE001 - any failure of an extra spares the data
+                    for partial in set(os.listdir(staging)) - before:
+                        path = staging / partial
+                        shutil.rmtree(path) if path.is_dir() else path.unlink()
+                    warnings.warn(f"{getattr(extra, '__name__', extra)} failed ({exc.__class__.__name__}: {exc}); "
+                                  f"its files are left out, the run's data is written")
             old = set(self._previous(self.path) or ())
             # first the marker lists old and new: an abort from here on leaves nothing a later run keeps
             write_json(self.path / self.MARKER, {"model": result.model, "case": result.case,

@@ -333,3 +333,37 @@ def test_an_interrupted_bench_keeps_its_finished_sections(tmp_path, monkeypatch)
     data = json.loads((tmp_path / "bench.json").read_text())
     assert data["complete"] is False and data["interrupted_before"] == "derivatives_library_build_s"
     assert data["codegen"] == {"codegen_wall_s": 1.0}
+
+
+def test_a_failing_figure_does_not_cost_the_run_its_data(tmp_path):
+    """A run directory's extras (figures, exports, videos) may fail; the data files are written
+    all the same, the failing extra's partial files are left out, and a warning names it."""
+    from bipedsim import analysis, output
+    from bipedsim.cases import settings_table
+    from bipedsim.olensek import run
+
+    settings, params = settings_table("case3").resolve("case3", {})
+    result = run("case3", settings, params, steps=2, duration=None)
+
+    def broken_plot(r, d):
+        (d / "half.png").write_bytes(b"\x89PNG")
+        raise RuntimeError("matplotlib said no")
+
+    run_dir = output.RunDir.open(str(tmp_path / "D"))
+    try:
+        with pytest.warns(UserWarning, match="broken_plot failed .*matplotlib said no"):
+            written = run_dir.write(result, analysis.summary(result), [broken_plot])
+    finally:
+        run_dir.close()
+    names = {p.name for p in written}
+    assert {"trajectory.npz", "trajectory.csv", "events.csv", "summary.json", "settings.json"} <= names
+    assert all((tmp_path / "D" / n).exists() for n in names) and not (tmp_path / "D" / "half.png").exists()
+
+
+def test_an_interrupt_does_not_outlive_its_run():
+    """A Ctrl-C that ended one interruptible() block does not stop the next run in the process."""
+    from bipedsim import hybrid
+
+    with hybrid.interruptible():
+        hybrid.INTERRUPTS.signal = "SIGINT"  # as the handler does
+    assert hybrid.interrupt_requested() is None

@@ -198,6 +198,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
 
     OUT.mkdir(parents=True, exist_ok=True)
     path = Path(json_path) if json_path else OUT / "bench.json"
+    path.parent.mkdir(parents=True, exist_ok=True)  # the interrupted path writes here too
     done: dict = {}
 
     def section(key: str, compute):

@@ -40,7 +40,7 @@ SETTINGS = [
     Setting("init_theta_dot", 1.2, "rad/s", "stance leg angular rate at the start (on the gait's posture at "
             "s = 0, the left leg standing)", "positive", INIT),
 ]
-CHANGEABLE = tuple(s.name for s in SETTINGS if s.group in (GAIT, BEZIER, CTRL) and s.name != "cond_min")
+CHANGEABLE: tuple[str, ...] = ()  # no --at changes yet (the walker refuses them)
 CASES = {"rabbit": {}}
 
 

@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .. import handover
 from ..contact import energy_loss, hold_points
 from ..hybrid import NON_FINITE, Result, Stop, simulate
 from ..model import load_model
@@ -57,11 +58,8 @@ def controller(ph: CompiledPhase, s: dict, t0: float) -> np.ndarray:
     values = cases.alphas(s) | {
         "t0": t0, "theta_plus": -s["theta_minus"], "theta_minus": s["theta_minus"],
         "kp": s["omega"] ** 2, "kd": 2 * s["zeta"] * s["omega"], "T_blend": s["T_blend"],
-    } | {k: s[k] for k in ("mu", "z_fall", "roll_back", "overrun", "cond_min")}
-    c = np.zeros(len(ph.params))
-    for i, k in enumerate(ph.params):
-        c[i] = s["T_blend"] if k.startswith("T_blend") else values.get(k, 0.0)  # b0, b1, b2: zero
-    return c
+    } | {k: s[k] for k in ("mu", "z_fall", "roll_back", "overrun", "cond_min")} | handover.plain(ph.params, s["T_blend"])
+    return np.array([values[k] for k in ph.params])  # a parameter nobody set is a KeyError, not a silent 0
 
 
 def initial_state(model, ph: CompiledPhase, c: np.ndarray, theta_dot: float) -> np.ndarray:
