@@ -68,7 +68,7 @@ MODULES = {
         "tests/test_braun.py::test_live_steps_equal_the_final_ones_and_partial_steps_are_left_out",
         "tests/test_braun.py::test_each_gait_walks_thirty_seconds_on_a_period_one_cycle"],
     "bipedsim/braun/system.py": [
-        CORE, "tests/test_braun.py::test_eq4_and_eq7_match_the_svd_pseudoinverse",
+        CORE, "tests/test_braun_contact_sets.py", "tests/test_braun.py::test_eq4_and_eq7_match_the_svd_pseudoinverse",
         "tests/test_braun.py::test_flat_foot_redundant_rows_give_the_motion_of_an_independent_subset",
         "tests/test_braun.py::test_torque_map_reproduces_the_desired_motion_when_fully_actuated",
         "tests/test_braun.py::test_torque_map_minimizes_the_weighted_acceleration_error_when_underactuated",
