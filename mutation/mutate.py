@@ -62,7 +62,7 @@ MODULES = {
         "tests/test_olensek_walking.py::test_contacts_hold_to_1e9",
         "tests/test_bench.py::test_stride_map_sensitivities_agree_with_finite_differences"],
     "bipedsim/braun/analysis.py": [
-        CORE, "tests/test_human_gait.py::test_braun7_clinical_angles_by_hand",
+        CORE, "tests/test_braun_analysis.py", "tests/test_human_gait.py::test_braun7_clinical_angles_by_hand",
         "tests/test_human_gait.py::test_moment_signs_oppose_the_flexion_their_torque_drives",
         "tests/test_braun.py::test_speed_readings_as_tabulated",
         "tests/test_braun.py::test_live_steps_equal_the_final_ones_and_partial_steps_are_left_out",

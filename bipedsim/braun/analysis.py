@@ -14,6 +14,8 @@ import numpy as np
 from ..walking import StepRecord, WalkResult
 from .system import ITEM_ROW, ITEMS, ROWS, SIDES, row_mask
 
+PULL = 1e-6  # N (N m at a knee stop): a real force or moment below -PULL pulls; above, round-off of 0
+
 
 def sample_outputs(walk, phases, x):
     """u, lambda (real), lambda_d, the active item masks, eq. (7)'s torques and whether the
@@ -76,11 +78,11 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     # pulling share: contact time in which a real normal force or knee-stop moment pulls
     uni = np.array([lam[:, ITEM_ROW[k]] for k in ITEMS]).T
     in_contact = active.any(axis=1)
-    pulls = (active & (uni < -1e-6)).any(axis=1)
+    pulling = active & (uni < -PULL)
+    pulls = pulling.any(axis=1)
     contact_time = float(w[in_contact].sum())
     share = float(w[pulls].sum() / contact_time) if contact_time > 0 else 0.0
-    normal = active[:, :4] & (uni[:, :4] < 0)
-    knee = active[:, 4:] & (uni[:, 4:] < 0)
+    normal, knee = pulling[:, :4], pulling[:, 4:]  # the share's toes and heels, its knee stops
     worst_normal = float(uni[:, :4][active[:, :4]].min()) if active[:, :4].any() else 0.0
     worst_knee = float(uni[:, 4:][active[:, 4:]].min()) if active[:, 4:].any() else 0.0
     # energy
