@@ -85,7 +85,7 @@ MODULES = {
         "tests/test_braun.py::test_model_error_controller_computes_with_its_model_plant_moves_with_its_own",
         "tests/test_braun.py::test_feasible_c_step_solves_the_same_qp_as_numpy",
         "tests/test_braun.py::test_nominal_walks_ten_seconds_and_reports_its_reading"],
-    "bipedsim/bench/jacobians.py": [CORE, "tests/test_bench.py"],
+    "bipedsim/bench/jacobians.py": ["tests/test_bench_rows.py", CORE, "tests/test_bench.py"],
     "bipedsim/settings.py": [
         CORE, "tests/test_paper_tables.py", "tests/test_reliability.py::test_meaningless_settings_are_refused",
         "tests/test_reliability.py::test_booleans_are_not_numbers",

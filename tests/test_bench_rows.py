@@ -1,0 +1,197 @@
+"""The benchmark's rows (bipedsim/bench/jacobians.py) mean what they say.
+
+Each row of `python -m bipedsim bench` is built here with the derivatives library taken
+through CasADi's VM (the same expression graphs the compiled library is made from, so nothing
+is compiled for minutes) and the timers stubbed to known values: every error is the method's
+against the extended-precision reference (the exact method's between 0 and the finite
+differences'), every time is in microseconds (or seconds where the name says so).  The main
+library's C loop is the real one."""
+
+import numpy as np
+import pytest
+
+import bipedsim
+from bipedsim.backend import DERIVATIVES, MAIN, compiler, load_functions
+from bipedsim.bench import jacobians
+from bipedsim.bench.precision import reference_jacobian
+from bipedsim.bench.timing import build_harness
+
+pytestmark = pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
+
+C_NS, PY_S = 3000.0, 2e-6  # the stubbed timers: ns per call of the C loop, s per call from Python
+
+
+@pytest.fixture
+def vm_bench(monkeypatch):
+    """The derivatives library through the VM; its C loop and every Python timer stubbed."""
+    real_load, real_lib, real_loop = jacobians.load_functions, jacobians.shared_library, jacobians.c_loop_ns
+    monkeypatch.setattr(jacobians, "load_functions",
+                        lambda name, kind="compiled", library=MAIN: real_load(name, "casadi" if library == DERIVATIVES
+                                                                              else kind, library))
+    monkeypatch.setattr(jacobians, "shared_library",
+                        lambda name, library=MAIN: None if library == DERIVATIVES else real_lib(name))
+    monkeypatch.setattr(jacobians, "c_loop_ns",
+                        lambda exe, lib, *a, **k: (C_NS, None) if lib is None else real_loop(exe, lib, *a, **k))
+    monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (f(), PY_S)[1])
+    settled = jacobians.settled_states
+    monkeypatch.setattr(jacobians, "settled_states", lambda: settled(walk_steps=6))  # as test_bench's
+    return jacobians
+
+
+@pytest.fixture(scope="module")
+def exe(tmp_path_factory):
+    return build_harness(tmp_path_factory.mktemp("harness"))
+
+
+def check_jacobian_row(row, exact_below=1e-11):
+    """A _jacobian_row: the AD Jacobian's error a real, small number below both differences'
+    (central below forward), the sweep against the same reference, times in microseconds."""
+    err = row["jacobian_max_error"]
+    assert 0 < err < exact_below
+    assert err < row["jacobian_fd_central_max_error"] < row["jacobian_fd_forward_max_error"] < 1e-2
+    sweep = row["fd_error_by_step"]
+    assert list(sweep) == ["forward", "central"] and list(sweep["central"]) == [f"1e-{k:02d}" for k in range(2, 13)]
+    for kind in ("forward", "central"):
+        assert err < min(sweep[kind].values())
+        # the benchmark's own step is about the sweep's best (the sweep's steps are decades)
+        assert row[f"jacobian_fd_{kind}_max_error"] < 1e3 * min(sweep[kind].values())
+    assert min(sweep["central"].values()) < min(sweep["forward"].values())
+    assert row["jacobian_c_us"] == pytest.approx(C_NS / 1e3)
+    for key in ("rhs_python_us", "jacobian_python_us", "jacobian_vm_us", "jacobian_fd_forward_python_us",
+                "jacobian_fd_central_python_us"):
+        assert row[key] == pytest.approx(PY_S * 1e6), key
+    for key in ("rhs_c_us", "jacobian_fd_forward_c_us", "jacobian_fd_central_c_us"):
+        assert 0.005 < row[key] < 1e4, key  # measured by the real C loop, in us
+    assert row["rhs_c_us"] < row["jacobian_fd_central_c_us"]  # the differences call the right-hand side 2n times
+
+
+def test_olensek_closed_loop_rows(vm_bench, exe):
+    """olensek8's closed loop in single and double support: a row for each phase, the Jacobian
+    over (q, qd) of the settled phase's state."""
+    model = bipedsim.load_model("olensek8")
+    rows = vm_bench.closed_loop(model, exe, True)
+    assert list(rows) == list(jacobians.PHASES)
+    for phase, row in rows.items():
+        check_jacobian_row(row)
+        x, t, c = vm_bench.settled_states()[phase]
+        inputs = [x[:model.n], x[model.n:], np.array([t]), model.p, c]
+        ref = reference_jacobian(load_functions("olensek8", "casadi")[1][f"{phase}_closed_loop"]._f, inputs, wrt=2)
+        central = jacobians._fd_python(model.functions[f"{phase}_closed_loop"], inputs, 2, 1e-5, True)
+        assert row["fd_error_by_step"]["central"]["1e-05"] == pytest.approx(jacobians.rel_err(central, ref), rel=1e-9)
+
+
+def test_braun_modes_are_single_and_double_support_states_of_a_walk():
+    """braun_modes: a state with exactly one foot down and one with both, each with its mode's
+    inputs (the row mask holds that many feet's rows)."""
+    from bipedsim.braun.system import ITEM_ROWS
+
+    modes = jacobians.braun_modes(duration=2.0)
+    assert set(modes) == {"single_support", "double_support"}
+    for label, feet in (("single_support", 1), ("double_support", 2)):
+        x, t, p, c, m = modes[label]
+        down = [side for side in ("right", "left")
+                if any(m[r] for k in (f"{side}_toe", f"{side}_heel") for r in ITEM_ROWS[k])]
+        assert len(down) == feet, label
+        assert 0 < t < 2.0 and x.shape == (18,)
+
+
+def test_braun_closed_loop_rows(vm_bench, exe, monkeypatch):
+    modes = jacobians.braun_modes(duration=2.0)
+    monkeypatch.setattr(jacobians, "braun_modes", lambda: modes)
+    rows = vm_bench.braun_closed_loop(bipedsim.load_model("braun7"), exe, True)
+    assert set(rows) == {"single_support", "double_support"}
+    for row in rows.values():
+        check_jacobian_row(row, exact_below=1e-10)
+
+
+def test_lie_derivative_rows(vm_bench):
+    """L_g L_f h and L_f^2 h of each olensek8 phase: the compiled (here the VM) and FROST's
+    composition agree with the reference to round-off, the differences of L_f h to ~1e-7; every
+    error is against the reference; times in microseconds."""
+    model = bipedsim.load_model("olensek8")
+    rows = vm_bench.lie_derivatives(model, True)
+    assert list(rows) == list(jacobians.PHASES)
+    for row in rows.values():
+        for term in ("LgLfh", "Lf2h"):
+            compiled, frost, fd = (row[f"{k}_{term}_error"] for k in ("compiled", "frost", "fd"))
+            assert 0 <= compiled < 1e-12 and 0 < frost < 1e-9, (term, compiled, frost)
+            assert max(compiled, frost) < fd < 1e-4, (term, fd)
+        for key in ("compiled_python_us", "frost_python_us", "fd_python_us"):
+            assert row[key] == pytest.approx(PY_S * 1e6)
+
+
+@pytest.mark.parametrize("name", ["olensek8", "braun7"])
+def test_pinocchio_row(vm_bench, exe, name):
+    """The unconstrained dynamics' Jacobian: the compiled one and Pinocchio's computeABADerivatives
+    each against the reference (both close: they are the same derivative), times in us."""
+    pytest.importorskip("pinocchio")
+    row = vm_bench.pinocchio_aba(bipedsim.load_model(name), exe, True)
+    assert 0 < row["compiled_max_error"] < 1e-12
+    assert 0 < row["pinocchio_max_error"] < 1e-9
+    assert row["compiled_c_us"] == pytest.approx(C_NS / 1e3) and row["compiled_python_us"] == pytest.approx(PY_S * 1e6)
+    assert row["pinocchio_python_us"] == pytest.approx(PY_S * 1e6)
+
+
+def test_lambdify_row(vm_bench, exe, monkeypatch):
+    """d(C qd + G)/d(q, qd) against sympy's lambdify: the row reports lambdify's value's error
+    against the reference, its call time and its derivation plus lambdify time, as measured by
+    the symbolic side (stubbed here: a known error in one entry; the real subprocess is
+    tests/test_bench.py::test_lambdify_agrees_with_compiled)."""
+    model = bipedsim.load_model("olensek8")
+    jac = load_functions("olensek8", "casadi", DERIVATIVES)[1]["bias_forces_jacobian"]
+    seen = {}
+
+    def lambdify(name, q, qd, p, reps):
+        seen.update(name=name, reps=reps)
+        value = jac(q, qd, p)[0].copy()
+        value[3, 4] += 1e-6 * np.abs(value).max()
+        return {"value": value.tolist(), "call_us": 41.0, "derivation_s": 1.5, "lambdify_s": 0.25}
+
+    monkeypatch.setattr(jacobians, "run_lambdify", lambdify)
+    row = vm_bench.lambdify_comparison(model, exe, True)
+    assert seen == {"name": "olensek8", "reps": 20}
+    assert row["lambdify_max_error"] == pytest.approx(1e-6, rel=1e-6)
+    assert row["lambdify_python_us"] == 41.0 and row["lambdify_setup_s"] == 1.75
+    assert 0 < row["compiled_max_error"] < 1e-12 and row["compiled_c_us"] == pytest.approx(C_NS / 1e3)
+
+
+def test_stride_map_row(monkeypatch):
+    """The stride map's Jacobian: the compiled sensitivities (here through the VM) against
+    central differences of whole strides, one pair of strides per tangent direction; the
+    leading multipliers largest first, the settled gait stable in both."""
+    from bipedsim.olensek import sensitivity
+
+    class Once(sensitivity.StrideSensitivity):
+        """Through the VM, each z's Jacobian computed once (the timed repeats are not the point)."""
+
+        def __init__(self, sm):
+            super().__init__(sm, backend="casadi")
+            self.done, made[:] = {}, [self]
+
+        def jacobian(self, z):
+            key = z.tobytes()
+            if key not in self.done:
+                before = self.n_evaluations
+                self.done[key] = (super().jacobian(z), self.n_evaluations - before)
+            else:
+                self.n_evaluations += self.done[key][1]
+            return self.done[key][0]
+
+    made = []
+    monkeypatch.setattr(sensitivity, "StrideSensitivity", Once)
+    row = jacobians.stride_map(True)
+    # at the differences' step 1e-6 the integration's noise shows (measured 1.1e-4 and 1.9e-2;
+    # tests/test_bench.py checks the sensitivities tightly against the step 1e-4)
+    assert row["max_error"] < 1e-3 and row["multiplier_error"] < 0.1
+    sm = made[0].sm
+    assert row["fd_strides"] == 2 * sm.tangent_basis(sm.settle(10)).shape[1]  # a stride each way per direction
+    # per Jacobian: the warm-up and the three timed calls evaluate the same stages
+    assert row["sensitivity_stage_evaluations"] == next(iter(made[0].done.values()))[1] > 0
+    assert made[0].n_evaluations == 4 * row["sensitivity_stage_evaluations"]
+    assert row["sensitivity_s"] > 0 and row["fd_s"] > 0
+    for kind in ("sensitivity", "fd"):
+        ev = [complex(*v) for v in row["multipliers"][kind]]
+        assert np.all(np.diff(np.abs(ev)) <= 1e-15)  # largest first
+        assert row["spectral_radius"][kind] == pytest.approx(abs(ev[0]), rel=1e-12) and abs(ev[0]) < 1
+    assert row["spectral_radius"]["sensitivity"] == pytest.approx(row["spectral_radius"]["fd"], abs=0.05)
+    assert "max_error_fd_eps_1e-4" not in row  # the quick run leaves the second step out
