@@ -219,21 +219,24 @@ def test_active_set_is_the_closest_consistent_set_or_the_least_violation(over):
 
 def test_a_released_item_is_not_taken_back_at_once():
     """With a release threshold, an item just released stays out of the new set while any set
-    without it is allowed (it returns through its gap guard), even where taking it back would be
-    consistent; without a threshold the argument is ignored."""
-    rng = np.random.default_rng(34)
-    for over, kept_out in (({"release_force_heel": 1e-3}, True), ({}, False)):
-        sys_ = system(contact_release="desired", **over)
-        q = touching_state(sys_, ("right_toe", "right_heel", "left_heel"), rng)
-        qd = projection(q, np.zeros(MODEL.n), ("right_toe", "right_heel", "left_heel"))[0]
-        current = frozenset(("right_toe", "right_heel", "left_heel"))
+    without it is allowed (it returns through its gap guard), here where the set chosen without
+    the release holds it; without a threshold the argument is ignored."""
+    rng, touch = np.random.default_rng(34), ("right_toe", "left_heel", "right_knee", "left_knee")
+    for _ in range(20):  # a state where the heel would be taken (measured: the first)
+        q = touching_state(system(), touch, rng)
+        qd = projection(q, np.zeros(MODEL.n), touch)[0]
+        sys_ = system(contact_release="desired", release_force_heel=1e-3)
         control = lambda sub: sys_.control_vector(states_for(sub), 0.0)
-        free, _ = sys_.active_set(q, qd, current, states_for, control)
-        chosen, _ = sys_.active_set(q, qd, current, states_for, control, released=("left_heel",))
-        if kept_out:
-            assert "left_heel" not in chosen
-        else:
-            assert chosen == free
+        free, _ = sys_.active_set(q, qd, frozenset(touch), states_for, control)
+        if "left_heel" in free:
+            break
+    assert "left_heel" in free
+    chosen, _ = sys_.active_set(q, qd, frozenset(touch), states_for, control, released=("left_heel",))
+    assert "left_heel" not in chosen
+    plain = system(contact_release="desired")
+    control = lambda sub: plain.control_vector(states_for(sub), 0.0)
+    assert (plain.active_set(q, qd, frozenset(touch), states_for, control, released=("left_heel",))
+            == plain.active_set(q, qd, frozenset(touch), states_for, control))
 
 
 def test_touching_is_within_the_gap_tolerance_inclusive():
@@ -244,3 +247,61 @@ def test_touching_is_within_the_gap_tolerance_inclusive():
     assert "left_toe" in sys_.touching(Q0, np.zeros(MODEL.n))[0]
     sys_.gap_tol = float(np.nextafter(gap, 0))
     assert "left_toe" not in sys_.touching(Q0, np.zeros(MODEL.n))[0]
+
+
+def test_resting_is_within_the_rate_tolerance_inclusive():
+    """An item at zero gap rests at a rate of exactly 1e-6 (m/s, rad/s), not beyond."""
+    sys_ = system()
+    for rate, rests in ((1e-6, True), (-1e-6, True), (np.nextafter(1e-6, 1), False)):
+        sys_.touching = lambda q, qd: (["right_toe"], {"right_toe": 0.0}, {"right_toe": rate})
+        assert (sys_.resting(Q0, np.zeros(MODEL.n)) == ["right_toe"]) is rests
+
+
+def test_feasible_torques_keep_watched_items_from_sinking():
+    """Under the feasible reading an inactive item resting on its constraint (watched) gets no
+    sinking gap acceleration from the torques, also where eq. (7)'s would sink it (then the
+    bound binds); the active items' forces push.  Measured on the resting states: eq. (7)
+    sinks a watched item in most of them."""
+    sys_ = system(contact_release="feasible")
+    sank = 0
+    for q, qd, current in resting_cases(14, seed=35):
+        touch = sys_.touching(q, qd)[0]
+        for sub in (current, frozenset(touch[:1])):
+            watch = set(touch) - sub
+            c = sys_.control_vector(states_for(sub), 0.0)
+            f = sys_.feasible_motion(q, qd, MODEL.p, c, sub, watch=watch)
+            eq7 = MODEL.functions["gauss_dynamics"](q, qd, MODEL.p, c, row_mask(sub))[5][:, 0]
+            if not f["qp"].exact:
+                continue
+            scale = max(1.0, np.abs(eq7).max())
+            for k in watch:
+                assert f["row_acc"][ITEM_ROW[k]] >= -1e-8 * scale, k
+            for k in sub:
+                assert f["lam"][ITEM_ROW[k]] >= -1e-7 * max(1.0, np.abs(f["lam"]).max()), k
+            sank += any(eq7[ITEM_ROW[k]] < -1e-3 for k in watch)
+    assert sank >= 3
+
+
+def test_infeasible_qps_are_counted_with_their_worst_violation(monkeypatch):
+    """The feasible reading counts the QPs that admit no torque and keeps the worst violation
+    (reported as qp_infeasible_calls, qp_worst_violation); an exact QP is not counted.  (On
+    these states every QP is exact, also with a friction cone of 0.01, so the solver's verdict
+    is scripted: inexact with violations 0.3 and 0.1 among exact ones.)"""
+    from types import SimpleNamespace
+
+    import bipedsim.braun.system as system_module
+
+    verdicts = iter([(True, 0.0), (False, 0.3), (True, 0.0), (False, 0.1), (True, 0.0)])
+    real = system_module.solve_qp
+
+    def scripted(*a, **k):
+        res, (exact, violation) = real(*a, **k), next(verdicts)
+        return SimpleNamespace(u=res.u, active=res.active, multipliers=res.multipliers, exact=exact,
+                               violation=violation)
+
+    monkeypatch.setattr(system_module, "solve_qp", scripted)
+    sys_ = system(contact_release="feasible")
+    for q, qd, current in resting_cases(5, seed=36):
+        c = sys_.control_vector(states_for(current), 0.0)
+        sys_.feasible_motion(q, qd, MODEL.p, c, current)
+    assert sys_.qp_infeasible_calls == 2 and sys_.qp_worst_violation == 0.3
