@@ -235,3 +235,33 @@ def test_clinical_moments_are_the_legs_joint_torques():
         np.testing.assert_array_equal(m["hip_moment"], -torques[:, column(thigh, "theta")])
         np.testing.assert_array_equal(m["knee_moment"], torques[:, column(shank, thigh)])
         np.testing.assert_array_equal(m["ankle_moment"], -torques[:, column(foot, shank)])
+
+
+@pytest.mark.parametrize("reading", ["desired", "feasible"])
+def test_a_run_interrupted_at_its_start_reports_defined_figures(reading):
+    """Ctrl-C before the first step: one sample, no time, no distance, no contact time.  The
+    run keeps it and every figure is defined (shares and speed 0, no step, no cadence; the cost
+    of transport infinite: work over no distance), none NaN and no division by zero."""
+    import warnings
+
+    from bipedsim.hybrid import INTERRUPTS
+
+    s, p = SettingsTable(SETTINGS, CASES, MODEL.parameter_info).resolve("braun-nominal", {"contact_release": reading})
+    INTERRUPTS.signal = "SIGINT"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a 0/0 in numpy would warn
+            r = run("braun-nominal", s, p, steps=None, duration=2.0)
+    finally:
+        INTERRUPTS.signal = None
+    assert r.status == "interrupted" and len(r.t) == 1 and r.steps == []
+    e = r.extra
+    for key in ("pulling_force_share", "pulling_normal_share", "pulling_knee_share", "qp_binding_share",
+                "torque_departure_from_eq7", "mean_speed", "distance_m", "positive_work_J"):
+        assert e[key] == 0.0, key
+    assert e["cost_of_transport"] == e["cost_of_transport_abs"] == float("inf")
+    assert e["cadence_steps_per_min"] is None and e["partial_step"] is None
+    assert e["speed_error_vs_paper"] == -1.0
+    for key, v in e["summary"].items():
+        if isinstance(v, float) and not key.startswith("cost_of_transport"):
+            assert np.isfinite(v), key
