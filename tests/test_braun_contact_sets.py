@@ -78,13 +78,14 @@ def impact_violation(q, qd, subset, cand, locked):
 
 def impact_cases(n, seed):
     """(q, qd, items before, new items, locked): an item of the touching set just struck (it
-    approaches), some of the others active before, at random velocities."""
+    approaches), some of the others active before, at random velocities (every other case
+    slow, so that violations below 1 N s occur)."""
     rng, sys_ = np.random.default_rng(seed), system()
     out = []
     while len(out) < n:
         touch = TOUCH_SETS[len(out) % len(TOUCH_SETS)]
         q = touching_state(sys_, touch, rng)
-        qd = rng.normal(0, 0.5, MODEL.n)
+        qd = rng.normal(0, 0.5 if len(out) % 2 else 0.01, MODEL.n)
         _, rate, _ = sys_.rows(q, qd)
         approaching = [k for k in touch if rate[ITEM_ROW[k]] < 0]
         if not approaching:
@@ -106,7 +107,7 @@ def test_impact_set_is_the_largest_without_pulling_impulse_or_approach(reading):
     unilateral too (no exemption from a pulling impulse)."""
     sys_ = system(contact_release=reading, **({"knee_latch": "0"} if reading == "feasible" else {}))
     consistent = fallback = 0
-    for q, qd, before, new, locked in impact_cases(28, seed=31):
+    for q, qd, before, new, locked in impact_cases(40, seed=31):
         lock = () if reading == "feasible" else locked
         touch = sys_.touching(q, qd)[0]
         cand = [k for k in ITEMS if k in set(touch) | set(before) | set(new)]
@@ -305,3 +306,33 @@ def test_infeasible_qps_are_counted_with_their_worst_violation(monkeypatch):
         c = sys_.control_vector(states_for(current), 0.0)
         sys_.feasible_motion(q, qd, MODEL.p, c, current)
     assert sys_.qp_infeasible_calls == 2 and sys_.qp_worst_violation == 0.3
+
+
+def test_active_set_enumeration_on_scripted_forces(monkeypatch):
+    """The enumeration itself, on forces scripted per set (every set violates a little, by
+    less than 1 N, or one set, not the first tried, violates nothing): the least violation is
+    found and counted, or the consistent set, and the violation returned is the set's."""
+    sys_ = system(contact_release="physical")
+    touch = ["right_toe", "right_heel", "left_heel"]
+    monkeypatch.setattr(sys_, "touching", lambda q, qd: (touch, {k: 0.0 for k in touch}, {k: 0.0 for k in ITEMS}))
+    rng = np.random.default_rng(37)
+    subsets = [frozenset(s) for n in range(4) for s in itertools.combinations(touch, n)]
+    script = {s: (rng.uniform(-0.3, -0.01, 10), rng.uniform(-0.03, -0.001, 10)) for s in subsets}
+
+    def dynamics(q, qd, c, items, watch=(), feasible=None):
+        lam, acc = script[frozenset(items)]
+        return {"lam": lam, "lam_d": lam, "row_acc": acc, "row_acc_d": acc}
+
+    monkeypatch.setattr(sys_, "dynamics", dynamics)
+    viol = {s: sum(-script[s][0][ITEM_ROW[k]] for k in s) + sum(-10 * script[s][1][ITEM_ROW[k]]
+                                                                  for k in touch if k not in s) for s in subsets}
+    current = frozenset(touch[:2])
+    args = (Q0, np.zeros(MODEL.n), current, lambda sub: (3, 3), lambda sub: None)
+    chosen, v = sys_.active_set(*args)
+    best = min(viol, key=viol.get)
+    assert max(viol.values()) < 1.0 and sorted(viol.values())[1] - viol[best] > 1e-6
+    assert chosen == best and v == pytest.approx(viol[best], rel=1e-12) and sys_.inconsistent_events == 1
+    consistent = frozenset(touch[1:])  # two changes from the current set: tried after closer ones
+    script[consistent] = (np.full(10, 5.0), np.full(10, 0.0))
+    chosen, v = sys_.active_set(*args)
+    assert chosen == consistent and v == 0.0 and sys_.inconsistent_events == 1
