@@ -38,6 +38,15 @@ def feasible():
     return _run(contact_release="feasible", init_from="cycle")
 
 
+@pytest.fixture(scope="module")
+def feasible_short():
+    """5 us of the feasible reading from the cycle: two samples, its bounds binding (a torque
+    departure over a time so short that the integral of |u_eq7|^2 is below 1 N^2 m^2 s)."""
+    s, p = SettingsTable(SETTINGS, CASES, MODEL.parameter_info).resolve(
+        "braun-nominal", {"contact_release": "feasible", "init_from": "cycle"})
+    return run("braun-nominal", s, p, steps=None, duration=5e-6), s
+
+
 def weights(t):
     """Each sample's share of the time (trapezoid rule; a repeated event time has none)."""
     w = np.zeros_like(t)
@@ -93,7 +102,7 @@ def _eq7_torques(r):
     return np.array(out)
 
 
-@pytest.mark.parametrize("which", ["desired", "feasible"])
+@pytest.mark.parametrize("which", ["desired", "feasible", "feasible_short"])
 def test_departure_from_eq7_and_the_binding_share_recomputed(which, request):
     """How far the torques depart from eq. (7): the RMS of u - u_eq7 over the RMS of u_eq7 (time
     weighted), and the time share (of the whole run) in which the feasible QP holds a bound:
@@ -108,6 +117,9 @@ def test_departure_from_eq7_and_the_binding_share_recomputed(which, request):
     share = w[departs].sum() / (r.t[-1] - r.t[0])
     if which == "desired":
         assert e["torque_departure_from_eq7"] == 0.0 and e["qp_binding_share"] == 0.0 and not departs.any()
+    elif which == "feasible_short":  # measured: binding throughout, departure 0.047
+        assert len(r.t) == 2 and sq(u7) < 1.0 and e["qp_binding_share"] == 1.0
+        assert 0.01 < e["torque_departure_from_eq7"] < 1
     else:  # binding without departing: a bound met exactly where eq. (7) just pushes (measured: 0.67 of the time)
         assert 0.3 < e["qp_binding_share"] < 1 and 0.2 < e["torque_departure_from_eq7"] < 2
         assert share <= e["qp_binding_share"] + 1e-12 and e["qp_binding_share"] == pytest.approx(share, abs=0.02)
@@ -237,16 +249,20 @@ def test_clinical_moments_are_the_legs_joint_torques():
         np.testing.assert_array_equal(m["ankle_moment"], -torques[:, column(foot, shank)])
 
 
-@pytest.mark.parametrize("reading", ["desired", "feasible"])
-def test_a_run_interrupted_at_its_start_reports_defined_figures(reading):
+@pytest.mark.parametrize("over", [{"contact_release": "desired"}, {"contact_release": "feasible"},
+                                  {"contact_release": "desired", "init_theta5": 1.1}],
+                         ids=["desired", "feasible", "left-knee-off-its-stop"])
+def test_a_run_interrupted_at_its_start_reports_defined_figures(over):
     """Ctrl-C before the first step: one sample, no time, no distance, no contact time.  The
     run keeps it and every figure is defined (shares and speed 0, no step, no cadence; the cost
-    of transport infinite: work over no distance), none NaN and no division by zero."""
+    of transport infinite: work over no distance), none NaN and no division by zero; the worst
+    pulls are those of the items active at that sample (with the left knee off its stop, the
+    right knee's alone: -192 N m measured)."""
     import warnings
 
     from bipedsim.hybrid import INTERRUPTS
 
-    s, p = SettingsTable(SETTINGS, CASES, MODEL.parameter_info).resolve("braun-nominal", {"contact_release": reading})
+    s, p = SettingsTable(SETTINGS, CASES, MODEL.parameter_info).resolve("braun-nominal", over)
     INTERRUPTS.signal = "SIGINT"
     try:
         with warnings.catch_warnings():
@@ -265,3 +281,26 @@ def test_a_run_interrupted_at_its_start_reports_defined_figures(reading):
     for key, v in e["summary"].items():
         if isinstance(v, float) and not key.startswith("cost_of_transport"):
             assert np.isfinite(v), key
+    lam, active = e["lambda"][0], e["active"][0]
+    for key, items in (("worst_pulling_force", [k for k in ITEMS if "knee" not in k]),
+                       ("worst_pulling_knee_moment", [k for k in ITEMS if "knee" in k])):
+        held = [lam[ITEM_ROW[k]] for k in items if active[ITEMS.index(k)]]
+        assert held and e[key] == min(0.0, *held), key
+    if "init_theta5" in over:
+        assert not active[ITEMS.index("left_knee")] and e["worst_pulling_knee_moment"] < -1
+
+
+def test_double_support_of_a_step_of_two_samples():
+    """A step's double support is the time both feet have an active item, also in a step that
+    has only its two end samples."""
+    n = MODEL.n
+    walk = SimpleNamespace(n=n, model=MODEL, schedule=SimpleNamespace(at_step=lambda k: {}))
+    t = np.array([0.0, 0.3, 0.5, 0.9])
+    x = np.tile(np.r_[np.array([0, 1.24, 1.5, 1.86, 1.86, 0, 1.23, 1.23, 0]), np.zeros(n)], (4, 1))
+    lam = np.full((4, 10), 100.0)
+    active = np.zeros((4, len(ITEMS)), dtype=bool)
+    active[:, ITEMS.index("right_heel")] = active[:, ITEMS.index("left_toe")] = True  # both feet down throughout
+    rec = one_step(walk, 1, t, x, lam, active, 0.3, 0.5, 1, 2, "right", "left")
+    assert rec.double_support == pytest.approx(0.2) and rec.speed == 0.0
+    active[1, ITEMS.index("left_toe")] = False  # the left foot lifts over the first interval
+    assert one_step(walk, 1, t, x, lam, active, 0.3, 0.5, 1, 2, "right", "left").double_support == 0.0
