@@ -14,7 +14,7 @@ import pytest
 
 import bipedsim
 from bipedsim.braun import CASES, SETTINGS, run
-from bipedsim.braun.analysis import _stance_at_start, clinical_angles, one_step, theta_stats
+from bipedsim.braun.analysis import _stance_at_start, clinical_angles, one_step, step_records, theta_stats
 from bipedsim.braun.system import ITEM_ROW, ITEMS, ROWS
 from bipedsim.settings import SettingsTable
 
@@ -201,8 +201,9 @@ def test_theta_stats_settles_on_the_last_steps_mean():
 
 def test_stance_at_start_is_the_leg_in_state_one():
     for states, leg in (((1, 3), "right"), ((3, 1), "left"), ((1, 4), "right"), ((2, 1), "left")):
-        walk = SimpleNamespace(modes={"m": SimpleNamespace(states=states)})
-        assert _stance_at_start(walk, SimpleNamespace(phase=["m"])) == leg
+        later = SimpleNamespace(states=states[::-1])  # the run's later modes do not matter
+        walk = SimpleNamespace(modes={"m": SimpleNamespace(states=states), "later": later})
+        assert _stance_at_start(walk, SimpleNamespace(phase=["m", "m", "later"])) == leg
 
 
 def test_min_normal_force_is_the_least_of_the_active_toes_and_heels():
@@ -225,6 +226,8 @@ def test_min_normal_force_is_the_least_of_the_active_toes_and_heels():
         lam[0, ITEM_ROW[item]] = lam[10, ITEM_ROW[item]] = 1.0  # outside the step: samples 1 to 9
         rec = one_step(walk, 2, t, x, lam, active, 0.1, 0.9, 1, 9, "right", "left")
         assert rec.min_normal_force == 40.0, item
+    active[:, :4] = False  # no toe or heel down in the step: no normal force
+    assert one_step(walk, 2, t, x, lam, active, 0.1, 0.9, 1, 9, "right", "left").min_normal_force == 0.0
 
 
 def test_clinical_moments_are_the_legs_joint_torques():
@@ -304,3 +307,26 @@ def test_double_support_of_a_step_of_two_samples():
     assert rec.double_support == pytest.approx(0.2) and rec.speed == 0.0
     active[1, ITEMS.index("left_toe")] = False  # the left foot lifts over the first interval
     assert one_step(walk, 1, t, x, lam, active, 0.3, 0.5, 1, 2, "right", "left").double_support == 0.0
+
+
+def test_steps_run_from_heel_strike_to_heel_strike_past_events_that_keep_the_mode():
+    """Step records on a made-up run: an event that keeps its mode (a contact re-checked) and
+    the final stop are no heel strikes, and the strikes after them still end steps."""
+    n = MODEL.n
+
+    def mode(states):
+        return SimpleNamespace(states=states, state=lambda side: states[("right", "left").index(side)])
+
+    walk = SimpleNamespace(n=n, model=MODEL, schedule=SimpleNamespace(at_step=lambda k: {}),
+                           modes={"R": mode((1, 3)), "L": mode((2, 1)), "R2": mode((1, 2))})
+    t = np.array([0.0, 0.2, 0.2, 0.5, 0.5, 0.8, 0.8, 0.9])
+    x = np.tile(np.r_[np.array([0, 1.24, 1.5, 1.86, 1.86, 0, 1.23, 1.23, 0]), np.zeros(n)], (len(t), 1))
+    x[:, 0] = t  # 1 m/s
+    phase = ["R", "R", "R", "R", "L", "L", "R2", "R2"]
+    ev = lambda t, a, b: SimpleNamespace(t=t, phase=a, next_phase=b)
+    res = SimpleNamespace(t=t, x=x, phase=phase, events=[ev(0.2, "R", "R"), ev(0.5, "R", "L"), ev(0.8, "L", "R2"),
+                                                          ev(0.9, "R2", None)])
+    lam, active = np.full((len(t), 10), 100.0), np.ones((len(t), len(ITEMS)), dtype=bool)
+    steps = step_records(walk, res, lam, active)
+    assert [(s.k, s.leg, s.t_start, s.t_end) for s in steps] == [(1, "right", 0.0, 0.5), (2, "left", 0.5, 0.8)]
+    assert [s.speed for s in steps] == pytest.approx([1.0, 1.0])
