@@ -195,3 +195,14 @@ def test_stride_map_row(monkeypatch):
         assert row["spectral_radius"][kind] == pytest.approx(abs(ev[0]), rel=1e-12) and abs(ev[0]) < 1
     assert row["spectral_radius"]["sensitivity"] == pytest.approx(row["spectral_radius"]["fd"], abs=0.05)
     assert "max_error_fd_eps_1e-4" not in row  # the quick run leaves the second step out
+
+
+def test_lambdify_side_failure_is_the_processs_error():
+    """When the symbolic side fails (here: a model it does not know), the benchmark stops with
+    that process's error and its message, not a JSON decoding error on empty output."""
+    import subprocess
+
+    model = bipedsim.load_model("olensek8")
+    with pytest.raises(subprocess.CalledProcessError) as err:
+        jacobians.run_lambdify("no-such-model", np.zeros(model.n), np.zeros(model.n), model.p, 1)
+    assert "no-such-model" in err.value.stderr
