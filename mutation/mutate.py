@@ -265,6 +265,15 @@ def main(argv=None) -> int:
     unknown = [m for m in modules if m not in MODULES]
     if unknown:
         ap.error(f"not configured: {unknown}; configured: {list(MODULES)}")
+    if args.again:  # the last run's mutants are of the module as it was then
+        for m in modules:
+            last = OUT / f"{module_name(m)}.json"
+            if not last.exists():
+                ap.error(f"--again: {m} has no last run ({last}); run it without --again first")
+            tree = Path(json.loads(last.read_text())["tree"])
+            if not (tree / m).exists() or (tree / m).read_bytes() != (ROOT / m).read_bytes():
+                ap.error(f"--again: {m} changed since its last run (or its tree {tree} is gone): its survivors "
+                         f"are mutants of the old file; run it without --again")
     OUT.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     log = lambda msg: print(f"[{time.monotonic() - t0:6.0f} s] {msg}", flush=True)
