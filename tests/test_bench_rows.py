@@ -206,3 +206,12 @@ def test_lambdify_side_failure_is_the_processs_error():
     with pytest.raises(subprocess.CalledProcessError) as err:
         jacobians.run_lambdify("no-such-model", np.zeros(model.n), np.zeros(model.n), model.p, 1)
     assert "no-such-model" in err.value.stderr
+
+
+def test_pinocchio_row_is_absent_without_pinocchio(monkeypatch, exe):
+    """Pinocchio is an optional reference: without it the row is None (left out of the report),
+    not an error."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pinocchio", None)  # import pinocchio raises ImportError
+    assert jacobians.pinocchio_aba(bipedsim.load_model("olensek8"), exe, True) is None
