@@ -32,7 +32,9 @@ def vm_bench(monkeypatch):
                         lambda name, library=MAIN: None if library == DERIVATIVES else real_lib(name))
     monkeypatch.setattr(jacobians, "c_loop_ns",
                         lambda exe, lib, *a, **k: (C_NS, None) if lib is None else real_loop(exe, lib, *a, **k))
-    monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (f(), PY_S)[1])
+    timed = []  # what each timed function returned: the timers time the method the row names
+    monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (timed.append(f()), PY_S)[1])
+    monkeypatch.setattr(jacobians, "timed", timed, raising=False)
     settled = jacobians.settled_states
     monkeypatch.setattr(jacobians, "settled_states", lambda: settled(walk_steps=6))  # as test_bench's
     return jacobians
@@ -56,10 +58,10 @@ def check_jacobian_row(row, exact_below=1e-11):
         # the benchmark's own step is about the sweep's best (the sweep's steps are decades)
         assert row[f"jacobian_fd_{kind}_max_error"] < 1e3 * min(sweep[kind].values())
     assert min(sweep["central"].values()) < min(sweep["forward"].values())
-    assert row["jacobian_c_us"] == pytest.approx(C_NS / 1e3)
+    assert row["jacobian_c_us"] == pytest.approx(C_NS / 1e3, rel=1e-12)
     for key in ("rhs_python_us", "jacobian_python_us", "jacobian_vm_us", "jacobian_fd_forward_python_us",
                 "jacobian_fd_central_python_us"):
-        assert row[key] == pytest.approx(PY_S * 1e6), key
+        assert row[key] == pytest.approx(PY_S * 1e6, rel=1e-12), key
     for key in ("rhs_c_us", "jacobian_fd_forward_c_us", "jacobian_fd_central_c_us"):
         assert 0.005 < row[key] < 1e4, key  # measured by the real C loop, in us
     assert row["rhs_c_us"] < row["jacobian_fd_central_c_us"]  # the differences call the right-hand side 2n times
@@ -78,6 +80,10 @@ def test_olensek_closed_loop_rows(vm_bench, exe):
         ref = reference_jacobian(load_functions("olensek8", "casadi")[1][f"{phase}_closed_loop"]._f, inputs, wrt=2)
         central = jacobians._fd_python(model.functions[f"{phase}_closed_loop"], inputs, 2, 1e-5, True)
         assert row["fd_error_by_step"]["central"]["1e-05"] == pytest.approx(jacobians.rel_err(central, ref), rel=1e-9)
+        # the Python timings of the differences time each kind with its own step
+        for kind, step in jacobians.FD_STEPS.items():
+            want = jacobians._fd_python(model.functions[f"{phase}_closed_loop"], inputs, 2, step, kind == "central")
+            assert any(isinstance(v, np.ndarray) and np.array_equal(v, want) for v in vm_bench.timed), (phase, kind)
 
 
 def test_braun_modes_are_single_and_double_support_states_of_a_walk():
@@ -117,7 +123,7 @@ def test_lie_derivative_rows(vm_bench):
             assert 0 <= compiled < 1e-12 and 0 < frost < 1e-9, (term, compiled, frost)
             assert max(compiled, frost) < fd < 1e-4, (term, fd)
         for key in ("compiled_python_us", "frost_python_us", "fd_python_us"):
-            assert row[key] == pytest.approx(PY_S * 1e6)
+            assert row[key] == pytest.approx(PY_S * 1e6, rel=1e-12)
 
 
 @pytest.mark.parametrize("name", ["olensek8", "braun7"])
@@ -128,8 +134,8 @@ def test_pinocchio_row(vm_bench, exe, name):
     row = vm_bench.pinocchio_aba(bipedsim.load_model(name), exe, True)
     assert 0 < row["compiled_max_error"] < 1e-12
     assert 0 < row["pinocchio_max_error"] < 1e-9
-    assert row["compiled_c_us"] == pytest.approx(C_NS / 1e3) and row["compiled_python_us"] == pytest.approx(PY_S * 1e6)
-    assert row["pinocchio_python_us"] == pytest.approx(PY_S * 1e6)
+    assert row["compiled_c_us"] == pytest.approx(C_NS / 1e3, rel=1e-12) and row["compiled_python_us"] == pytest.approx(PY_S * 1e6, rel=1e-12)
+    assert row["pinocchio_python_us"] == pytest.approx(PY_S * 1e6, rel=1e-12)
 
 
 def test_lambdify_row(vm_bench, exe, monkeypatch):
@@ -152,7 +158,7 @@ def test_lambdify_row(vm_bench, exe, monkeypatch):
     assert seen == {"name": "olensek8", "reps": 20}
     assert row["lambdify_max_error"] == pytest.approx(1e-6, rel=1e-6)
     assert row["lambdify_python_us"] == 41.0 and row["lambdify_setup_s"] == 1.75
-    assert 0 < row["compiled_max_error"] < 1e-12 and row["compiled_c_us"] == pytest.approx(C_NS / 1e3)
+    assert 0 < row["compiled_max_error"] < 1e-12 and row["compiled_c_us"] == pytest.approx(C_NS / 1e3, rel=1e-12)
 
 
 def test_stride_map_row(monkeypatch):
@@ -191,6 +197,7 @@ def test_stride_map_row(monkeypatch):
     assert row["sensitivity_s"] > 0 and row["fd_s"] > 0
     for kind in ("sensitivity", "fd"):
         ev = [complex(*v) for v in row["multipliers"][kind]]
+        assert len(ev) == 6  # the six leading ones (the map has more dimensions)
         assert np.all(np.diff(np.abs(ev)) <= 1e-15)  # largest first
         assert row["spectral_radius"][kind] == pytest.approx(abs(ev[0]), rel=1e-12) and abs(ev[0]) < 1
     assert row["spectral_radius"]["sensitivity"] == pytest.approx(row["spectral_radius"]["fd"], abs=0.05)
