@@ -30,8 +30,17 @@ def vm_bench(monkeypatch):
                                                                               else kind, library))
     monkeypatch.setattr(jacobians, "shared_library",
                         lambda name, library=MAIN: None if library == DERIVATIVES else real_lib(name))
-    monkeypatch.setattr(jacobians, "c_loop_ns",
-                        lambda exe, lib, *a, **k: (C_NS, None) if lib is None else real_loop(exe, lib, *a, **k))
+    measured = {}  # the real C loop's ns per call, by finite-difference kind (None: the function itself)
+
+    def loop(exe, lib, *a, **k):
+        if lib is None:
+            return C_NS, None
+        out = real_loop(exe, lib, *a, **k)
+        measured[(k.get("fd") or (None,))[0]] = out[0]
+        return out
+
+    monkeypatch.setattr(jacobians, "c_loop_ns", loop)
+    monkeypatch.setattr(jacobians, "measured", measured, raising=False)
     timed = []  # what each timed function returned: the timers time the method the row names
     monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (timed.append(f()), PY_S)[1])
     monkeypatch.setattr(jacobians, "timed", timed, raising=False)
@@ -45,7 +54,7 @@ def exe(tmp_path_factory):
     return build_harness(tmp_path_factory.mktemp("harness"))
 
 
-def check_jacobian_row(row, exact_below=1e-11):
+def check_jacobian_row(row, measured, exact_below=1e-11):
     """A _jacobian_row: the AD Jacobian's error a real, small number below both differences'
     (central below forward), the sweep against the same reference, times in microseconds."""
     err = row["jacobian_max_error"]
@@ -62,20 +71,24 @@ def check_jacobian_row(row, exact_below=1e-11):
     for key in ("rhs_python_us", "jacobian_python_us", "jacobian_vm_us", "jacobian_fd_forward_python_us",
                 "jacobian_fd_central_python_us"):
         assert row[key] == pytest.approx(PY_S * 1e6, rel=1e-12), key
-    for key in ("rhs_c_us", "jacobian_fd_forward_c_us", "jacobian_fd_central_c_us"):
-        assert 0.005 < row[key] < 1e4, key  # measured by the real C loop, in us
+    for key, kind in (("rhs_c_us", None), ("jacobian_fd_forward_c_us", "forward"), ("jacobian_fd_central_c_us", "central")):
+        assert row[key] == pytest.approx(measured[kind] / 1e3, rel=1e-12), key  # the real C loop's ns, in us
+        assert 0.005 < row[key] < 1e4, key
     assert row["rhs_c_us"] < row["jacobian_fd_central_c_us"]  # the differences call the right-hand side 2n times
 
 
-def test_olensek_closed_loop_rows(vm_bench, exe):
+def test_olensek_closed_loop_rows(vm_bench, exe, monkeypatch):
     """olensek8's closed loop in single and double support: a row for each phase, the Jacobian
     over (q, qd) of the settled phase's state."""
     model = bipedsim.load_model("olensek8")
-    rows = vm_bench.closed_loop(model, exe, True)
-    assert list(rows) == list(jacobians.PHASES)
-    for phase, row in rows.items():
-        check_jacobian_row(row)
-        x, t, c = vm_bench.settled_states()[phase]
+    states = vm_bench.settled_states()
+    for phase in jacobians.PHASES:  # one phase at a time: the C loop's measured times are the last row's
+        monkeypatch.setattr(jacobians, "settled_states", lambda: {phase: states[phase]})
+        rows = vm_bench.closed_loop(model, exe, True)
+        assert list(rows) == [phase]
+        row = rows[phase]
+        check_jacobian_row(row, vm_bench.measured)
+        x, t, c = states[phase]
         inputs = [x[:model.n], x[model.n:], np.array([t]), model.p, c]
         ref = reference_jacobian(load_functions("olensek8", "casadi")[1][f"{phase}_closed_loop"]._f, inputs, wrt=2)
         central = jacobians._fd_python(model.functions[f"{phase}_closed_loop"], inputs, 2, 1e-5, True)
@@ -104,10 +117,11 @@ def test_braun_modes_are_single_and_double_support_states_of_a_walk():
 def test_braun_closed_loop_rows(vm_bench, exe, monkeypatch):
     modes = jacobians.braun_modes(duration=2.0)
     monkeypatch.setattr(jacobians, "braun_modes", lambda: modes)
-    rows = vm_bench.braun_closed_loop(bipedsim.load_model("braun7"), exe, True)
-    assert set(rows) == {"single_support", "double_support"}
-    for row in rows.values():
-        check_jacobian_row(row, exact_below=1e-10)
+    model = bipedsim.load_model("braun7")
+    for mode in modes:  # one mode at a time: the C loop's measured times are the last row's
+        monkeypatch.setattr(jacobians, "braun_modes", lambda: {mode: modes[mode]})
+        row = vm_bench.braun_closed_loop(model, exe, True)[mode]
+        check_jacobian_row(row, vm_bench.measured, exact_below=1e-10)
 
 
 def test_lie_derivative_rows(vm_bench):
@@ -161,7 +175,8 @@ def test_lambdify_row(vm_bench, exe, monkeypatch):
     assert 0 < row["compiled_max_error"] < 1e-12 and row["compiled_c_us"] == pytest.approx(C_NS / 1e3, rel=1e-12)
 
 
-def test_stride_map_row(monkeypatch):
+@pytest.mark.parametrize("quick", [True, False])
+def test_stride_map_row(monkeypatch, quick):
     """The stride map's Jacobian: the compiled sensitivities (here through the VM) against
     central differences of whole strides, one pair of strides per tangent direction; the
     leading multipliers largest first, the settled gait stable in both."""
@@ -185,7 +200,7 @@ def test_stride_map_row(monkeypatch):
 
     made = []
     monkeypatch.setattr(sensitivity, "StrideSensitivity", Once)
-    row = jacobians.stride_map(True)
+    row = jacobians.stride_map(quick)
     # at the differences' step 1e-6 the integration's noise shows (measured 1.1e-4 and 1.9e-2;
     # tests/test_bench.py checks the sensitivities tightly against the step 1e-4)
     assert row["max_error"] < 1e-3 and row["multiplier_error"] < 0.1
@@ -193,7 +208,7 @@ def test_stride_map_row(monkeypatch):
     assert row["fd_strides"] == 2 * sm.tangent_basis(sm.settle(10)).shape[1]  # a stride each way per direction
     # per Jacobian: the warm-up and the three timed calls evaluate the same stages
     assert row["sensitivity_stage_evaluations"] == next(iter(made[0].done.values()))[1] > 0
-    assert made[0].n_evaluations == 4 * row["sensitivity_stage_evaluations"]
+    assert made[0].n_evaluations == (4 if quick else 6) * row["sensitivity_stage_evaluations"]
     assert row["sensitivity_s"] > 0 and row["fd_s"] > 0
     for kind in ("sensitivity", "fd"):
         ev = [complex(*v) for v in row["multipliers"][kind]]
@@ -201,7 +216,11 @@ def test_stride_map_row(monkeypatch):
         assert np.all(np.diff(np.abs(ev)) <= 1e-15)  # largest first
         assert row["spectral_radius"][kind] == pytest.approx(abs(ev[0]), rel=1e-12) and abs(ev[0]) < 1
     assert row["spectral_radius"]["sensitivity"] == pytest.approx(row["spectral_radius"]["fd"], abs=0.05)
-    assert "max_error_fd_eps_1e-4" not in row  # the quick run leaves the second step out
+    if quick:
+        assert "max_error_fd_eps_1e-4" not in row  # the quick run leaves the second step out
+    else:  # the differences' own error: with the step 1e-4 they agree better (measured 3e-6, tests/test_bench.py)
+        assert row["max_error_fd_eps_1e-4"] < min(1e-4, row["max_error"])
+        assert row["multiplier_error_fd_eps_1e-4"] < min(1e-3, row["multiplier_error"])
 
 
 def test_lambdify_side_failure_is_the_processs_error():
