@@ -148,7 +148,8 @@ def test_pinocchio_row(vm_bench, exe, name):
     row = vm_bench.pinocchio_aba(bipedsim.load_model(name), exe, True)
     assert 0 < row["compiled_max_error"] < 1e-12
     assert 0 < row["pinocchio_max_error"] < 1e-9
-    assert row["compiled_c_us"] == pytest.approx(C_NS / 1e3, rel=1e-12) and row["compiled_python_us"] == pytest.approx(PY_S * 1e6, rel=1e-12)
+    assert row["compiled_c_us"] == pytest.approx(C_NS / 1e3, rel=1e-12)
+    assert row["compiled_python_us"] == pytest.approx(PY_S * 1e6, rel=1e-12)
     assert row["pinocchio_python_us"] == pytest.approx(PY_S * 1e6, rel=1e-12)
 
 
