@@ -282,9 +282,17 @@ def load_functions(name: str, backend: str | None = None, library: str = MAIN) -
         lib = ctypes.CDLL(str(path))
         return backend, {k: CompiledFunction(lib, f["symbol"], f) for k, f in functions.items()}
     if backend == "casadi":
-        import casadi
-
-        text = (generated_dir() / entry["files"][_file_key(library, "serialized")]["path"]).read_text()
-        loaded = {f.name(): f for f in casadi.StringDeserializer(text).unpack()}
-        return backend, {k: CasadiFunction(loaded[f["symbol"]], f) for k, f in functions.items()}
+        loaded = serialized_functions(name, library)
+        return backend, {k: CasadiFunction(loaded[k], f) for k, f in functions.items()}
     raise ValueError(f"unknown backend {backend!r}; use 'compiled' or 'casadi'")
+
+
+def serialized_functions(name: str, library: str = MAIN) -> dict:
+    """The generated functions of a model's library as CasADi Functions, by short name (the virtual
+    machine's, and what an NLP builds its expressions from: they can be called on symbols)."""
+    import casadi
+
+    entry = model_entry(name)
+    text = (generated_dir() / entry["files"][_file_key(library, "serialized")]["path"]).read_text()
+    loaded = {f.name(): f for f in casadi.StringDeserializer(text).unpack()}
+    return {k: loaded[f["symbol"]] for k, f in entry["functions"].items() if f.get("library", MAIN) == library}

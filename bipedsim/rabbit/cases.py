@@ -14,8 +14,10 @@ INIT = "initial state"
 OUTPUTS = ("torso", "stance_knee", "swing_leg", "swing_knee")
 
 SETTINGS = [
-    Setting("theta_minus", 0.25, "rad", "stance leg angle at impact (toe->hip from vertical); theta_plus = -it",
+    Setting("theta_minus", 0.25, "rad", "stance leg angle at impact (toe->hip from vertical)",
             "positive", GAIT),
+    Setting("theta_plus", "auto", "rad", "stance leg angle at the step's start (s = 0); auto: -theta_minus",
+            "real|auto", GAIT),
     Setting("torso_lean", 0.05, "rad", "torso angle, forward > 0", "real", GAIT),
     Setting("stance_knee", 0.3, "rad", "knee flexion of the stance leg and of the swing leg at its ends",
             "real", GAIT),
@@ -48,3 +50,8 @@ def alphas(s: dict) -> dict[str, float]:
     """The Bezier coefficients of settings s: each `auto` one from the symmetric design."""
     design = gait.symmetric(s["theta_minus"], s["torso_lean"], s["stance_knee"], s["swing_lift"])
     return {k: (design[k] if s[k] == "auto" else s[k]) for k in design}
+
+
+def theta_plus(s: dict) -> float:
+    """The stance leg angle at s = 0: the setting, or (auto) the symmetric gait's -theta_minus."""
+    return -s["theta_minus"] if s["theta_plus"] == "auto" else s["theta_plus"]

@@ -56,7 +56,7 @@ def relabel_torques(model, u: np.ndarray) -> np.ndarray:
 def controller(ph: CompiledPhase, s: dict, t0: float) -> np.ndarray:
     """The plain controller vector c of phase ph (no hand-over) from settings s, the step starting at t0."""
     values = cases.alphas(s) | {
-        "t0": t0, "theta_plus": -s["theta_minus"], "theta_minus": s["theta_minus"],
+        "t0": t0, "theta_plus": cases.theta_plus(s), "theta_minus": s["theta_minus"],
         "kp": s["omega"] ** 2, "kd": 2 * s["zeta"] * s["omega"], "T_blend": s["T_blend"],
     } | {k: s[k] for k in ("mu", "z_fall", "roll_back", "overrun", "cond_min")} | handover.plain(ph.params, s["T_blend"])
     return np.array([values[k] for k in ph.params])  # a parameter nobody set is a KeyError, not a silent 0
