@@ -15,11 +15,12 @@ import argparse
 import os
 import sys
 import warnings
+from pathlib import Path
 
 from .generated import StaleModelError, model_names
 from .hybrid import interrupt_requested, interruptible
 
-from .walking import EXIT_BAD_INPUT, EXIT_INTERRUPTED
+from .walking import EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERRUPTED
 
 
 def _status_line(summary: dict) -> str:
@@ -124,13 +125,45 @@ def _cycle(args) -> int:
     from .periodic import find_cycle
     from .settings import parse_assignments
 
-    settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
+    args.steps = args.duration = None
+    _apply_config(args)
+    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
     json_path = output.check_json_path(args.json) if args.json is not None else None
     result = find_cycle(args.case, settings, model_params)
     print(result.text())
     if json_path is not None:
         output.write_json(json_path, result.to_json() | {"settings": settings, "params": model_params})
     return 0 if result.status == "converged" else 3
+
+
+def _optimize(args) -> int:
+    from . import output
+    from .cases import settings_table, walker_for
+    from .settings import check_number, parse_assignments
+    from .walkers import optimizer_of
+
+    args.steps = args.duration = None
+    _apply_config(args)
+    walker = optimizer_of(walker_for(args.case))
+    speed = check_number("--speed", args.speed, "positive", "m/s", "the gait's mean forward speed")
+    assigned = args.overrides | parse_assignments(args.set)
+    options = {k: v for k, v in assigned.items() if k in walker.OPTIMIZE_OPTIONS}
+    settings, model_params = settings_table(args.case).resolve(
+        args.case, {k: v for k, v in assigned.items() if k not in options})
+    if not args.out.endswith(".toml") or Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out!r}: the case file is a TOML file: give a file name ending in .toml")
+    out = Path(args.out)
+    json_path = output.check_json_path(args.json) if args.json is not None else None
+    try:
+        report = walker.optimize_case(args.case, settings, model_params, speed=speed, out=out,
+                                      options={k: float(v) for k, v in options.items()}, vary=args.vary)
+    except RuntimeError as exc:  # the optimizer did not converge, or its start does not walk
+        print(f"bipedsim: optimize {args.case}: {exc}", file=sys.stderr)
+        return EXIT_FELL  # 3: the run (here the optimization) did not succeed
+    print("\n".join(f"{k}: {format(v, '.6g') if isinstance(v, float) else v}" for k, v in report.items()))
+    if json_path is not None:
+        output.write_json(json_path, report)
+    return 0
 
 
 def _apply_config(args) -> None:
@@ -357,11 +390,24 @@ def main(argv=None) -> int:
     p.set_defaults(func=_animate)
     p = sub.add_parser("cycle", help="the periodic gait: a fixed point of the stride map (Newton), its period "
                        "and Floquet multipliers (olensek8, rabbit)")
-    p.add_argument("case", help="the case (`python -m bipedsim cases`)")
+    p.add_argument("case", nargs="?", help="the case (`python -m bipedsim cases`); optional with --config")
+    _config_arguments(p)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a setting (repeatable)")
     p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "
                    "max_multiplier, residual, status as JSON")
     p.set_defaults(func=_cycle)
+    p = sub.add_parser("optimize", help="controller constants of a gait at a given speed, as a case file (rabbit: "
+                       "Bezier coefficients by collocation; olensek8: --vary NAME ... by Nelder-Mead)")
+    p.add_argument("case", nargs="?", help="the case to start from; optional with --config")
+    _config_arguments(p)
+    p.add_argument("--speed", type=float, required=True, help="the gait's mean forward speed, m/s")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting of the case, or an option of the optimizer (repeatable; docs/modelling.md)")
+    p.add_argument("--vary", nargs="+", action="extend", default=[], metavar="NAME",
+                   help="the settings to optimize (walkers that search over settings, e.g. olensek8)")
+    p.add_argument("--out", required=True, metavar="F.toml", help="the case file to write (`run --config F.toml`)")
+    p.add_argument("--json", metavar="FILE", help="write the optimizer's report as JSON")
+    p.set_defaults(func=_optimize)
     p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
     p.set_defaults(func=_cases)
     p = sub.add_parser("trends", help="olensek8: the paper's trends across case1..case7 on settled cycles")

@@ -209,6 +209,110 @@ def search(cost: Callable[[np.ndarray], float], x0: Sequence[float], scale: Sequ
                         history=history)
 
 
+def mechanical_cost_of_transport(result, t_from: float) -> tuple[float, float]:
+    """(W+ / (m g d), mean speed) of a run from t_from on: W+ the joints' positive work, the sum
+    over joints of the integral of max(u_i omega_i, 0) dt (omega = B^T qd, the joint rates), d the
+    whole body's mass centre's forward travel (braun7's c_mt, docs/modelling.md)."""
+    from .model import load_model
+
+    model = load_model(result.model, **result.params)
+    keep = result.t >= t_from
+    t, x, u = result.t[keep], result.x[keep], result.torques[keep]
+    if t.size < 2:
+        return math.inf, 0.0
+    n = model.n
+    power = np.array([u[i] * (model.input_matrix(x[i, :n]).T @ x[i, n:]) for i in range(t.size)])
+    w = np.diff(t)
+    positive = np.maximum(power, 0).sum(axis=1)
+    work = float(np.sum(w * (positive[:-1] + positive[1:]) / 2))
+    d = float(model.point_position("com", x[-1, :n])[0] - model.point_position("com", x[0, :n])[0])
+    weight = model.total_mass() * model.params["gravity"]
+    return (work / (weight * d) if d > 0 else math.inf), d / float(t[-1] - t[0])
+
+
+SEARCH_OPTIONS = {  # the search's own settings (`--set NAME=VALUE` on `optimize`), with their defaults
+    "settle_steps": (30, "steps", "steps walked before the cost is measured"),
+    "measure_steps": (10, "steps", "steps over which the cost of transport and the speed are measured"),
+    "speed_tolerance": (0.01, "m/s", "the measured speed within this of --speed (else penalized)"),
+    "max_evaluations": (120, "runs", "runs the search may make"),
+}
+FALL_COST = 10.0  # a run that does not walk its steps costs this, plus the share of steps it missed
+
+
+def search_case(walker, case: str, settings: dict, model_params: dict, *, speed: float, speed_setting: str,
+                vary, options: dict, out, settings_info) -> dict:
+    """Minimize the mechanical cost of transport at `speed` over the settings `vary` (Nelder-Mead,
+    `search`), each evaluation a settled run; write the best as a case file `out`; a report."""
+    opts = {k: v[0] for k, v in SEARCH_OPTIONS.items()} | options
+    for k in ("settle_steps", "measure_steps", "max_evaluations"):
+        if int(opts[k]) != opts[k] or opts[k] < 1:
+            raise ValueError(f"optimizer option {k} = {opts[k]!r} must be a whole number >= 1")
+        opts[k] = int(opts[k])
+    if not opts["speed_tolerance"] > 0:
+        raise ValueError(f"optimizer option speed_tolerance = {opts['speed_tolerance']!r} must be > 0 (m/s)")
+    if not vary:
+        raise ValueError(f"optimize {case}: name the settings to optimize with --vary NAME ...; numeric settings: "
+                         + ", ".join(k for k, i in settings_info.items() if isinstance(settings[k], float)))
+    for k in vary:
+        if k not in settings_info:
+            raise ValueError(f"--vary {k}: no such setting of {case}; `params {case}` lists them")
+        if k == speed_setting:
+            raise ValueError(f"--vary {k}: that is the speed the gait must keep (--speed), not a free constant")
+        if isinstance(settings[k], str) or isinstance(settings[k], bool):
+            raise ValueError(f"--vary {k}: it is {settings[k]!r}, not a number; give it a value with --set {k}=X")
+    if len(set(vary)) != len(vary):
+        raise ValueError(f"--vary names a setting twice: {' '.join(vary)}")
+    settle, measure = int(opts["settle_steps"]), int(opts["measure_steps"])
+    base = dict(settings) | {speed_setting: speed}
+    total = settle + measure
+
+    def evaluate(x):
+        trial = base | dict(zip(vary, map(float, x)))
+        try:
+            for k, v in zip(vary, x):
+                settings_info[k].check(float(v))
+            res = walker.run(case, trial, model_params, steps=total, duration=None)
+        except ValueError:  # outside a setting's domain, or a start the walker refuses
+            return FALL_COST * 2, None
+        if res.status != "walking" or len(res.steps) < total:
+            return FALL_COST * (1 + (total - len(res.steps)) / total), res
+        cot, _ = mechanical_cost_of_transport(res, res.steps[-measure].t_start)
+        v = float(np.mean([st.speed for st in res.steps[-measure:]]))
+        excess = max(0.0, abs(v - speed) - opts["speed_tolerance"])
+        return cot + excess / opts["speed_tolerance"], res  # an exact penalty: zero where the speed is held
+
+    x0 = np.array([float(settings[k]) for k in vary])
+    scale = np.where(np.abs(x0) > 0, 0.1 * np.abs(x0), 0.05)
+    cost0, _ = evaluate(x0)
+    r = search(lambda x: evaluate(x)[0], x0, scale, max_evaluations=int(opts["max_evaluations"]))
+    cost, res = evaluate(r.x)
+    if res is None or res.status != "walking":
+        raise RuntimeError(f"the search found no walking gait at {speed} m/s over {', '.join(vary)} "
+                           f"({r.evaluations} runs)")
+    cot, _ = mechanical_cost_of_transport(res, res.steps[-measure].t_start)
+    v = float(np.mean([st.speed for st in res.steps[-measure:]]))
+    held = abs(v - speed) <= opts["speed_tolerance"]
+    values = {speed_setting: speed} | dict(zip(vary, r.x.tolist()))
+    report = {"method": "Nelder-Mead (scipy), each evaluation a settled run", "speed": speed, "vary": list(vary),
+              "start": dict(zip(vary, x0.tolist())), "start_cost": cost0, "best": dict(zip(vary, r.x.tolist())),
+              "cost_of_transport": cot, "measured_speed": v, "speed_held": held, "evaluations": r.evaluations,
+              "iterations": r.iterations, "wall_s": r.wall_s, "converged": r.success, "message": r.message,
+              "options": opts}
+    header = [f"{case} optimized by `python -m bipedsim optimize {case} --speed {speed} --vary {' '.join(vary)}`",
+              "Nelder-Mead (scipy) on the mechanical cost of transport of settled runs, falls penalized",
+              f"cost of transport {cot:.5g} (start {cost0:.5g}); speed {v:.4f} m/s "
+              f"({'held' if held else 'NOT held'} within {opts['speed_tolerance']} m/s)",
+              f"{r.evaluations} runs, {r.iterations} iterations, {r.wall_s:.1f} s; {r.message}",
+              "options: " + ", ".join(f"{k} = {v}" for k, v in opts.items()),
+              "docs/modelling.md, 'Gait optimization'"]
+    if not held:
+        raise RuntimeError(f"the best gait found walks at {v:.4f} m/s, not {speed} +- {opts['speed_tolerance']} "
+                           f"m/s: no case file written ({r.evaluations} runs)")
+    write_case_file(out, case, header, values)
+    report["out"] = str(out)
+    return report
+
+
 # --- the case file -------------------------------------------------------------------------------
 
 def write_case_file(path, case: str, header: Sequence[str], settings: dict, steps: int | None = None) -> None:

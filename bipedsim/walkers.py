@@ -75,9 +75,19 @@ class Walker(Protocol):
     def runtime_libraries(self) -> Sequence[Callable]: ...  # its own C code's builders (`bipedsim build`)
 
 
+class Optimizer(Protocol):
+    """An optional part of a walker: `python -m bipedsim optimize CASE --speed V ...` (bipedsim/optimize.py)."""
+
+    OPTIMIZE_OPTIONS: Mapping[str, tuple]  # the optimizer's own --set names: (default, unit, description)
+
+    def optimize_case(self, case: str, settings: dict, model_params: dict, *, speed: float, out: Path,
+                      options: dict, vary: Sequence[str]) -> dict: ...  # writes the case file `out`; a report
+
+
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
            "run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
 CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
+OPTIONAL = ("OPTIMIZE_OPTIONS", "optimize_case")  # all or none: a walker's optimizer (Optimizer)
 
 
 class WalkerError(TypeError):
@@ -94,6 +104,12 @@ def check_walker(walker: ModuleType) -> ModuleType:
     not_callable = [m for m in CALLABLE if not callable(getattr(walker, m))]
     if not_callable:
         raise WalkerError(f"walker {name}: {', '.join(not_callable)} must be callable")
+    has = [m for m in OPTIONAL if hasattr(walker, m)]
+    if has and len(has) < len(OPTIONAL):
+        raise WalkerError(f"walker {name} has {', '.join(has)} but not {', '.join(set(OPTIONAL) - set(has))} "
+                          "(an optimizer provides both; see bipedsim.walkers.Optimizer)")
+    if has and not callable(walker.optimize_case):
+        raise WalkerError(f"walker {name}: optimize_case must be callable")
     if not isinstance(walker.TABLES, ModelTables):
         raise WalkerError(f"walker {name}: TABLES must be a bipedsim.walkers.ModelTables")
     unsourced = sorted(set(walker.CASES) - set(walker.CASE_SOURCES))
@@ -122,6 +138,14 @@ def walkers() -> dict[str, ModuleType]:
             raise WalkerError(f"two walkers for model {walker.MODEL}: {found[walker.MODEL].__name__}, {walker.__name__}")
         found[walker.MODEL] = walker
     return found
+
+
+def optimizer_of(walker: ModuleType) -> ModuleType:
+    """`walker` if it has an optimizer (Optimizer), else a ValueError saying which walkers have one."""
+    if hasattr(walker, "optimize_case"):
+        return walker
+    have = [w.MODEL for w in walkers().values() if hasattr(w, "optimize_case")]
+    raise ValueError(f"the {walker.MODEL} walker has no optimizer; walkers with one: {', '.join(have) or 'none'}")
 
 
 def walker_of_model(model: str) -> ModuleType:

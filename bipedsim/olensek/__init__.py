@@ -13,6 +13,7 @@ from . import fidelity
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .cases import start as derived_settings
 from .model_tables import TABLES
+from .optimize import OPTIONS as OPTIMIZE_OPTIONS, optimize_case
 from .walker import OlensekWalker
 
 MODEL = "olensek8"
@@ -52,5 +53,5 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
-           "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "OPTIMIZE_OPTIONS", "RUN_HELP", "SETTINGS", "TABLES",
+           "derived_settings", "figures", "optimize_case", "run", "runtime_libraries", "summary_extras"]

@@ -7,12 +7,15 @@ from collections.abc import Callable
 from ..walking import StepRecord, WalkResult, check_run_length, recorded_summary_extras as summary_extras
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .model_tables import TABLES
+from .optimize import OPTIONS as OPTIMIZE_OPTIONS, optimize_case
 from .walker import RabbitWalker
 
 MODEL = "rabbit"
 DEFAULT_STEPS = 30
-CASE_SOURCES = {case: "RABBIT: Chevallereau et al. (2003), Table 1; Westervelt et al. (2007), Table 6.3; the gait: "
-                      "Bezier virtual constraints of our design (docs/modelling.md)" for case in CASES}
+_BODY = "RABBIT: Chevallereau et al. (2003), Table 1; Westervelt et al. (2007), Table 6.3; the gait: "
+CASE_SOURCES = {"rabbit": _BODY + "Bezier virtual constraints optimized at 0.75 m/s by `optimize` "
+                          "(bipedsim/rabbit/optimized_gait.toml; docs/modelling.md)",
+                "rabbit-symmetric": _BODY + "Bezier virtual constraints of our symmetric design (docs/modelling.md)"}
 RUN_HELP = f"rabbit: {DEFAULT_STEPS} steps unless --steps or --duration; no --at changes yet"
 
 
@@ -41,5 +44,5 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return RabbitWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
-           "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "OPTIMIZE_OPTIONS", "RUN_HELP", "SETTINGS", "TABLES",
+           "derived_settings", "figures", "optimize_case", "run", "runtime_libraries", "summary_extras"]

@@ -3,6 +3,9 @@ the feedback, the falls and the start.  `python -m bipedsim params rabbit` lists
 
 from __future__ import annotations
 
+import tomllib
+from pathlib import Path
+
 from ..settings import TOLERANCE, Setting
 from . import gait
 
@@ -43,7 +46,15 @@ SETTINGS = [
             "s = 0, the left leg standing)", "positive", INIT),
 ]
 CHANGEABLE: tuple[str, ...] = ()  # no --at changes yet (the walker refuses them)
-CASES = {"rabbit": {}}
+GAIT_FILE = Path(__file__).with_name("optimized_gait.toml")  # `optimize rabbit-symmetric --speed 0.75` wrote it
+
+
+def _optimized() -> dict:
+    """The settings of the committed optimized gait (its case file's [settings])."""
+    return tomllib.loads(GAIT_FILE.read_text())["settings"]
+
+
+CASES = {"rabbit": _optimized(), "rabbit-symmetric": {}}  # the optimized gait; the hand-made one it started from
 
 
 def alphas(s: dict) -> dict[str, float]:

@@ -158,38 +158,45 @@ def optimize_gait(case: str, settings: dict, model_params: dict, speed: float, o
     return sol, values
 
 
-OPTIMIZER = "collocation"
+def check_run(settings: dict, values: dict, model_params: dict, steps: int = 10):
+    """A walk of `steps` steps on the optimized coefficients: (result, its settled speed)."""
+    walker = RabbitWalker("rabbit", settings | values, model_params)
+    res = walker.run(steps=steps)
+    return res, (res.steps[-1].speed if res.steps else math.nan)
 
 
-def run_optimize(case: str, settings: dict, model_params: dict, speed: float, out, options: dict,
-                 vary=(), print_level: int = 0) -> dict:
+def optimize_case(case: str, settings: dict, model_params: dict, *, speed: float, out, options: dict,
+                  vary=(), print_level: int = 0) -> dict:
     """`python -m bipedsim optimize rabbit --speed V --out F.toml`: solve, check by a run, write F."""
     if vary:
         raise ValueError(f"rabbit's optimizer chooses its own variables ({', '.join(FREE)}); --vary is not taken")
-    unknown = sorted(set(options) - set(OPTIONS))
-    if unknown:
-        raise ValueError(f"unknown optimizer option(s) {', '.join(unknown)} for rabbit; allowed: "
-                         + ", ".join(f"{k} ({v[2]}, default {v[0]} {v[1]})" for k, v in OPTIONS.items()))
     for k, v in options.items():
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise ValueError(f"optimizer option {k} = {v!r} must be a number >= 0 ({OPTIONS[k][1]})")
-    if not 0.05 <= speed <= 3.0:
-        raise ValueError(f"--speed {speed} m/s is outside what RABBIT can walk here (0.05 to 3 m/s)")
+        if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"optimizer option {k} = {v!r} must be a number >= 0 ({OPTIONS[k][1]}: {OPTIONS[k][2]})")
+    if "nodes" in options and (int(options["nodes"]) != options["nodes"] or options["nodes"] < 4):
+        raise ValueError(f"optimizer option nodes = {options['nodes']!r} must be an integer >= 4")
+    if not 0.1 <= speed <= 2.0:
+        raise ValueError(f"--speed {speed} m/s: rabbit's optimizer takes 0.1 to 2 m/s")
     t0 = time.perf_counter()
     sol, values = optimize_gait(case, settings, model_params, speed, options, print_level)
     wall = time.perf_counter() - t0
     report = {"speed": speed, "cost": sol.cost, "status": sol.status, "success": sol.success,
-              "iterations": sol.iterations, "solver_wall_s": sol.wall_s, "wall_s": wall, "T": sol.T,
-              "step_length": speed * sol.T, "max_defect": sol.max_defect, "options": sol.extra["options"]}
+              "iterations": sol.iterations, "solver_wall_s": sol.wall_s, "wall_s": wall, "step_time": sol.T,
+              "step_length": speed * sol.T, "max_defect": sol.max_defect, "options": sol.extra["options"],
+              "variables": len(FREE), "method": "Hermite-Simpson collocation, IPOPT"}
     if not sol.success:
         raise RuntimeError(f"IPOPT did not converge ({sol.status}, {sol.iterations} iterations): no case file "
-                           "written; try another --speed or fewer constraints")
+                           "written; try another --speed or looser options")
+    res, v_run = check_run(settings, values, model_params)
+    report |= {"check_status": res.status, "check_steps": len(res.steps), "check_speed": v_run}
     header = [f"RABBIT gait optimized by `python -m bipedsim optimize {case} --speed {speed}`",
               "Hermite-Simpson collocation of one left step under the HZD closed loop, IPOPT (CasADi nlpsol)",
               f"speed {speed} m/s, step {speed * sol.T:.4f} m in {sol.T:.4f} s; cost "
-              f"integral |u|^2 dt / step = {sol.cost:.6g} N^2 m s",
+              f"integral |u|^2 dt / step = {sol.cost:.6g} N^2 s",
               f"{sol.iterations} iterations, {sol.wall_s:.1f} s in IPOPT ({wall:.1f} s in all), {sol.status}",
               "options: " + ", ".join(f"{k} = {v}" for k, v in sol.extra["options"].items()),
+              f"checked: {res.status}, {len(res.steps)} steps, the last at {v_run:.4f} m/s",
               "docs/modelling.md, 'Gait optimization'"]
     optimize.write_case_file(out, case, header, values)
+    report["out"] = str(out)
     return report
