@@ -130,9 +130,15 @@ def solve(problem: TrajectoryProblem, guess: tuple, nodes: int = 30, *, max_iter
     opts = {"ipopt": {"max_iter": max_iter, "tol": tol, "constr_viol_tol": constraint_tol,
                       "print_level": print_level, "sb": "yes", "mu_strategy": "adaptive"},
             "print_time": False, "expand": True}  # MX of the compiled SX functions -> one SX graph: faster
+    w0 = pack(T0, p0, X0)
+    f0, g0 = cs.Function("at_guess", [nlp["x"]], [nlp["f"], nlp["g"]])(w0)
+    bad = [what for what, v in (("cost", f0), ("constraints", g0)) if not np.all(np.isfinite(np.asarray(v)))]
+    if bad:
+        raise ValueError(f"the guess makes the {' and the '.join(bad)} not finite (a zero distance, a singular "
+                         "configuration?): start from a trajectory the problem is defined on")
     solver = cs.nlpsol("gait", "ipopt", nlp, opts)
     start = time.perf_counter()
-    sol = solver(x0=pack(T0, p0, X0), **bounds)
+    sol = solver(x0=w0, **bounds)
     wall = time.perf_counter() - start
     stats = solver.stats()
     T, p, X = unpack(sol["x"])

@@ -58,6 +58,7 @@ def test_cycle_cli_json(tmp_path):
     for key in ("fixed_point", "period_steps", "period_time", "multipliers", "max_multiplier", "residual", "status"):
         assert key in d
     assert d["status"] == "converged" and d["residual"] < 1e-6
+    assert d["max_multiplier"] < 1  # the optimized gait (the default rabbit case) is stable
     assert d["max_multiplier"] == pytest.approx(max(np.hypot(*m) for m in d["multipliers"]))
 
 

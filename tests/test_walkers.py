@@ -52,3 +52,12 @@ def test_a_package_declares_a_walker_by_assigning_model(tmp_path):
     (tmp_path / "helper" / "__init__.py").write_text('"""not one."""\nfrom x import MODEL\n')
     assert declares_walker(tmp_path / "walker") and not declares_walker(tmp_path / "helper")
     assert not declares_walker(registry.PACKAGE / "plotting") and not declares_walker(registry.PACKAGE / "bench")
+
+
+def test_an_optimizer_is_all_or_nothing():
+    some = next(iter(walkers().values()))
+    check_walker(_copy_of(some))  # without one: a walker all the same
+    with pytest.raises(WalkerError, match="has optimize_case but not OPTIMIZE_OPTIONS"):
+        check_walker(_copy_of(some, optimize_case=lambda *a, **k: {}))
+    with pytest.raises(WalkerError, match="optimize_case must be callable"):
+        check_walker(_copy_of(some, optimize_case="no", OPTIMIZE_OPTIONS={}))
