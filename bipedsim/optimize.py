@@ -74,26 +74,29 @@ def hermite_simpson(problem: TrajectoryProblem, nodes: int):
     import casadi as cs
 
     N, nx, npar = nodes, problem.n_x, problem.n_p
-    w = cs.MX.sym("w", 1 + npar + nx * (N + 1))
+    # the stage once, on SX symbols (the compiled functions inlined): CasADi derives it once and the
+    # NLP calls it at every node and midpoint (map), instead of differentiating N copies of it
+    xs, ts, ps, taus = cs.SX.sym("x", nx), cs.SX.sym("t"), cs.SX.sym("p", npar), cs.SX.sym("tau")
+    fs, Ls, gs = problem.stage(xs, ts, ps, taus)
+    stage = cs.Function("stage", [xs, ts, ps, taus], [fs, Ls, gs])
+    w = cs.SX.sym("w", 1 + npar + nx * (N + 1))  # one SX graph: the fastest to evaluate and to derive
     T, p = w[0], w[1:1 + npar]
     X = cs.reshape(w[1 + npar:], nx, N + 1)
     h = T / N
     lo, hi = (np.asarray(b, dtype=float) for b in problem.path_bounds)
-    nodes_at = [problem.stage(X[:, k], h * k, p, k / N) for k in range(N + 1)]  # (xdot, L, g) at each node
-    defects, path, lbg, ubg = [], [], [], []
-    integral = 0
-    for k in range(N):
-        (f0, L0, g0), (f1, L1, _) = nodes_at[k], nodes_at[k + 1]
-        xm = (X[:, k] + X[:, k + 1]) / 2 + h / 8 * (f0 - f1)
-        fm, Lm, gm = problem.stage(xm, h * (k + 0.5), p, (k + 0.5) / N)
-        defects.append(X[:, k + 1] - X[:, k] - h / 6 * (f0 + 4 * fm + f1))
-        integral += h / 6 * (L0 + 4 * Lm + L1)
-        path += [g0, gm]
-    path.append(nodes_at[N][2])
+    k = np.arange(N + 1)
+    f, L, g_nodes = stage.map(N + 1)(X, h * cs.DM(k).T, cs.repmat(p, 1, N + 1), cs.DM(k / N).T)
+    xm = (X[:, :-1] + X[:, 1:]) / 2 + h / 8 * (f[:, :-1] - f[:, 1:])
+    fm, Lm, g_mid = stage.map(N)(xm, h * cs.DM(k[:-1] + 0.5).T, cs.repmat(p, 1, N), cs.DM((k[:-1] + 0.5) / N).T)
+    defects = X[:, 1:] - X[:, :-1] - h / 6 * (f[:, :-1] + 4 * fm + f[:, 1:])
+    integral = cs.sum2(h / 6 * (L[:, :-1] + 4 * Lm + L[:, 1:]))
+    n_g = g_nodes.shape[0]
+    g = [cs.vec(defects), cs.vec(g_nodes), cs.vec(g_mid)]
+    lbg = [np.zeros(nx * N), np.tile(lo, N + 1), np.tile(lo, N)]
+    ubg = [np.zeros(nx * N), np.tile(hi, N + 1), np.tile(hi, N)]
+    if lo.size != n_g:
+        raise ValueError(f"path_bounds have {lo.size} entries for {n_g} path constraints")
     n_defects = nx * N
-    g = defects + path
-    lbg = [np.zeros(n_defects)] + [lo] * len(path)
-    ubg = [np.zeros(n_defects)] + [hi] * len(path)
     blo, bhi = (np.asarray(b, dtype=float) for b in problem.boundary_bounds)
     g.append(problem.boundary(X[:, 0], X[:, N], T, p))
     lbg.append(blo), ubg.append(bhi)
@@ -129,7 +132,7 @@ def solve(problem: TrajectoryProblem, guess: tuple, nodes: int = 30, *, max_iter
     nlp, bounds, unpack, n_defects = hermite_simpson(problem, nodes)
     opts = {"ipopt": {"max_iter": max_iter, "tol": tol, "constr_viol_tol": constraint_tol,
                       "print_level": print_level, "sb": "yes", "mu_strategy": "adaptive"},
-            "print_time": False, "expand": True}  # MX of the compiled SX functions -> one SX graph: faster
+            "print_time": False}
     w0 = pack(T0, p0, X0)
     f0, g0 = cs.Function("at_guess", [nlp["x"]], [nlp["f"], nlp["g"]])(w0)
     bad = [what for what, v in (("cost", f0), ("constraints", g0)) if not np.all(np.isfinite(np.asarray(v)))]
@@ -158,8 +161,11 @@ def impact_map(M, J, qd_minus):
     Olensek & Matjacic (bipedsim.contact.impact_map's numbers, symbolically)."""
     import casadi as cs
 
-    MinvJT = cs.solve(M, J.T, "symbolicqr")  # a QR on the graph: it expands to SX like the rest
-    impulse = -cs.solve(J @ MinvJT, J @ qd_minus, "symbolicqr")
+    def solve(A, b):  # SX: a QR on the graph; MX: the same QR as a node that still expands to SX
+        return cs.solve(A, b) if isinstance(A, (cs.SX, cs.DM)) else cs.solve(A, b, "symbolicqr")
+
+    MinvJT = solve(M, J.T)
+    impulse = -solve(J @ MinvJT, J @ qd_minus)
     return qd_minus + MinvJT @ impulse, impulse
 
 
@@ -314,20 +320,32 @@ def search_case(walker, case: str, settings: dict, model_params: dict, *, speed:
     if not held:
         raise RuntimeError(f"the best gait found walks at {v:.4f} m/s, not {speed} +- {opts['speed_tolerance']} "
                            f"m/s: no case file written ({r.evaluations} runs)")
-    write_case_file(out, case, header, values)
+    write_case_file(out, case, header, case_changes(case, settings, values), model_params)
     report["out"] = str(out)
     return report
 
 
 # --- the case file -------------------------------------------------------------------------------
 
-def write_case_file(path, case: str, header: Sequence[str], settings: dict, steps: int | None = None) -> None:
+def case_changes(case: str, settings: dict, values: dict) -> dict:
+    """The settings of a case file on `case`: those of `settings` that differ from the case's own
+    (what --set changed for the optimization), then the optimized `values`."""
+    from .cases import settings_table
+
+    base, _ = settings_table(case).resolve(case, {})
+    return {k: v for k, v in settings.items() if k not in values and str(v) != str(base.get(k))} | values
+
+
+def write_case_file(path, case: str, header: Sequence[str], settings: dict, params: dict | None = None,
+                    steps: int | None = None) -> None:
     """A TOML case file (bipedsim/config.py) with a comment header, written atomically."""
     from pathlib import Path
 
     from .output import atomic_write
 
     def value(v):
+        if isinstance(v, (tuple, list)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
         if isinstance(v, bool):
             return "true" if v else "false"
         if isinstance(v, (int, float)):
@@ -341,5 +359,7 @@ def write_case_file(path, case: str, header: Sequence[str], settings: dict, step
     if steps is not None:
         lines.append(f"steps = {int(steps)}")
     lines += ["", "[settings]"] + [f"{k} = {value(v)}" for k, v in settings.items()]
+    if params:
+        lines += ["", "[params]"] + [f"{k} = {value(v)}" for k, v in params.items()]
     text = "\n".join(lines) + "\n"
     atomic_write(Path(path), lambda f: f.write(text))

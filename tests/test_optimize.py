@@ -178,12 +178,16 @@ def test_optimize_olensek8_lowers_cost_of_transport_and_holds_the_speed(tmp_path
     walks at --speed within the tolerance, as `run --config` replays it."""
     out, js = tmp_path / "c.toml", tmp_path / "r.json"
     assert main(["optimize", "case3", "--speed", "1.0", "--vary", "cad_gait_d", "--set", "max_evaluations=10",
-                 "--set", "settle_steps=12", "--set", "measure_steps=4", "--out", str(out), "--json", str(js)]) == 0
+                 "--set", "settle_steps=12", "--set", "measure_steps=4", "--set", "kp_step=0.25",
+                 "--set", "torso_mass=40", "--out", str(out), "--json", str(js)]) == 0
     import json
 
     rep = json.loads(js.read_text())
     assert rep["speed_held"] and abs(rep["measured_speed"] - 1.0) <= 0.01
     assert rep["cost_of_transport"] <= rep["start_cost"] + 1e-12
     cfg = load_config(out)
-    assert cfg["case"] == "case3" and cfg["overrides"]["cad_gait_d"] == pytest.approx(rep["best"]["cad_gait_d"])
+    s, _ = settings_table("case3").resolve("case3", cfg["overrides"])
+    assert cfg["case"] == "case3" and s["cad_gait_d"] == pytest.approx(rep["best"]["cad_gait_d"])
+    assert cfg["overrides"]["kp_step"] == 0.25 and cfg["overrides"]["torso_mass"] == 40  # the --set it ran under
+    assert "settle_steps" not in cfg["overrides"]  # the optimizer's own options are not settings
     assert main(["run", "--config", str(out), "--steps", "16", "--quiet"]) == 0

@@ -197,6 +197,6 @@ def optimize_case(case: str, settings: dict, model_params: dict, *, speed: float
               "options: " + ", ".join(f"{k} = {v}" for k, v in sol.extra["options"].items()),
               f"checked: {res.status}, {len(res.steps)} steps, the last at {v_run:.4f} m/s",
               "docs/modelling.md, 'Gait optimization'"]
-    optimize.write_case_file(out, case, header, values)
+    optimize.write_case_file(out, case, header, optimize.case_changes(case, settings, values), model_params)
     report["out"] = str(out)
     return report
