@@ -18,8 +18,9 @@ import numpy as np
 
 from .. import optimize
 from ..model import load_model
+from ..olensek.walker import CompiledPhase
 from . import cases
-from .walker import RabbitWalker, controller
+from .walker import RabbitWalker, controller, relabel
 
 PHASE, STANCE, SWING = "ss_left", "left_toe", "right_toe"
 ALPHAS = tuple(f"alpha_{o}_{k}" for o in cases.OUTPUTS for k in range(cases.gait.DEGREE + 1))
@@ -38,14 +39,15 @@ OPTIONS = {  # the optimizer's own settings (`--set NAME=VALUE` on `optimize`), 
 
 
 def relabel_matrix(model) -> np.ndarray:
-    from .walker import relabel
-
+    """The relabelling (the legs' names swapped) as a matrix on the state."""
     return np.column_stack([relabel(model, e) for e in np.eye(2 * model.n)])
 
 
-def problem(settings: dict, model_params: dict, speed: float, clearance: float = 0.04,
-            torque_limit: float = TORQUE_LIMIT, normal_force_min: float = 0.0,
-            friction_margin: float = 0.05) -> optimize.TrajectoryProblem:
+def problem(settings: dict, model_params: dict, speed: float, clearance: float = OPTIONS["clearance"][0],
+            torque_limit: float = TORQUE_LIMIT, normal_force_min: float = OPTIONS["normal_force_min"][0],
+            friction_margin: float = OPTIONS["friction_margin"][0]) -> optimize.TrajectoryProblem:
+    """One left step at `speed` under the closed loop of `settings` (gains, mu), its periodicity
+    through the impact and the relabelling, as a TrajectoryProblem (docs/modelling.md)."""
     import casadi as cs
 
     model = load_model("rabbit", **model_params)
@@ -53,8 +55,6 @@ def problem(settings: dict, model_params: dict, speed: float, clearance: float =
     n, P, mu = model.n, cs.DM(model.p), settings["mu"]
     meta = model.phases[PHASE]
     names = list(meta["params"])
-    from ..olensek.walker import CompiledPhase
-
     c_fixed = controller(CompiledPhase(model, PHASE), settings, 0.0)
     free_index = {names.index(k): j for j, k in enumerate(FREE)}
     mon = {k: i for i, k in enumerate(meta["monitors"])}
@@ -121,7 +121,8 @@ def problem(settings: dict, model_params: dict, speed: float, clearance: float =
 
 
 def guess(settings: dict, model_params: dict, nodes: int):
-    """(T, p, X): a settled left step of the hand-made gait (the case's settings), resampled on the nodes."""
+    """(T, p, X): a settled left step of the case's own gait (rabbit-symmetric: the hand-made one), resampled
+    on the nodes, with its coefficients."""
     s = dict(settings)
     walker = RabbitWalker("rabbit", s, model_params)
     res = walker.run(steps=12)
@@ -175,6 +176,9 @@ def optimize_case(case: str, settings: dict, model_params: dict, *, speed: float
             raise ValueError(f"optimizer option {k} = {v!r} must be a number >= 0 ({OPTIONS[k][1]}: {OPTIONS[k][2]})")
     if "nodes" in options and (int(options["nodes"]) != options["nodes"] or options["nodes"] < 4):
         raise ValueError(f"optimizer option nodes = {options['nodes']!r} must be an integer >= 4")
+    if options.get("friction_margin", 0.0) >= settings["mu"]:
+        raise ValueError(f"optimizer option friction_margin = {options['friction_margin']} must be below mu = "
+                         f"{settings['mu']} (the friction allowed is mu - friction_margin)")
     if not 0.1 <= speed <= 2.0:
         raise ValueError(f"--speed {speed} m/s: rabbit's optimizer takes 0.1 to 2 m/s")
     t0 = time.perf_counter()
