@@ -2,8 +2,9 @@
 
 A walker package is a subpackage `bipedsim/<package>/` whose `__init__.py` assigns `MODEL` (the
 generated model it walks); the package module itself is the walker and must provide every
-member of `Walker` below.  It is checked when it is registered: one missing is refused with a
-message naming what is missing.  Nothing here names a model: adding a walker is adding a package
+member of `Walker` below (and may provide an optimizer, `Optimizer`: both its members or
+neither).  It is checked when it is registered: one missing is refused with a message naming
+what is missing.  Nothing here names a model: adding a walker is adding a package
 (docs/adding-a-model.md).
 """
 
