@@ -147,16 +147,22 @@ def _optimize(args) -> int:
     walker = optimizer_of(walker_for(args.case))
     speed = check_number("--speed", args.speed, "positive", "m/s", "the gait's mean forward speed")
     assigned = args.overrides | parse_assignments(args.set)
-    options = {k: v for k, v in assigned.items() if k in walker.OPTIMIZE_OPTIONS}
-    settings, model_params = settings_table(args.case).resolve(
-        args.case, {k: v for k, v in assigned.items() if k not in options})
+    options = {k: check_number(f"optimizer option {k}", v, "nonnegative", *walker.OPTIMIZE_OPTIONS[k][1:3])
+               for k, v in assigned.items() if k in walker.OPTIMIZE_OPTIONS}
+    try:
+        settings, model_params = settings_table(args.case).resolve(
+            args.case, {k: v for k, v in assigned.items() if k not in options})
+    except ValueError as exc:
+        if str(exc).startswith("unknown setting"):
+            raise ValueError(f"{exc}; the optimizer's options: {', '.join(walker.OPTIMIZE_OPTIONS)}") from None
+        raise
     if not args.out.endswith(".toml") or Path(args.out).is_dir():
         raise ValueError(f"--out {args.out!r}: the case file is a TOML file: give a file name ending in .toml")
     out = Path(args.out)
     json_path = output.check_json_path(args.json) if args.json is not None else None
     try:
         report = walker.optimize_case(args.case, settings, model_params, speed=speed, out=out,
-                                      options={k: float(v) for k, v in options.items()}, vary=args.vary)
+                                      options=options, vary=args.vary)
     except RuntimeError as exc:  # the optimizer did not converge, or its start does not walk
         print(f"bipedsim: optimize {args.case}: {exc}", file=sys.stderr)
         return EXIT_FELL  # 3: the run (here the optimization) did not succeed
@@ -339,10 +345,11 @@ def main(argv=None) -> int:
         from .walkers import walkers
 
         cases = "\n".join(f"  {w.MODEL}: {', '.join(w.CASES)}" for w in walkers().values())
+        optimizers = ", ".join(w.MODEL for w in walkers().values() if hasattr(w, "optimize_case"))
         walker_help = "\n".join(w.RUN_HELP for w in walkers().values()) + "\n"
         missing = None
     except StaleModelError as exc:
-        missing, walker_help = exc, ""
+        missing, walker_help, optimizers = exc, "", "unavailable"
         cases = f"  (unavailable: {exc})"
 
     p = sub.add_parser(
@@ -396,15 +403,15 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "
                    "max_multiplier, residual, status as JSON")
     p.set_defaults(func=_cycle)
-    p = sub.add_parser("optimize", help="controller constants of a gait at a given speed, as a case file (rabbit: "
-                       "Bezier coefficients by collocation; olensek8: --vary NAME ... by Nelder-Mead)")
+    p = sub.add_parser("optimize", help="controller constants of a gait at a given speed, as a case file "
+                       f"(walkers with an optimizer: {optimizers}; docs/modelling.md, Gait optimization)")
     p.add_argument("case", nargs="?", help="the case to start from; optional with --config")
     _config_arguments(p)
     p.add_argument("--speed", type=float, required=True, help="the gait's mean forward speed, m/s")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a setting of the case, or an option of the optimizer (repeatable; docs/modelling.md)")
     p.add_argument("--vary", nargs="+", action="extend", default=[], metavar="NAME",
-                   help="the settings to optimize (walkers that search over settings, e.g. olensek8)")
+                   help="the settings to optimize (for walkers whose optimizer searches over settings)")
     p.add_argument("--out", required=True, metavar="F.toml", help="the case file to write (`run --config F.toml`)")
     p.add_argument("--json", metavar="FILE", help="write the optimizer's report as JSON")
     p.set_defaults(func=_optimize)

@@ -224,7 +224,7 @@ def search(cost: Callable[[np.ndarray], float], x0: Sequence[float], scale: Sequ
 def mechanical_cost_of_transport(result, t_from: float) -> tuple[float, float]:
     """(W+ / (m g d), mean speed) of a run from t_from on: W+ the joints' positive work, the sum
     over joints of the integral of max(u_i omega_i, 0) dt (omega = B^T qd, the joint rates), d the
-    whole body's mass centre's forward travel (braun7's c_mt, docs/modelling.md)."""
+    whole body's mass centre's forward travel (c_mt, docs/modelling.md)."""
     from .model import load_model
 
     model = load_model(result.model, **result.params)

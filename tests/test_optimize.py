@@ -140,7 +140,8 @@ def test_optimize_refuses_bad_input(tmp_path):
     assert main(["optimize", "rabbit", "--speed", "5", "--out", out]) == 2  # outside what it takes
     assert main(["optimize", "rabbit", "--speed", "0.7", "--out", str(tmp_path / "g.txt")]) == 2
     assert main(["optimize", "rabbit", "--speed", "0.7", "--vary", "omega", "--out", out]) == 2
-    assert main(["optimize", "rabbit", "--speed", "0.7", "--set", "nodes=2.5", "--out", out]) == 2
+    for option in ("nodes=2.5", "nodes=abc", "clearance=-1", "friction_margin=0.7", "no_such=1"):
+        assert main(["optimize", "rabbit", "--speed", "0.7", "--set", option, "--out", out]) == 2, option
     assert main(["optimize", "case3", "--speed", "1", "--out", out]) == 2  # no --vary
     assert main(["optimize", "case3", "--speed", "1", "--vary", "v_gait_d", "--out", out]) == 2
     assert main(["optimize", "case3", "--speed", "1", "--vary", "no_such", "--out", out]) == 2
