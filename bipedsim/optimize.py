@@ -169,6 +169,57 @@ def impact_map(M, J, qd_minus):
     return qd_minus + MinvJT @ impulse, impulse
 
 
+class PhaseExpressions:
+    """A generated controlled phase of `model` as CasADi expressions, with some entries of its
+    controller vector free: what a walker writes its TrajectoryProblem with.
+
+    c_fixed: the phase's controller vector (the walker's, numbers); free: the names of its entries
+    that are the problem's parameters p, in p's order."""
+
+    def __init__(self, model, phase: str, c_fixed, free):
+        import casadi as cs
+
+        self.model, self.phase, self.n = model, phase, model.n
+        self.F = casadi_functions(model.name)
+        meta = model.phases[phase]
+        names = list(meta["params"])
+        unknown = [k for k in free if k not in names]
+        if unknown:
+            raise ValueError(f"{phase} has no controller entries {', '.join(unknown)}; it has {', '.join(names)}")
+        index = {names.index(k): j for j, k in enumerate(free)}
+        c_fixed = np.asarray(c_fixed, dtype=float)
+        self._c = lambda p: cs.vertcat(*[p[index[i]] if i in index else c_fixed[i] for i in range(len(names))])
+        self.P = cs.DM(model.p)
+        self.monitor_names = list(meta["monitors"])
+        self._points = {k: i for i, k in enumerate(model.points)}
+
+    def closed_loop(self, x, t, p) -> dict:
+        """The closed loop's outputs by name (xdot, u, lam, y, dy, cond) at (x, t) with parameters p."""
+        f = self.F[f"{self.phase}_closed_loop"]
+        out = f(x[:self.n], x[self.n:], t, self.P, self._c(p))
+        return dict(zip(f.name_out(), out))
+
+    def monitors(self, x) -> tuple[dict, dict]:
+        """The phase's monitors and their rates, by name."""
+        m, mdot = self.F[f"{self.phase}_monitors"](x[:self.n], x[self.n:], self.P)
+        return ({k: m[i] for i, k in enumerate(self.monitor_names)},
+                {k: mdot[i] for i, k in enumerate(self.monitor_names)})
+
+    def point(self, name: str, q):
+        return self.F["point_positions"](q, self.P)[:, self._points[name]]
+
+    def point_velocity(self, name: str, q, qd):
+        return self.F["point_velocities"](q, qd, self.P)[:, self._points[name]]
+
+    def impact(self, q, qd, points):
+        """(qd+, impulses) of a plastic impact holding the named points at rest (eq. 6)."""
+        import casadi as cs
+
+        k = [self._points[p] for p in points]
+        J = cs.vertcat(*[self.F["point_jacobians"](q, self.P)[2 * i:2 * i + 2, :] for i in k])
+        return impact_map(self.F["mass_matrix"](q, self.P), J, qd)
+
+
 def casadi_functions(model: str) -> dict:
     """The generated functions of `model` as CasADi Functions (for use inside an NLP), by short name."""
     from .backend import serialized_functions

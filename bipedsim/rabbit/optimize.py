@@ -51,58 +51,36 @@ def problem(settings: dict, model_params: dict, speed: float, clearance: float =
     import casadi as cs
 
     model = load_model("rabbit", **model_params)
-    F = optimize.casadi_functions("rabbit")
-    n, P, mu = model.n, cs.DM(model.p), settings["mu"]
-    meta = model.phases[PHASE]
-    names = list(meta["params"])
-    c_fixed = controller(CompiledPhase(model, PHASE), settings, 0.0)
-    free_index = {names.index(k): j for j, k in enumerate(FREE)}
-    mon = {k: i for i, k in enumerate(meta["monitors"])}
-    points = {k: i for i, k in enumerate(model.points)}
+    ph = optimize.PhaseExpressions(model, PHASE, controller(CompiledPhase(model, PHASE), settings, 0.0), FREE)
+    n, mu_opt = model.n, settings["mu"] - friction_margin
     R = cs.DM(relabel_matrix(model))
     ix = model.coordinates.index("x_hip")
 
-    def c_of(p):
-        return cs.vertcat(*[p[free_index[i]] if i in free_index else c_fixed[i] for i in range(len(names))])
-
-    def closed(x, t, p):
-        return F[f"{PHASE}_closed_loop"](x[:n], x[n:], t, P, c_of(p))  # xdot, u, lam, y, dy, cond
-
-    def monitors(x):
-        return F[f"{PHASE}_monitors"](x[:n], x[n:], P)
-
-    mu_opt = mu - friction_margin
-
     def stage(x, t, p, tau):
-        xdot, u, lam, _, _, _ = closed(x, t, p)
-        m, mdot = monitors(x)
-        return xdot, cs.sumsqr(u), cs.vertcat(
+        out = ph.closed_loop(x, t, p)
+        m, mdot = ph.monitors(x)
+        u, lam = out["u"], out["lam"]  # lam: the stance toe's (x, z) force
+        return out["xdot"], cs.sumsqr(u), cs.vertcat(
             u, lam[1], mu_opt * lam[1] - lam[0], mu_opt * lam[1] + lam[0],
-            m[mon["z_sw_toe"]] - clearance * 4 * tau * (1 - tau), mdot[mon["theta"]],
-            m[mon["H0q_stance_knee"]], m[mon["H0q_swing_knee"]])
+            m["z_sw_toe"] - clearance * 4 * tau * (1 - tau), mdot["theta"],
+            m["H0q_stance_knee"], m["H0q_swing_knee"])
 
     inf = np.inf
     path_lo = [-torque_limit] * 4 + [normal_force_min, 0, 0, 0, THETA_DOT_MIN, 0, 0]
     path_hi = [torque_limit] * 4 + [inf] * 7
 
-    def impact(xN):
-        q, qd = xN[:n], xN[n:]
-        J = F["point_jacobians"](q, P)[2 * points[SWING]:2 * points[SWING] + 2, :]
-        qd_plus, impulse = optimize.impact_map(F["mass_matrix"](q, P), J, qd)
-        return q, qd_plus, impulse
-
     def boundary(x0, xN, T, p):
-        q, qd_plus, impulse = impact(xN)
-        r = F["point_positions"](q, P)
-        step = r[0, points[SWING]] - r[0, points[STANCE]]
-        lift = F["point_velocities"](q, qd_plus, P)[1, points[STANCE]]  # the old stance toe after impact
-        strike = F["point_velocities"](xN[:n], xN[n:], P)[1, points[SWING]]
+        q = xN[:n]
+        qd_plus, impulse = ph.impact(q, xN[n:], (SWING,))
+        swing_toe = ph.point(SWING, q)
+        step = swing_toe[0] - ph.point(STANCE, q)[0]
+        lift = ph.point_velocity(STANCE, q, qd_plus)[1]  # the old stance toe after the impact
+        strike = ph.point_velocity(SWING, q, xN[n:])[1]
         x_plus = R @ cs.vertcat(q, qd_plus)
-        x_plus[ix] = x_plus[ix] - r[0, points[SWING]]  # the new stance toe at x = 0
-        _, _, _, y0, dy0, _ = closed(x0, 0, p)
-        m0, mN = monitors(x0)[0], monitors(xN)[0]
-        return cs.vertcat(r[1, points[SWING]], step - speed * T, x0 - x_plus, y0, dy0,
-                          m0[mon["theta"]] - p[0], mN[mon["theta"]] - p[1],
+        x_plus[ix] = x_plus[ix] - swing_toe[0]  # the new stance toe at x = 0
+        start = ph.closed_loop(x0, 0, p)
+        return cs.vertcat(swing_toe[1], step - speed * T, x0 - x_plus, start["y"], start["dy"],
+                          ph.monitors(x0)[0]["theta"] - p[0], ph.monitors(xN)[0]["theta"] - p[1],
                           impulse[1], mu_opt * impulse[1] - impulse[0], mu_opt * impulse[1] + impulse[0], lift, -strike)
 
     eq = 2 + 2 * n + 8 + 2
@@ -149,11 +127,8 @@ def optimize_gait(case: str, settings: dict, model_params: dict, speed: float, o
     sol = optimize.solve(pr, start, nodes, print_level=print_level)
     values = dict(zip(FREE, sol.p.tolist()))
     model = load_model("rabbit", **model_params)
-    F = optimize.casadi_functions("rabbit")
-    mon = list(model.phases[PHASE]["monitors"])
-    n = model.n
-    _, mdot = F[f"{PHASE}_monitors"](sol.x[0, :n], sol.x[0, n:], model.p)
-    values["init_theta_dot"] = float(np.asarray(mdot).ravel()[mon.index("theta")])
+    ph = optimize.PhaseExpressions(model, PHASE, controller(CompiledPhase(model, PHASE), settings, 0.0), FREE)
+    values["init_theta_dot"] = float(ph.monitors(sol.x[0])[1]["theta"])
     values["handover"] = "none"  # the impact lands on the zero dynamics: the plain controller walks it
     sol.extra["options"] = opts | {"nodes": nodes}
     return sol, values
