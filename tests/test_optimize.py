@@ -86,6 +86,35 @@ def test_symbolic_impact_map_is_the_runtime_one():
     assert np.asarray(impulse).ravel() == pytest.approx(ref_impulse, abs=1e-12)
 
 
+def test_phase_expressions_are_the_runtime_phase():
+    """What the NLP is written in gives the runtime's numbers: the closed loop with the free entries
+    as parameters, the monitors, and the impact on a named point (contact.hold_points)."""
+    import casadi as cs
+
+    from bipedsim.contact import hold_points
+    from bipedsim.olensek.walker import CompiledPhase
+    from bipedsim.rabbit.walker import RabbitWalker, controller
+
+    s, mp = settings_table("rabbit").resolve("rabbit", {})
+    w = RabbitWalker("rabbit", s, mp)
+    ph = CompiledPhase(w.model, "ss_left")
+    c = controller(ph, s, 0.0)
+    ex = optimize.PhaseExpressions(w.model, "ss_left", np.zeros_like(c), ph.params)  # every entry free
+    ph.set_controller(c)
+    x = w.x0 + np.random.default_rng(2).normal(0, 0.02, w.x0.size)
+    got, ref = ex.closed_loop(cs.DM(x), 0.0, cs.DM(c)), ph.closed_loop(x, 0.0)
+    for k in ("xdot", "u", "lam", "y", "dy"):
+        assert np.asarray(got[k]).ravel() == pytest.approx(ref[k], rel=1e-12, abs=1e-12), k
+    m, _ = ph.monitors(x)
+    assert float(ex.monitors(cs.DM(x))[0]["theta"]) == pytest.approx(m["theta"], abs=1e-14)
+    qd_plus, impulse = ex.impact(cs.DM(x[:7]), cs.DM(x[7:]), ("right_toe",))
+    x_plus, ref_impulse = hold_points(w.model, x, ("right_toe",))
+    assert np.asarray(qd_plus).ravel() == pytest.approx(x_plus[7:], abs=1e-12)
+    assert np.asarray(impulse).ravel() == pytest.approx(ref_impulse, abs=1e-10)
+    with pytest.raises(ValueError, match="no controller entries alpha_nothing"):
+        optimize.PhaseExpressions(w.model, "ss_left", c, ("alpha_nothing",))
+
+
 # --- RABBIT's optimized gait ---------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
