@@ -177,6 +177,30 @@ def test_optimize_refuses_bad_input(tmp_path):
     assert not Path(out).exists()
 
 
+def test_a_coarse_rabbit_optimization_walks_near_its_speed(tmp_path):
+    """6 intervals (seconds): the discretization error shows as the walked speed's departure
+    (measured 0.762 for 0.75 m/s; at 30 intervals 0.7500); the file is accepted by run and cycle."""
+    import json
+
+    out, js = tmp_path / "g.toml", tmp_path / "r.json"
+    assert main(["optimize", "rabbit-symmetric", "--speed", "0.75", "--set", "nodes=6", "--out", str(out),
+                 "--json", str(js)]) == 0
+    rep = json.loads(js.read_text())
+    assert rep["success"] and rep["check_status"] == "walking" and abs(rep["check_speed"] - 0.75) < 0.03
+    text = out.read_text()
+    for item in ("--speed 0.75", f"{rep['iterations']} iterations", "s in IPOPT", "nodes = 6"):
+        assert item in text  # the header says what was optimized
+    assert main(["run", "--config", str(out), "--steps", "10", "--quiet"]) == 0
+    assert main(["cycle", "--config", str(out)]) == 0
+
+
+def test_an_infeasible_optimization_writes_nothing(tmp_path):
+    out = tmp_path / "g.toml"
+    assert main(["optimize", "rabbit", "--speed", "0.75", "--set", "torque_limit=1", "--set", "nodes=4",
+                 "--out", str(out)]) == 3
+    assert not out.exists()
+
+
 @pytest.mark.slow
 def test_optimize_rabbit_reproduces_the_committed_gait(tmp_path):
     """The command that wrote bipedsim/rabbit/optimized_gait.toml, again: the same coefficients
