@@ -171,7 +171,7 @@ def optimize_case(case: str, settings: dict, model_params: dict, *, speed: float
     header = [f"RABBIT gait optimized by `python -m bipedsim optimize {case} --speed {speed}`",
               "Hermite-Simpson collocation of one left step under the HZD closed loop, IPOPT (CasADi nlpsol)",
               f"speed {speed} m/s, step {speed * sol.T:.4f} m in {sol.T:.4f} s; cost "
-              f"integral |u|^2 dt / step = {sol.cost:.6g} N^2 s",
+              f"integral |u|^2 dt / step = {sol.cost:.6g} N^2 m s",
               f"{sol.iterations} iterations, {sol.wall_s:.1f} s in IPOPT ({wall:.1f} s in all), {sol.status}",
               "options: " + ", ".join(f"{k} = {v}" for k, v in sol.extra["options"].items()),
               f"checked: {res.status}, {len(res.steps)} steps, the last at {v_run:.4f} m/s",
