@@ -1,6 +1,7 @@
 """Gait optimization: `python -m bipedsim optimize CASE --speed V [--vary NAME ...] --out F.toml`.
 
-Two methods, each walker choosing by what it provides (`OPTIMIZER`, an optional walker member):
+A walker that has an optimizer (the optional members `optimize_case`, `OPTIMIZE_OPTIONS`:
+bipedsim.walkers.Optimizer) uses one of two methods:
 
 * **collocation** (a walker whose gait is one controlled phase and a reset, e.g. an HZD gait):
   the walker describes the problem as CasADi expressions of the compiled functions
@@ -11,8 +12,8 @@ Two methods, each walker choosing by what it provides (`OPTIMIZER`, an optional 
   a run is not a smooth function of its settings): a derivative-free minimization of a cost
   measured on settled runs, over the settings named by --vary (`search`).
 
-The walker turns the solution into a case file (`case_file`), written atomically with a header
-saying what was optimized.  docs/modelling.md, "Gait optimization", gives the problems.
+The walker turns the solution into a case file (`write_case_file`, with `case_changes`), written
+atomically with a header saying what was optimized.  docs/modelling.md, "Gait optimization", gives the problems.
 """
 
 from __future__ import annotations
@@ -48,8 +49,6 @@ class TrajectoryProblem:
     distance: Callable = lambda x0, xN, T, p: 1.0
     p_bounds: tuple | None = None
     T_bounds: tuple = (1e-3, 10.0)
-    x_names: Sequence[str] = ()
-    p_names: Sequence[str] = ()
 
 
 @dataclass
@@ -70,16 +69,18 @@ class Solution:
 def hermite_simpson(problem: TrajectoryProblem, nodes: int):
     """The NLP of `problem` on `nodes` intervals (compressed Hermite-Simpson: the midpoint state
     x_m = (x_k + x_k+1)/2 + h/8 (f_k - f_k+1), the defect x_k+1 - x_k - h/6 (f_k + 4 f_m + f_k+1),
-    Simpson's rule for the cost).  Returns (nlp dict, bounds dict, unpack(w) -> (T, p, X))."""
+    Simpson's rule for the cost).  Returns (nlp dict, bounds dict, unpack(w) -> (T, p, X), the number
+    of defect rows, which come first in g)."""
     import casadi as cs
 
     N, nx, npar = nodes, problem.n_x, problem.n_p
-    # the stage once, on SX symbols (the compiled functions inlined): CasADi derives it once and the
-    # NLP calls it at every node and midpoint (map), instead of differentiating N copies of it
+    # the stage as one SX function (the compiled SX functions inlined), evaluated at every node and
+    # midpoint into one SX graph: measured the fastest here (an MX graph of calls to it, or of the
+    # compiled functions expanded by nlpsol, took longer per iteration or to set up)
     xs, ts, ps, taus = cs.SX.sym("x", nx), cs.SX.sym("t"), cs.SX.sym("p", npar), cs.SX.sym("tau")
     fs, Ls, gs = problem.stage(xs, ts, ps, taus)
     stage = cs.Function("stage", [xs, ts, ps, taus], [fs, Ls, gs])
-    w = cs.SX.sym("w", 1 + npar + nx * (N + 1))  # one SX graph: the fastest to evaluate and to derive
+    w = cs.SX.sym("w", 1 + npar + nx * (N + 1))  # (T, p, the node states)
     T, p = w[0], w[1:1 + npar]
     X = cs.reshape(w[1 + npar:], nx, N + 1)
     h = T / N
@@ -129,6 +130,9 @@ def solve(problem: TrajectoryProblem, guess: tuple, nodes: int = 30, *, max_iter
     X0 = np.asarray(X0, dtype=float)
     if X0.shape != (nodes + 1, problem.n_x):
         raise ValueError(f"the guess's states must have shape ({nodes + 1}, {problem.n_x}), got {X0.shape}")
+    if np.size(p0) != problem.n_p or not problem.T_bounds[0] <= T0 <= problem.T_bounds[1]:
+        raise ValueError(f"the guess needs {problem.n_p} parameters (got {np.size(p0)}) and a duration within "
+                         f"{problem.T_bounds} (got {T0})")
     nlp, bounds, unpack, n_defects = hermite_simpson(problem, nodes)
     opts = {"ipopt": {"max_iter": max_iter, "tol": tol, "constr_viol_tol": constraint_tol,
                       "print_level": print_level, "sb": "yes", "mu_strategy": "adaptive"},

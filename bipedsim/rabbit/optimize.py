@@ -95,7 +95,7 @@ def problem(settings: dict, model_params: dict, speed: float, clearance: float =
     return optimize.TrajectoryProblem(
         n_x=2 * n, n_p=len(FREE), stage=stage, path_bounds=(path_lo, path_hi),
         boundary=boundary, boundary_bounds=(b_lo, b_hi), distance=distance, p_bounds=(p_lo, p_hi),
-        T_bounds=(0.1, 2.0), x_names=(*model.coordinates, *(f"d{c}" for c in model.coordinates)), p_names=FREE)
+        T_bounds=(0.1, 2.0))
 
 
 def guess(settings: dict, model_params: dict, nodes: int):
