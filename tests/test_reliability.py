@@ -134,6 +134,22 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
     assert path.read_text() == "old\n" and os.listdir(tmp_path) == ["a.csv"]
 
 
+def test_atomic_files_take_the_umask_without_changing_it_meanwhile(tmp_path, monkeypatch):
+    """The permissions of a written file are 0o666 less the umask, and reading the umask never
+    sets it (a sweep's threads writing files at that instant would get world-writable files)."""
+    calls = []
+    real = os.umask
+    old = real(0o027)
+    try:
+        monkeypatch.setattr(os, "umask", lambda m: calls.append(m) or real(m))
+        path = output.atomic_write(tmp_path / "u.txt", lambda f: f.write("x"))
+        assert path.stat().st_mode & 0o777 == 0o640
+        if Path("/proc/self/status").exists():
+            assert calls == []
+    finally:
+        real(old)
+
+
 # --- 5. no hidden caps ---------------------------------------------------------------------------------
 def test_integrator_limit_follows_the_request_and_is_reported(monkeypatch):
     assert walking.integrator_limit(7000, None) > 7000 * 1000  # case3 takes about 150 per step
