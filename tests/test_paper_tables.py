@@ -7,6 +7,7 @@ the generated model, the Pinocchio builders that read the same parameters, and e
 walk consistently, so only an independent copy of the printed table notices.
 """
 
+import numpy as np
 import pytest
 
 import bipedsim
@@ -79,3 +80,35 @@ def test_braun7_gains_are_table_2(case):
         assert got == want, (case, state)
         if theta_l is not None:  # state 4 has none
             assert s[f"theta_l_s{state}"] == theta_l, (case, state)
+
+
+# RABBIT (Chevallereau et al. 2003, Table 1; Westervelt et al. 2007, Table 6.3): segment, mass kg,
+# length m, mass centre m from its proximal joint (torso: above the hip; femur: below the hip;
+# tibia: below the knee), inertia about the mass centre kg m^2
+RABBIT_TABLE = {"torso": (12.0, 0.625, 0.2, 1.33), "femur": (6.8, 0.4, 0.163, 0.47),
+                "tibia": (3.2, 0.4, 0.128, 0.2)}
+
+
+def test_rabbit_segments_are_the_printed_table():
+    model = bipedsim.load_model("rabbit")
+    p = model.params
+    for seg, values in RABBIT_TABLE.items():
+        got = tuple(p[f"{seg}_{k}"] for k in ("mass", "length", "com", "inertia"))
+        assert got == pytest.approx(values, rel=1e-12), seg
+    # where the mass centres sit, by the energies of the model itself (not its parameter names):
+    # standing straight on the left toe, hip at the legs' length; potential energy g sum m_i z_i
+    (mt, lt, ct, it), (mf, lf, cf, i_f), (ms, ls, cs, i_s) = (RABBIT_TABLE[k] for k in ("torso", "femur", "tibia"))
+    q = np.zeros(model.n)
+    hip = lf + ls
+    q[model.coordinates.index("z_hip")] = hip
+    z_com = mt * (hip + ct) + 2 * mf * (hip - cf) + 2 * ms * (ls - cs)
+    assert model.potential_energy(q) == pytest.approx(p["gravity"] * z_com, rel=1e-12)
+    assert model.total_mass() == pytest.approx(mt + 2 * mf + 2 * ms, rel=1e-12)
+    # the torso turning about the still hip at 1 rad/s: (I + m c^2) / 2
+    qd = np.zeros(model.n)
+    qd[model.coordinates.index("q_torso")] = 1.0
+    assert model.kinetic_energy(q, qd) == pytest.approx(0.5 * (it + mt * ct ** 2), rel=1e-12)
+    # a tibia turning about its still knee: (I + m c^2) / 2
+    qd[:] = 0.0
+    qd[model.coordinates.index("q_left_tibia")] = 1.0
+    assert model.kinetic_energy(q, qd) == pytest.approx(0.5 * (i_s + ms * cs ** 2), rel=1e-12)
