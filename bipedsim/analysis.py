@@ -72,7 +72,7 @@ def settled(result: WalkResult) -> dict:
 
 
 def summary(result: WalkResult) -> dict:
-    from . import human_gait  # it reads this module's last_cycle and clinical_angles
+    from . import human_gait  # it reads this module's last_cycle
 
     friction, normal = friction_and_normal(result)
     out = {
@@ -107,22 +107,6 @@ def summary(result: WalkResult) -> dict:
 CORE_KEYS = ("model", "case", "status", "reason", "steps", "simulated_time", "mean_speed", "settled", "per_step",
              "min_normal_force", "max_friction_ratio", "wall_time", "setup_time", "realtime_factor",
              "human_comparison", "bipedsim")
-
-
-def clinical_angles(result: WalkResult, side: str = "L") -> dict[str, np.ndarray]:
-    """Eq. (33) for olensek8: ankle, knee, hip angles (deg) and moments (N m) of a leg."""
-    c = {k: i for i, k in enumerate(result.coordinates)}
-    u = {k: i for i, k in enumerate(result.inputs)}
-    q, T = result.q, result.torques
-    deg = 180.0 / math.pi
-    return {
-        "ankle_angle": (q[:, c[f"q{side}2"]] - q[:, c[f"q{side}1"]]) * deg - 90.0,
-        "knee_angle": (q[:, c[f"q{side}2"]] - q[:, c[f"q{side}3"]]) * deg,
-        "hip_angle": (q[:, c["qT"]] - q[:, c[f"q{side}3"]]) * deg,
-        "ankle_moment": -T[:, u[f"T{side}1"]],
-        "knee_moment": T[:, u[f"T{side}2"]],
-        "hip_moment": T[:, u[f"T{side}3"]],
-    }
 
 
 def last_cycle(result: WalkResult) -> slice:

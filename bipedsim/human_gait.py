@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import clinical_angles, last_cycle
+from .analysis import last_cycle
 from .walking import WalkResult
 
 SOURCE = ("shared/HUMAN_GAIT.md: Winter (1991, 2009), Perry & Burnfield (2010), Kirtley (2006); "
@@ -136,35 +136,30 @@ NORMAL_WALKING: dict[str, Quantity] = {
         _approx("mid-swing", 80.0, 0.0, "N m/kg", DERIVED),
     )),
 }
-# HUMAN_GAIT.md's timing, percent of the cycle; olensek8's double support is its paper's (Fig. 10)
+# HUMAN_GAIT.md's timing, percent of the cycle (a walker may compare its double support with its
+# paper's instead: its DOUBLE_SUPPORT_BAND)
 TOE_OFF_PERCENT = (60.0, 62.0)
-DOUBLE_SUPPORT_PERCENT = {"human": (10.0, 12.0), "olensek8": (5.0, 5.0)}
+DOUBLE_SUPPORT_PERCENT = (10.0, 12.0)
 
 
 def body_mass(result: WalkResult) -> float:
     return result.extra["weight"] / result.params["gravity"]
 
 
-def joint_quantities(result: WalkResult, side: str = "left") -> dict[str, np.ndarray]:
-    """The NORMAL_WALKING quantities of one leg at every sample of the run (their units, signs)."""
-    if result.model == "olensek8":
-        a = clinical_angles(result, side[0].upper())  # eq. (33)
-        # eq. (33)'s moments are -T1, T2, T3; T1 is plantarflexor, T2 a knee flexor, T3 a hip extensor
-        angles = (a["hip_angle"], a["knee_angle"], a["ankle_angle"])
-        moments = (-a["ankle_moment"], -a["knee_moment"], a["hip_moment"])
-    elif result.model == "braun7":
-        from .braun.analysis import clinical_angles as braun_angles
+def joint_quantities(result: WalkResult, side: str = "left") -> dict[str, np.ndarray] | None:
+    """The NORMAL_WALKING quantities of one leg at every sample of the run (their units, signs), from
+    its walker's clinical angles and moments (None: a walker without them)."""
+    from .walkers import walker_of_model
 
-        a = braun_angles(result, side)
-        angles = (a["hip_angle"], a["knee_angle"], a["ankle_angle"])
-        moments = (a["ankle_moment"], a["knee_moment"], a["hip_moment"])
-    else:
-        raise ValueError(f"no clinical angles for model {result.model!r}")
+    a = walker_of_model(result.model).clinical(result, side)
+    if a is None:
+        return None
     f = {"left": 0, "right": 2}[side]
     W, m = result.extra["weight"], body_mass(result)
-    return {"hip_flexion": angles[0], "knee_flexion": angles[1], "ankle_dorsiflexion": angles[2],
+    return {"hip_flexion": a["hip_flexion"], "knee_flexion": a["knee_flexion"],
+            "ankle_dorsiflexion": a["ankle_dorsiflexion"],
             "vertical_force": result.forces[:, f + 1] / W, "horizontal_force": result.forces[:, f] / W,
-            "ankle_moment": moments[0] / m, "knee_moment": moments[1] / m, "hip_moment": moments[2] / m}
+            "ankle_moment": a["ankle_moment"] / m, "knee_moment": a["knee_moment"] / m, "hip_moment": a["hip_moment"] / m}
 
 
 def cycle_percent(t: np.ndarray) -> np.ndarray:
@@ -260,16 +255,19 @@ def compare(result: WalkResult) -> dict | None:
     """The last full gait cycle of the left leg against normal walking; None without one."""
     if len([s for s in result.extra.get("strikes", []) if s["leg"] == "left"]) < 2:
         return None
-    if result.extra.get("human_comparison") is False:  # a walker without clinical joint angles (rabbit)
+    quantities = joint_quantities(result)
+    if quantities is None:  # a walker without clinical joint angles
         return None
     cyc = last_cycle(result)
     pct = cycle_percent(result.t[cyc])
-    values = {k: v[cyc] for k, v in joint_quantities(result).items()}
+    values = {k: v[cyc] for k, v in quantities.items()}
     contact = result.extra["in_contact"][cyc]
     ds = contact[:, 0] & contact[:, 1]
     off = np.flatnonzero(contact[:-1, 0] & ~contact[1:, 0])  # the left foot's last contact sample
     stance = contact[:, 0] & (np.arange(len(pct)) <= (off[0] if off.size else len(pct)))  # not the next contact
-    ds_ref = DOUBLE_SUPPORT_PERCENT.get(result.model, DOUBLE_SUPPORT_PERCENT["human"])
+    from .walkers import walker_of_model
+
+    ds_ref = walker_of_model(result.model).DOUBLE_SUPPORT_BAND or DOUBLE_SUPPORT_PERCENT
     return {
         "source": SOURCE,
         "note": NOTE,

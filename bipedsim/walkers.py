@@ -74,10 +74,18 @@ class Walker(Protocol):
 
     def runtime_libraries(self) -> Sequence[Callable]: ...  # its own C code's builders (`bipedsim build`)
 
+    # a leg's clinical angles (deg) and moments (N m, extensor positive) for bipedsim.human_gait:
+    # hip_flexion, knee_flexion, ankle_dorsiflexion, ankle_moment, knee_moment, hip_moment (None: it has none)
+    def clinical(self, result, side: str) -> dict | None: ...
+
+    DOUBLE_SUPPORT_BAND: tuple[float, float] | None  # its paper's double support, % of the cycle (None: human)
+    WALKER: type  # its bipedsim.hybrid_walker.HybridWalker subclass: the hooks of its declared walking
+
 
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
-           "run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
-CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
+           "run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical",
+           "DOUBLE_SUPPORT_BAND", "WALKER")
+CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical")
 
 
 class WalkerError(TypeError):
@@ -99,7 +107,30 @@ def check_walker(walker: ModuleType) -> ModuleType:
     unsourced = sorted(set(walker.CASES) - set(walker.CASE_SOURCES))
     if unsourced:
         raise WalkerError(f"walker {name}: no CASE_SOURCES for {', '.join(unsourced)}")
+    check_walking(name, walker.MODEL, walker.WALKER)
     return walker
+
+
+def check_walking(name: str, model: str, walker_class: type, system=None) -> None:
+    """The model's declared walking (its manifest's `walking`, bipedsim.hybrid_system) is consistent,
+    and walker_class (a HybridWalker) has the hooks it needs; else WalkerError naming what is wrong."""
+    from .hybrid_system import DeclarationError, declared
+    from .hybrid_walker import HybridWalker
+
+    if not (isinstance(walker_class, type) and issubclass(walker_class, HybridWalker)):
+        raise WalkerError(f"walker {name}: WALKER must be a bipedsim.hybrid_walker.HybridWalker subclass, "
+                          f"got {walker_class!r}")
+    try:
+        system = system if system is not None else declared(model)
+    except DeclarationError as exc:
+        raise WalkerError(f"walker {name}: {exc}") from None
+    needs = {"controller": any(not p.family for p in system.phases.values()),
+             "apply_reset": any(r.kind in ("contact", "update") for r in system.resets.values())}
+    missing = [hook for hook, needed in needs.items()
+               if needed and getattr(walker_class, hook) is getattr(HybridWalker, hook)]
+    if missing:
+        raise WalkerError(f"walker {name}: {walker_class.__name__} lacks the hook(s) {', '.join(missing)} its "
+                          f"declared walking needs (see bipedsim/hybrid_walker.py)")
 
 
 def declares_walker(package: Path) -> bool:

@@ -4,6 +4,8 @@ walker's interface.  Bounds are stated next to what was measured."""
 
 import itertools
 
+import re
+
 import numpy as np
 import pytest
 
@@ -704,7 +706,9 @@ def test_readings_command_compares_every_reading_on_every_gait(tmp_path):
 def test_physical_reading_reports_its_fall_with_time_and_cause():
     s, mp = _resolve("braun-nominal", contact_release="physical")
     r = run("braun-nominal", s, mp, steps=None, duration=10.0)
-    assert r.status == "fell" and "fell at t=" in r.reason and "steps" in r.reason
+    # the generic walker's fall reason: time, step, mode and the guard's declared message
+    assert r.status == "fell" and re.match(r"t = \d+\.\d{4} s, step 1 \(c[01]+-R\dL\d-p\d\): the upper body", r.reason)
+    assert r.events[-1].info == {"guard": "upper_body_low"} and r.events[-1].next_phase is None
     assert r.extra["contact_release"] == "physical"
 
 

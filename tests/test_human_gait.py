@@ -254,7 +254,9 @@ def test_fidelity_of_a_real_run_matches_its_arrays(case3_20):
     f = analysis.summary(r)["fidelity"]
     cyc = analysis.last_cycle(r)
     ph, W = r.phase[cyc], r.extra["weight"]
-    knee = analysis.clinical_angles(r)["knee_angle"][cyc]
+    from bipedsim.olensek.clinical import clinical_angles
+
+    knee = clinical_angles(r)["knee_angle"][cyc]
     stance = np.isin(ph, ["ds_right", "ss_left", "ds_left"])
     stance[-1] = stance[-2] = False  # the next cycle's first samples (the left toe strike again)
     assert f["stance_knee_min_deg"] == pytest.approx(knee[stance].min())

@@ -74,8 +74,8 @@ def test_a_fall_forced_at_any_phase_entry_is_a_result(monkeypatch, case3, entry)
     forced_entry_fall(monkeypatch, entry)
     w = olensek_walker.OlensekWalker("case3", *case3)
     engine = []
-    real_loads = w._loads
-    monkeypatch.setattr(w, "_loads", lambda res: engine.append(res) or real_loads(res))
+    real_loads = w.loads
+    monkeypatch.setattr(w, "loads", lambda res: engine.append(res) or real_loads(res))
     result = w.run(steps=5)
     assert result.status == "fell" and "starts): the hip fell below z_fall" in result.reason
     assert len(w.instances) == entry + 1
@@ -93,10 +93,10 @@ def test_a_fall_forced_at_any_phase_entry_is_a_result(monkeypatch, case3, entry)
 
 def test_a_stop_during_a_reset_is_a_result(monkeypatch, case3):
     """The take-off's reset stops the run before the next phase exists (here a failure in it)."""
-    def broken(self, stance, t, x):
+    def broken(self, reset, phase, t, x):
         raise RuntimeError("reset broke")
 
-    monkeypatch.setattr(olensek_walker.OlensekWalker, "_take_off", broken)
+    monkeypatch.setattr(olensek_walker.OlensekWalker, "_release", broken)
     result = olensek_walker.OlensekWalker("case3", *case3).run(steps=5)
     assert result.status == "error" and "reset broke" in result.reason
     check_result(result)

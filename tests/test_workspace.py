@@ -3,7 +3,7 @@
 import numpy as np
 
 import bipedsim
-from bipedsim.olensek.walker import CompiledPhase
+from bipedsim.compiled_phase import CompiledPhase
 
 
 def test_two_runs_on_one_model_interleaved_give_the_separate_results():

@@ -11,10 +11,13 @@ reproduces the paper's gaits; docs/modelling.md).
 
 from ..walking import recorded_summary_extras as summary_extras
 from .cases import CASES, CHANGEABLE, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT, PAPER_SPEED, RELEASE_READINGS, SETTINGS
+from .analysis import clinical
 from .model_tables import TABLES
-from .walker import run
+from .walker import BraunWalk, run
 
 MODEL = "braun7"
+WALKER = BraunWalk  # the hooks of its declared walking (codegen/models/braun7_control.py): modes, contact logic
+DOUBLE_SUPPORT_BAND = None  # compared with human walking's
 CASE_SOURCES = {"braun-nominal": "Braun & Goldfarb (2009), Table II, Fig. 4 (nominal gait, 0.88 m/s)",
                 "braun-fast": "Braun & Goldfarb (2009), Table II, Fig. 5 (fast gait, 0.96 m/s)",
                 "braun-slow": "Braun & Goldfarb (2009), Table II, Fig. 6 (slow gait, 0.6 m/s)"}
@@ -47,5 +50,6 @@ def runtime_libraries() -> tuple:
     return (library,)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "MODEL", "PAPER_SPEED", "RUN_HELP",
-           "SETTINGS", "TABLES", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "DOUBLE_SUPPORT_BAND", "MODEL",
+           "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures", "run",
+           "runtime_libraries", "summary_extras"]

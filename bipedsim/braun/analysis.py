@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..hybrid_walker import Loads
 from ..walking import StepRecord, WalkResult
 from .system import ITEM_ROW, ITEMS, ROWS, SIDES, row_mask
 
@@ -64,7 +65,8 @@ def _dt_weights(t):
     return w
 
 
-def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, paper_speed):
+def summarize(walk, res, t_end, wall, q_printed, q0, eq_items, paper_speed):
+    """The run's WalkResult (by the generic walker's result: status, loads) with braun7's measures."""
     n = walk.n
     model = walk.model
     t, x = res.t, res.x
@@ -151,14 +153,9 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     # the compiled functions' inputs of each mode used (the benchmark evaluates them at samples)
     extra["mode_inputs"] = {name: {"p": walk.p_of(mode), "c": walk.control_vector(mode), "m": row_mask(mode.items)}
                             for name, mode in walk.modes.items() if name in set(res.phase)}
-    return WalkResult(
-        model="braun7", case=case, status=status, reason=reason, coordinates=model.coordinates,
-        inputs=model.inputs, t=t, x=x, phase=res.phase, torques=u, forces=forces, events=res.events,
-        steps=steps, settings=dict(walk.settings), params=dict(walk.params), wall_time=wall, setup_time=setup,
-        extra=extra | {"lambda": lam, "lambda_desired": lam_d, "active": active}, entries=res.entries,
-        accelerations=qdd, contact_forces={f"{side}_{p}": lam[:, [ROWS.index(f"{side}_{p}_x"), ROWS.index(f"{side}_{p}_z")]]
-                                           for side in SIDES for p in ("heel", "toe")},
-    )
+    loads = Loads(u, forces, qdd, {f"{side}_{p}": lam[:, [ROWS.index(f"{side}_{p}_x"), ROWS.index(f"{side}_{p}_z")]]
+                                   for side in SIDES for p in ("heel", "toe")}, extra["in_contact"])
+    return walk.result(res, t_end, wall, loads, steps, extra | {"lambda": lam, "lambda_desired": lam_d, "active": active})
 
 
 def _strikes(walk, res, steps) -> list[dict]:
@@ -301,3 +298,10 @@ def clinical_angles(result: WalkResult, side: str = "left") -> dict[str, np.ndar
     u = result.torques[:, base - 1: base + 2]
     return {"hip_angle": thigh - body, "knee_angle": thigh - shank, "ankle_angle": foot - shank + 90.0,
             "hip_moment": -u[:, 0], "knee_moment": u[:, 1], "ankle_moment": -u[:, 2]}
+
+
+def clinical(result: WalkResult, side: str = "left") -> dict[str, np.ndarray]:
+    """A leg's angles (deg) and moments (N m, extensor positive) for bipedsim.human_gait."""
+    a = clinical_angles(result, side)
+    return {"hip_flexion": a["hip_angle"], "knee_flexion": a["knee_angle"], "ankle_dorsiflexion": a["ankle_angle"],
+            "ankle_moment": a["ankle_moment"], "knee_moment": a["knee_moment"], "hip_moment": a["hip_moment"]}

@@ -24,20 +24,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..backend import CompiledFunction
-from ..hybrid import Guard, Phase, Stop, dopri5_step, simulate
+from ..hybrid import Guard, Phase, Stop, dopri5_step
+from ..hybrid_system import Reset
+from ..hybrid_walker import HybridWalker
 from ..model import load_model
 from ..settings import ChangeSchedule
 from ..steploop import StepLoop
-from ..walking import KEPT_STATUSES, StepRecord, WalkResult, check_run_length, integrator_limit
+from ..walking import StepRecord, WalkResult, check_run_length, integrator_limit
 from .cases import CHANGEABLE, PAPER_SPEED, SETTINGS
 from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
 GUARD_SPECS = tuple(Guard(name, +1 if name.startswith("push") else -1) for name in GUARD_NAMES)
 STALL_DEADLINE = GUARD_OPTIONS.index("stall_deadline")
-FALLS = {"upper_body_low": "the upper body's mass centre fell below y_fall",
-         "right_knee_ground": "the right knee hit the ground", "left_knee_ground": "the left knee hit the ground",
-         "hip_ground": "the hip hit the ground", "upper_body_top_ground": "the upper body hit the ground",
-         "stalled": "stopped walking: no heel strike for stall_time (standing deadlock)"}
 COORDS = ("x", "y", "theta", "theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
 SEGMENT_MASSES = ("upper_body_mass", "thigh_mass", "shank_mass", "foot_mass")
 SEGMENT_INERTIAS = ("upper_body_inertia", "thigh_inertia", "shank_inertia", "foot_inertia")
@@ -196,15 +194,15 @@ class ModeLoop:
         return getattr(self.loop, name)
 
 
-class BraunWalk:
-    """One run: the model, its system, its modes and the reset map."""
+class BraunWalk(HybridWalker):
+    """One run: the model, its system, its modes and their contact logic and state machine (the
+    hooks of the generic walker: its declared walking is one phase family, the modes)."""
 
-    def __init__(self, settings: dict, model_params: dict, in_c: bool = True):
+    def __init__(self, settings: dict, model_params: dict, in_c: bool = True, case: str = ""):
         self.settings = settings
         self.in_c = in_c  # False: every step in Python (the reference for the C paths)
         self.params = model_parameters(settings, model_params)
-        self.model = load_model("braun7", **self.params)
-        self.workspace = self.model.workspace()  # this run's buffers
+        super().__init__(case, settings, load_model("braun7", **self.params))  # its workspace: this run's buffers
         self.controller_params = controller_parameters(settings, self.params)
         self.system = BraunSystem(self.model, settings,
                                   [self.controller_params[k] for k in self.model.parameter_info])
@@ -390,15 +388,21 @@ class BraunWalk:
                                  "violation": float(viol)})
         return new
 
-    def reset(self, guard: str, phase: str, t: float, x: np.ndarray):
+    def declared_phase(self, phase: str) -> str:
+        return "mode"  # every engine phase is a mode of the declared family
+
+    def step_number(self) -> int:
+        return len(self.heel_strikes) + 1  # step 1 runs from t = 0 to the first heel strike
+
+    def apply_reset(self, reset: Reset, guard: str, phase: str, t: float, x: np.ndarray):
+        """The declared `push` (the push's stage) and `contact` resets: an inactive item's impact or an
+        active one's release, then the consistent set and the legs' states (settle, Fig. 3)."""
         mode = self.modes[phase]
         self.system.p = self.p_of(mode)
         n = self.n
         q, qd = x[:n], x[n:].copy()
         info: dict = {}
-        if guard in FALLS:
-            raise Stop("fell", f"fell at t={t:.3f} s ({self.step_count()} steps): {FALLS[guard]}")
-        if guard in ("push_on", "push_off"):
+        if reset.name == "push":
             mode = Mode(mode.items, mode.states, 1 if guard == "push_on" else 2, mode.slope, stage=mode.stage)
             items = mode.items
         elif guard in mode.items:  # release
@@ -424,6 +428,9 @@ class BraunWalk:
 
     def step_count(self) -> int:
         return len(self.heel_strikes)
+
+    def controller(self, ph, t, x):  # the modes' controller vectors are control_vector(mode)
+        raise NotImplementedError
 
     def apply_changes(self, mode: Mode, t: float) -> Mode:
         """At a heel strike (a step start): the changes due (--at) start a new controller stage."""
@@ -454,7 +461,7 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
         start, source = cycle_state(case, settings, model_params)
     elif start is not None:
         source = {"from": "given state"}
-    walk = BraunWalk(settings, model_params, in_c)
+    walk = BraunWalk(settings, model_params, in_c, case)
     walk.schedule = schedule
     walk.stages[0] = settings | schedule.due(0.0, 1)  # changes at TIME 0 act from the start (step 1)
     system = walk.system
@@ -500,26 +507,19 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
             if steps is not None and len(heel_strikes) >= steps:
                 raise Stop("walking", f"completed {steps} steps at t={ev.t:.3f} s")
 
-    setup = time.perf_counter() - t_setup
+    walk.setup_time = time.perf_counter() - t_setup
     t0 = time.perf_counter()
-    s = settings
-    res = simulate(phases, walk.reset, mode0.name, np.concatenate([q0, qd0]), 0.0, t_end,
-                   rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event,
-                   on_sample=live.sample if live is not None else None,
-                   max_steps=integrator_limit(steps, t_end if duration is None and steps is None else duration))
+    res = walk.integrate(phases, mode0.name, np.concatenate([q0, qd0]), t_end,
+                         integrator_limit(steps, t_end if duration is None and steps is None else duration),
+                         h_max=float(settings["h_max"]), on_event=on_event,
+                         on_sample=live.sample if live is not None else None)
     wall = time.perf_counter() - t0
     if walk._feasible_steps is not None:  # the QPs solved in C count too
         system.qp_infeasible_calls += walk._feasible_steps.infeasible_calls
         system.qp_worst_violation = max(system.qp_worst_violation, walk._feasible_steps.worst_violation)
-    if res.status in ("completed", "walking"):
-        status, reason = "walking", (res.reason if res.status == "walking" else f"walked to t={t_end:g} s")
-    elif res.status in ("fell", *KEPT_STATUSES):
-        status, reason = res.status, res.reason
-    else:
-        status, reason = "error", f"{res.status}: {res.reason}"
     from .analysis import summarize
 
-    result = summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, PAPER_SPEED.get(case))
+    result = summarize(walk, res, t_end, wall, q_printed, q0, eq_items, PAPER_SPEED.get(case))
     result.extra["initial_state_source"] = source
     result.extra["summary"]["initial_state_source"] = source
     result.extra["summary"]["changes"] = schedule.record()

@@ -14,8 +14,11 @@ from .cases import CASES, CHANGEABLE, SETTINGS
 from .cases import start as derived_settings
 from .model_tables import TABLES
 from .walker import OlensekWalker
+from .clinical import clinical
 
 MODEL = "olensek8"
+WALKER = OlensekWalker  # the hooks of its declared walking (codegen/models/*_control.py)
+DOUBLE_SUPPORT_BAND = (5.0, 5.0)  # Fig. 10 of the paper
 DEFAULT_STEPS = 60
 CASE_SOURCES = {case: f"Olensek & Matjacic (2010), Table 2, {case.replace('case', 'case ')} (v_gait_d {c['v_gait_d']} "
                       f"m/s, q_T_d {c['q_T_d']} rad, Ldot_st_ankle_v_d {c['Ldot_st_ankle_v_d']} m/s)"
@@ -52,5 +55,5 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
-           "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP", "SETTINGS", "TABLES",
+           "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]

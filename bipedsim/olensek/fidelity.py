@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-from ..analysis import SETTLED_STEPS, clinical_angles, last_cycle, settled
+from ..analysis import SETTLED_STEPS, last_cycle, settled
+from .clinical import clinical_angles
 from ..human_gait import body_mass, cycle_percent, force_humps
 from ..walking import WalkResult
 

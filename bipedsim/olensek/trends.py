@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis import clinical_angles, last_cycle
+from ..analysis import last_cycle
+from .clinical import clinical_angles
 from ..cases import settings_table
 from ..human_gait import cycle_percent
 from ..hybrid import interrupt_requested

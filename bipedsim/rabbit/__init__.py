@@ -10,6 +10,8 @@ from .model_tables import TABLES
 from .walker import RabbitWalker
 
 MODEL = "rabbit"
+WALKER = RabbitWalker  # the hooks of its declared walking (codegen/models/*_control.py)
+DOUBLE_SUPPORT_BAND = None
 DEFAULT_STEPS = 30
 CASE_SOURCES = {case: "RABBIT: Chevallereau et al. (2003), Table 1; Westervelt et al. (2007), Table 6.3; the gait: "
                       "Bezier virtual constraints of our design (docs/modelling.md)" for case in CASES}
@@ -20,6 +22,10 @@ def figures(result, out):
     from ..plotting.rabbit import figures as rabbit_figures
 
     return rabbit_figures(result, out)
+
+
+def clinical(result, side: str = "left"):
+    return None  # point feet, no ankle: no clinical angles
 
 
 def derived_settings(values: dict) -> dict:
@@ -41,5 +47,5 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return RabbitWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
-           "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP", "SETTINGS", "TABLES",
+           "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]

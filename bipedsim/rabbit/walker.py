@@ -1,43 +1,34 @@
 """rabbit walking: single supports joined by instantaneous double supports (Westervelt et al. 2007).
 
-Phases (compiled, codegen/models/rabbit_control.py): ss_left, ss_right, the stance toe fixed
-under the HZD virtual constraints.  Events:
-    toe_strike  the swing toe reaches the ground ahead of the stance toe: a plastic impact on it
-                (bipedsim.contact's M-orthogonal projection, the new stance toe at rest), the old
-                stance toe leaves the ground with the impulse, and the legs swap roles (the
-                relabelling: the other stance's phase, whose outputs are this one's mirrored)
-    any other   a fall, named
-The controlled phase and its compiled functions are olensek8's generic CompiledPhase.
+The hybrid system is declared with the model (codegen/models/rabbit_control.py, the manifest's
+`walking`) and run by bipedsim.hybrid_walker.HybridWalker:
+    ss_left, ss_right   the stance toe fixed under the HZD virtual constraints
+    toe_strike          the swing toe reaches the ground ahead of the stance toe: a plastic impact
+                        on it (eq. 6, the new stance toe at rest), the old stance toe must leave the
+                        ground with the impulse, and the legs swap roles (the relabelling: the other
+                        stance's phase, whose outputs are this one's mirrored)
+    any other guard     a fall, named
+The hooks here: the HZD controller vector at each step start (Bezier coefficients from the
+settings) and the summary.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 
 import numpy as np
 
 from .. import handover
-from ..contact import energy_loss, hold_points
-from ..hybrid import NON_FINITE, Result, Stop, simulate
+from ..compiled_phase import CompiledPhase
+from ..hybrid_walker import SIDES, HybridWalker, Loads
 from ..model import load_model
-from ..olensek.walker import CompiledPhase, other
-from ..walking import KEPT_STATUSES, StepRecord, WalkResult, integrator_limit
 from . import cases
 
-SIDES = ("left", "right")
-FALLS = {
-    "stance_unloaded": "the stance toe's normal force reached zero (it would leave the ground)",
-    "slipping": "the stance toe's friction ratio |F_T / F_N| reached mu",
-    "rolled_back": "the body fell back: the stance leg rotated back past theta_plus by roll_back",
-    "overran": "the stance leg passed theta_minus by overrun without a toe strike",
-    "hip_low": "the hip fell below z_fall",
-    "left_knee_down": "the left knee touched the ground",
-    "right_knee_down": "the right knee touched the ground",
-    "torso_down": "the torso touched the ground",
-    "singular_decoupling": "the decoupling matrix became singular (conditioning below cond_min)",
-}
+
+
+def other(side: str) -> str:
+    return SIDES[1 - SIDES.index(side)]
 
 
 def relabel(model, x: np.ndarray) -> np.ndarray:
@@ -87,116 +78,22 @@ def initial_state(model, ph: CompiledPhase, c: np.ndarray, theta_dot: float) -> 
     return np.concatenate([q, np.linalg.solve(A, b)])
 
 
-class RabbitWalker:
-    """One walking run of rabbit: the two stances, the impact map with the relabelling, the record."""
+class RabbitWalker(HybridWalker):
+    """One walking run of rabbit: the declared two stances and their impact, with the HZD controller
+    (the hook of bipedsim.hybrid_walker.HybridWalker)."""
 
     def __init__(self, case: str, settings: dict, model_params: dict):
         t0 = time.perf_counter()
-        self.case, self.s = case, settings
-        self.model = load_model("rabbit", **model_params)
-        self.phases = {name: CompiledPhase(self.model, name) for name in self.model.phases}
+        super().__init__(case, settings, load_model("rabbit", **model_params))
         ph = self.phases["ss_left"]
         self.x0 = initial_state(self.model, ph, controller(ph, settings, 0.0), settings["init_theta_dot"])
-        self.instances: list[tuple[str, np.ndarray]] = []
-        self.steps: list[StepRecord] = []
-        self.impacts: list[dict] = []
-        self.strikes: list[dict] = []
-        self.step_start: dict | None = None
-        self.on_step: Callable[[StepRecord], None] | None = None
-        self.max_steps: int | None = None
         self.setup_time = time.perf_counter() - t0
 
-    def _enter(self, stance: str, t: float, x: np.ndarray, u_previous: np.ndarray | None) -> str:
-        ph = self.phases[f"ss_{stance}"]
-        ph.reset_watch()
-        c = controller(ph, self.s, t)
-        if u_previous is not None and self.s["handover"] == "torques":
-            c = ph.hand_over(c, x, t, u_previous)
-        ph.set_controller(c)
-        self.instances.append((ph.name, ph.c.copy()))
-        bad = ph.violated(x, t)
-        if bad:
-            raise Stop("fell", f"t = {t:.4f} s, step {len(self.steps) + 1} ({ph.name} starts): "
-                               + "; ".join(FALLS.get(g, g) for g in bad), {"guard": bad[0]})
-        m, _ = ph.monitors(x)
-        self.step_start = {"k": len(self.steps) + 1, "leg": stance, "t": t, "x_hip": m["x_hip"]}
-        return ph.name
+    def controller(self, ph: CompiledPhase, t: float, x: np.ndarray) -> np.ndarray:
+        return controller(ph, self.s, t)
 
-    def reset(self, guard: str, phase: str, t: float, x: np.ndarray):
-        stance = phase.split("_")[1]
-        k = len(self.steps) + 1
-        if guard != "toe_strike":
-            raise Stop("fell", f"t = {t:.4f} s, step {k} ({phase}): {FALLS.get(guard, guard)}", {"guard": guard})
-        ph = self.phases[phase]
-        m, _ = ph.monitors(x)
-        if m["x_sw_toe"] <= m["x_st_toe"]:
-            raise Stop("fell", f"t = {t:.4f} s, step {k}: the swing toe touched the ground "
-                               f"{m['x_st_toe'] - m['x_sw_toe']:.3f} m behind the stance toe", {"guard": guard})
-        new = other(stance)
-        n = self.model.n
-        x_plus, impulse = hold_points(self.model, x, (f"{new}_toe",))
-        lift = self.model.point_velocity(f"{stance}_toe", x_plus[:n], x_plus[n:])[1]
-        if impulse[1] <= 0 or lift <= 0:
-            why = "pulls the toe into the ground" if impulse[1] <= 0 else "leaves the old stance toe on the ground"
-            raise Stop("fell", f"t = {t:.4f} s, step {k}: the impact {why} (a double support, not modelled)",
-                       {"guard": guard})
-        self.impacts.append({"t": t, "k": k, "striking": new, "impulse": impulse.tolist(),
-                             "friction_ratio": abs(impulse[0]) / impulse[1], "takeoff_velocity": lift,
-                             "energy_loss": energy_loss(self.model.mass_matrix(x[:n]), x[n:], x_plus[n:])})
-        invariant = x.copy()
-        invariant[self.model.coordinates.index("x_hip")] -= m["x_sw_toe"]
-        self.strikes.append({"t": t, "k": k, "leg": new, "state": invariant.tolist()})
-        st = self.step_start
-        record = StepRecord(k=k, leg=stance, t_start=st["t"], t_end=t, speed=(m["x_hip"] - st["x_hip"]) / (t - st["t"]),
-                            step_length=m["x_sw_toe"] - m["x_st_toe"], double_support=0.0,
-                            min_normal_force=ph.min_normal_force)
-        self.steps.append(record)
-        u_minus = ph.closed_loop(x, t)["u"]
-        if self.on_step is not None:
-            self.on_step(record)
-        if self.max_steps is not None and len(self.steps) >= self.max_steps:
-            raise Stop("walking", f"{len(self.steps)} steps")
-        return self._enter(new, t, x_plus, u_minus), x_plus, {"impulse": impulse.tolist()}
-
-    def run(self, steps: int | None = 30, duration: float | None = None,
-            on_step: Callable[[StepRecord], None] | None = None, start: np.ndarray | None = None,
-            leg: str = "left", in_c: bool = True, start_torques: np.ndarray | None = None) -> WalkResult:
-        """Walk from the initial state (or `start`, a step-start state with `leg` standing)."""
-        self.on_step, self.max_steps = on_step, steps
-        x0 = self.x0 if start is None else np.asarray(start, dtype=float)
-        t0 = time.perf_counter()
-        try:
-            first = self._enter(leg, 0.0, x0, start_torques)
-        except Stop as stop:
-            res = Result(np.array([0.0]), x0[None, :], np.array([f"ss_{leg}"]), [], stop.status, stop.reason,
-                         entries=[(0, f"ss_{leg}")])
-        else:
-            res = simulate({k: p.engine_phase(in_c) for k, p in self.phases.items()}, self.reset, first, x0, 0.0,
-                           duration if duration is not None else 1e6, rtol=self.s["rtol"], atol=self.s["atol"],
-                           h0=1e-3, h_max=0.01, max_steps=integrator_limit(steps, duration))
-        wall = time.perf_counter() - t0
-        status, reason = res.status, res.reason
-        if status == "completed":
-            status, reason = "walking", f"{duration} s"
-        elif status == "error" and res.info.get("cause") == NON_FINITE["cause"]:
-            status = "fell"
-        elif status not in ("walking", "fell", *KEPT_STATUSES):
-            status = "error"
-        torques, forces, cond, y = self._loads(res)
-        in_contact = np.array([[p == f"ss_{side}" for side in SIDES] for p in res.phase])
-        weight = self.model.total_mass() * self.model.params["gravity"]
-        return WalkResult(
-            model="rabbit", case=self.case, status=status, reason=reason, coordinates=self.model.coordinates,
-            inputs=self.model.inputs, t=res.t, x=res.x, phase=res.phase, torques=torques, forces=forces,
-            events=res.events, steps=self.steps, settings=dict(self.s), params=dict(self.model.params),
-            wall_time=wall, setup_time=self.setup_time, entries=res.entries,
-            extra={"impacts": self.impacts, "strikes": self.strikes, "decoupling_condition": cond, "outputs": y,
-                   "reference_x": res.x[:, self.model.coordinates.index("x_hip")], "in_contact": in_contact,
-                   "weight": weight, "stats": res.stats, "human_comparison": False,
-                   "summary": self._summary_extras(torques, cond, y)},
-        )
-
-    def _summary_extras(self, torques, cond, y) -> dict:
+    def summary_extras(self, loads: Loads) -> dict:
+        torques, cond, y = loads.torques, loads.extra["decoupling_condition"], loads.extra["outputs"]
         return {
             "max_torque": float(np.max(np.abs(torques))) if torques.size else math.nan,
             "max_torques": dict(zip(self.model.inputs, np.max(np.abs(torques), axis=0).tolist()))
@@ -207,17 +104,5 @@ class RabbitWalker:
             "max_impact_energy_loss": max((i["energy_loss"] for i in self.impacts), default=math.nan),
         }
 
-    def _loads(self, res):
-        """Torques, ground forces (left x, z, right x, z), conditioning and outputs at every sample."""
-        N = len(res.t)
-        torques, forces, cond, y = np.zeros((N, self.model.m)), np.zeros((N, 4)), np.ones(N), np.zeros((N, 4))
-        bounds = [a for a, _ in res.entries] + [N]
-        for k, (start, name) in enumerate(res.entries):
-            ph = self.phases[name]
-            ph.set_controller(self.instances[k][1])
-            cols = (0, 1) if name.endswith("left") else (2, 3)
-            for i in range(start, bounds[k + 1]):
-                out = ph.closed_loop(res.x[i], res.t[i])
-                torques[i], cond[i], y[i] = out["u"], out["cond"], out["y"]
-                forces[i, cols] = out["lam"]
-        return torques, forces, cond, y
+    def run(self, steps: int | None = 30, duration: float | None = None, **kwargs):
+        return super().run(steps, duration, **kwargs)

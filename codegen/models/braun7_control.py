@@ -47,6 +47,7 @@ from __future__ import annotations
 import casadi as cs
 import numpy as np
 
+from .. import walking as walk
 from ..export import DERIVATIVES, FUNCTION_OPTIONS, ldl_solver
 
 ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
@@ -251,7 +252,27 @@ def export(sxm, fs) -> dict:
         fs.add(name, loop_inputs + ([("k1", K1)] if k1 is not None else []),
                [("x_new", x_end), ("err", err_end), ("g_new", gfun(x_end[:n], x_end[n:], T + H, P, Cc, Mm, O)),
                 ("k_last", k_last)], "one step with the guards and the derivative at its end (C inner loop)")
-    return {"gauss": {"rows": list(ROWS), "unilateral": list(UNILATERAL), "unilateral_rows": list(UNILATERAL_ROWS),
+    return {"walking": walking(), "gauss": {"rows": list(ROWS), "unilateral": list(UNILATERAL), "unilateral_rows": list(UNILATERAL_ROWS),
                       "control_params": [*CONTROL_PARAMS, *(f"model_{k.name}" for k in sxm.model.parameters)],
                       "guard_options": list(GUARD_OPTIONS),
                       "guards": list(GUARDS)}}
+
+
+FALLS = {"upper_body_low": "the upper body's mass centre fell below y_fall",
+         "right_knee_ground": "the right knee hit the ground", "left_knee_ground": "the left knee hit the ground",
+         "hip_ground": "the hip hit the ground", "upper_body_top_ground": "the upper body hit the ground",
+         "stalled": "stopped walking: no heel strike for stall_time (standing deadlock)"}
+
+
+def walking() -> dict:
+    """One phase family, the contact modes (active items, leg states, push stage, ...), made at run
+    time on the shared compiled functions: an item's guard is its impact (inactive) or release
+    (active), the next mode chosen by the contact logic and the legs' state machine (Fig. 3); the
+    push's start and end update the discrete state."""
+    items = [g for g in GUARDS if g not in FALLS and not g.startswith("push")]
+    mode = walk.phase(None, GUARDS, {**{k: "contact" for k in items}, "push_on": "push", "push_off": "push"},
+                      family=True)
+    return walk.declare(initial="mode", phases={"mode": mode}, falls=FALLS,
+                        resets={"contact": walk.contact("an inactive item's impact (eq. 6 on the items held after "
+                                                        "it) or an active item's release, then the consistent set"),
+                                "push": walk.update("the push's stage: before, during, after")})

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import sympy as sp
 
+from .. import walking as walk
 from ..control import CONDITION, TIME, ControlledPhase, blend_decay, force_symbol, param_symbols, phase_functions
 
 SIDES = ("left", "right")
@@ -195,8 +196,48 @@ def phases(d) -> list[ControlledPhase]:
     return [make(d, side) for make in (single_support, double_support) for side in SIDES]
 
 
+# the message of each fall guard (the run's reason when it fires)
+FALLS = {
+    "stance_unloaded": "the stance toe's normal force reached zero",
+    "rolled_back": "the body fell back: the stance leg rotated backwards by roll_back",
+    "front_unloaded": "the front toe's normal force reached zero in double support",
+    "hip_low": "the hip fell below z_fall",
+    "left_heel_strike": "the left heel (ankle) touched the ground",
+    "right_heel_strike": "the right heel (ankle) touched the ground",
+    "left_knee_down": "the left knee touched the ground",
+    "left_knee_straight": "the left knee reached full extension (knee_min), where the leg outputs are singular",
+    "right_knee_straight": "the right knee reached full extension (knee_min), where the leg outputs are singular",
+    "right_knee_down": "the right knee touched the ground",
+    "torso_down": "the torso touched the ground",
+    "singular_decoupling": "the decoupling matrix became singular (conditioning below cond_min)",
+}
+
+
+def walking(phase_list) -> dict:
+    """The hybrid system (section 2): SS of a leg -> toe strike of the other, eq. (6) -> DS ->
+    take-off of the rear toe, eq. (9) -> SS of the front leg; a step from SS start to DS end."""
+    other = {"left": "right", "right": "left"}
+    phases_, resets = {}, {}
+    for ph in phase_list:
+        stance = ph.name.split("_")[1]
+        guards = [g for g, _ in ph.guards]
+        if ph.name.startswith("ss"):
+            strike = f"{other[stance]}_toe_strike"
+            phases_[ph.name] = walk.phase(ph.constraint_set, guards, {"toe_strike": strike}, stance=stance,
+                                          starts_step=True)
+            resets[strike] = walk.impact(("left_toe", "right_toe"), f"ds_{stance}", strike=f"{other[stance]}_toe")
+        else:
+            take_off = f"{stance}_take_off"
+            phases_[ph.name] = walk.phase(ph.constraint_set, guards, {"take_off": take_off}, stance=stance)
+            resets[take_off] = walk.release((f"{other[stance]}_toe",), f"ss_{other[stance]}", ends_step=True)
+    return walk.declare(initial="ss_left", phases=phases_, resets=resets, falls=FALLS, watch="stance_unloaded",
+                        measures={"position": "x_hip", "stance": "x_st_toe", "swing": "x_sw_toe",
+                                  "coordinate": "xH"})
+
+
 def export(sxm, fs) -> dict:
     """The closed-loop, step, guard and monitor Functions of the four phases, and the
-    benchmark's derivatives of the left-stance ones (the right ones mirror them)."""
+    benchmark's derivatives of the left-stance ones (the right ones mirror them); the walking."""
+    phase_list = phases(sxm.derivation)
     return {"phases": {ph.name: phase_functions(sxm, fs, ph, derivatives=ph.name.endswith("left"))
-                       for ph in phases(sxm.derivation)}}
+                       for ph in phase_list}, "walking": walking(phase_list)}

@@ -26,6 +26,7 @@ from math import comb
 
 import sympy as sp
 
+from .. import walking as walk
 from ..control import CONDITION, ControlledPhase, force_symbol, param_symbols, phase_functions
 
 SIDES = ("left", "right")
@@ -82,6 +83,38 @@ def phases(d) -> list[ControlledPhase]:
     return [single_support(d, side) for side in SIDES]
 
 
+FALLS = {
+    "stance_unloaded": "the stance toe's normal force reached zero (it would leave the ground)",
+    "slipping": "the stance toe's friction ratio |F_T / F_N| reached mu",
+    "rolled_back": "the body fell back: the stance leg rotated back past theta_plus by roll_back",
+    "overran": "the stance leg passed theta_minus by overrun without a toe strike",
+    "hip_low": "the hip fell below z_fall",
+    "left_knee_down": "the left knee touched the ground",
+    "right_knee_down": "the right knee touched the ground",
+    "torso_down": "the torso touched the ground",
+    "singular_decoupling": "the decoupling matrix became singular (conditioning below cond_min)",
+}
+
+
+def walking(phase_list) -> dict:
+    """Single supports joined by instantaneous double supports: the swing toe strikes (eq. 6 on it
+    alone), the old stance toe must lift off, and the legs swap roles (the other stance's phase)."""
+    phases_, resets = {}, {}
+    for ph in phase_list:
+        stance = ph.name.split("_")[1]
+        swing = SIDES[1 - SIDES.index(stance)]
+        strike = f"{swing}_toe_strike"
+        phases_[ph.name] = walk.phase(ph.constraint_set, [g for g, _ in ph.guards], {"toe_strike": strike},
+                                      stance=stance, starts_step=True)
+        resets[strike] = walk.impact((f"{swing}_toe",), f"ss_{swing}", strike=f"{swing}_toe",
+                                     lifts=(f"{stance}_toe",), ends_step=True)
+    return walk.declare(initial="ss_left", phases=phases_, resets=resets, falls=FALLS, watch="stance_unloaded",
+                        measures={"position": "x_hip", "stance": "x_st_toe", "swing": "x_sw_toe",
+                                  "coordinate": "x_hip"})
+
+
 def export(sxm, fs) -> dict:
-    """The closed-loop, step, guard and monitor Functions of both stances (no benchmark derivatives)."""
-    return {"phases": {ph.name: phase_functions(sxm, fs, ph) for ph in phases(sxm.derivation)}}
+    """The closed-loop, step, guard and monitor Functions of both stances (no benchmark derivatives),
+    and the walking."""
+    phase_list = phases(sxm.derivation)
+    return {"phases": {ph.name: phase_functions(sxm, fs, ph) for ph in phase_list}, "walking": walking(phase_list)}
