@@ -84,11 +84,8 @@ class HybridWalker:
         self.model = model
         self.walking = walking if walking is not None else declared(model.name)  # the declaration
         self.workspace = model.workspace()  # this run's buffers
-        self.phases: dict[str, CompiledPhase] = {}
-        if not any(p.family for p in self.walking.phases.values()):
-            self.phases = {name: CompiledPhase(model, name, self.workspace, tuple(spec.transitions),
-                                               self.walking.watch)
-                           for name, spec in self.walking.phases.items()}
+        self.phases: dict[str, CompiledPhase] = {name: self.make_phase(name) for name, spec in
+                                                 self.walking.phases.items() if not spec.family}
         self.instances: list[tuple[str, np.ndarray]] = []  # (phase, c) in order of entry
         self.steps: list[StepRecord] = []
         self.impacts: list[dict] = []
@@ -116,6 +113,12 @@ class HybridWalker:
 
     def apply_reset(self, reset: Reset, guard: str, phase: str, t: float, x: np.ndarray):
         raise NotImplementedError(f"{type(self).__name__}: no hook for resets of kind {reset.kind!r}")
+
+    def make_phase(self, name: str) -> CompiledPhase:
+        """The phase object of declared phase `name`: its compiled functions on this run's workspace
+        (anything with CompiledPhase's methods will do: tests/test_hybrid_walker.py's rimless wheel)."""
+        return CompiledPhase(self.model, name, self.workspace, tuple(self.walking.phases[name].transitions),
+                             self.walking.watch)
 
     def declared_phase(self, phase: str) -> str:
         """The declared phase an engine phase belongs to (a family's modes: the family)."""
@@ -239,12 +242,14 @@ class HybridWalker:
     # --- the run -----------------------------------------------------------------------------
     def run(self, steps: int | None = None, duration: float | None = None,
             on_step: Callable[[StepRecord], None] | None = None, start: np.ndarray | None = None,
-            leg: str = "left", in_c: bool = True, start_torques: np.ndarray | None = None) -> WalkResult:
+            leg: str = "left", in_c: bool = True, start_torques: np.ndarray | None = None,
+            on_sample: Callable[[str, float, np.ndarray], None] | None = None) -> WalkResult:
         """Walk from the initial state (or `start`, a step-start state with `leg` standing; with
         `start_torques`, the torques the phase before it ended with, for the hand-over).
 
         in_c: accepted steps in the C inner loop (bipedsim/steploop.c) when the model is
-        compiled; False keeps them in Python (the two agree to the integration tolerance)."""
+        compiled; False keeps them in Python (the two agree to the integration tolerance).
+        on_sample(phase, t, x): sees every recorded state (simulate's observer)."""
         self.on_step, self.max_steps = on_step, steps
         t_end = duration if duration is not None else 1e6
         x0 = self.x0 if start is None else np.asarray(start, dtype=float)
@@ -258,7 +263,8 @@ class HybridWalker:
             if not self.instances:
                 self.instances = [(first, self.phases[first].c.copy())]
         else:
-            res = self.integrate(self.engine_phases(in_c), first, x0, t_end, integrator_limit(steps, duration))
+            res = self.integrate(self.engine_phases(in_c), first, x0, t_end, integrator_limit(steps, duration),
+                                 on_sample=on_sample)
         wall = time.perf_counter() - t0
         loads = self.loads(res)
         return self.result(res, t_end, wall, loads, self.steps,

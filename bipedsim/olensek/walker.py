@@ -79,9 +79,11 @@ class OlensekWalker(HybridWalker):
     """One walking run of olensek8: the declared hybrid system with its references, between-step
     control and --at changes (the hooks of bipedsim.hybrid_walker.HybridWalker)."""
 
-    def __init__(self, case: str, settings: dict, model_params: dict):
+    def __init__(self, case: str, settings: dict, model_params: dict, model=None):
+        """model: a loaded Model to walk on (its parameters then win over model_params); the run takes
+        its own workspace of it, so that runs may share one Model."""
         t0 = time.perf_counter()
-        super().__init__(case, settings, load_model("olensek8", **model_params))
+        super().__init__(case, settings, model if model is not None else load_model("olensek8", **model_params))
         self.adaptation = PushOffAdaptation(settings["v_gait_d"], settings["kp_step"], settings["kd_step"],
                                             settings["Ldot_init"])
         self.x0 = initial_state(self.model, settings)

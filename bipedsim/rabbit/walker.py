@@ -82,9 +82,11 @@ class RabbitWalker(HybridWalker):
     """One walking run of rabbit: the declared two stances and their impact, with the HZD controller
     (the hook of bipedsim.hybrid_walker.HybridWalker)."""
 
-    def __init__(self, case: str, settings: dict, model_params: dict):
+    def __init__(self, case: str, settings: dict, model_params: dict, model=None):
+        """model: a loaded Model to walk on (its parameters then win over model_params); the run takes
+        its own workspace of it, so that runs may share one Model."""
         t0 = time.perf_counter()
-        super().__init__(case, settings, load_model("rabbit", **model_params))
+        super().__init__(case, settings, model if model is not None else load_model("rabbit", **model_params))
         ph = self.phases["ss_left"]
         self.x0 = initial_state(self.model, ph, controller(ph, settings, 0.0), settings["init_theta_dot"])
         self.setup_time = time.perf_counter() - t0
