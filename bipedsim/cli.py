@@ -209,41 +209,6 @@ def _cases(args) -> int:
     return 0
 
 
-def _trends(args) -> int:
-    from .olensek import trends
-    from .output import check_json_path, progress
-
-    json_path = check_json_path(args.json) if args.json is not None else None
-    with progress(total=7, desc="trends", unit=" cases") as bar:
-        measures = trends.measure(steps=args.steps, on_run=lambda case: bar.update(1))
-    print(trends.report(measures))
-    if json_path is not None:
-        from .output import write_json
-
-        write_json(json_path, {"measures": measures, "complete": not interrupt_requested(), "claims": [
-            {"claim": t, "order": o, "holds": ok, "values": v} for t, o, ok, v in trends.check(measures)]})
-    return EXIT_INTERRUPTED if interrupt_requested() else 0
-
-
-def _readings(args) -> int:
-    from .braun import readings
-    from .settings import parse_assignments
-
-    from .output import check_json_path, progress
-
-    json_path = check_json_path(args.json) if args.json is not None else None
-    overrides = parse_assignments(args.set)
-    with progress(total=len(readings.CASES) * len(readings.READINGS), desc="readings", unit=" runs") as bar:
-        rows = readings.measure(duration=args.duration, overrides=overrides,
-                                on_run=lambda row: bar.update(1))
-    print(readings.report(rows, args.duration))
-    if json_path is not None:
-        from .output import write_json
-
-        write_json(json_path, {"duration_s": args.duration, "complete": not interrupt_requested(), "runs": rows})
-    return EXIT_INTERRUPTED if interrupt_requested() else 0
-
-
 def _build(args) -> int:
     from concurrent.futures import ThreadPoolExecutor
 
@@ -355,8 +320,10 @@ def main(argv=None) -> int:
     p.add_argument("--speed", type=float, default=1.0, help="a factor of real time (default 1)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per second of the file (default 25)")
     p.set_defaults(func=_animate)
+    with_cycle = ", ".join(w.MODEL for w in walkers().values() if w.stride_problem is not None) \
+        if missing is None else "unavailable"
     p = sub.add_parser("cycle", help="the periodic gait: a fixed point of the stride map (Newton), its period "
-                       "and Floquet multipliers (olensek8, rabbit)")
+                       f"and Floquet multipliers ({with_cycle})")
     p.add_argument("case", help="the case (`python -m bipedsim cases`)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a setting (repeatable)")
     p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "
@@ -364,16 +331,11 @@ def main(argv=None) -> int:
     p.set_defaults(func=_cycle)
     p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
     p.set_defaults(func=_cases)
-    p = sub.add_parser("trends", help="olensek8: the paper's trends across case1..case7 on settled cycles")
-    p.add_argument("--steps", type=int, default=60)
-    p.add_argument("--json", metavar="FILE")
-    p.set_defaults(func=_trends)
-    p = sub.add_parser("readings", help="braun7: every contact-release reading on every gait, side by side")
-    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a setting for every run (repeatable), e.g. friction_limit=0.6")
-    p.add_argument("--json", metavar="FILE")
-    p.set_defaults(func=_readings)
+    for w in (walkers().values() if missing is None else ()):  # the walkers' own studies
+        for command in w.COMMANDS:
+            p = sub.add_parser(command.name, help=f"{w.MODEL}: {command.help}")
+            command.arguments(p)
+            p.set_defaults(func=command.run)
     p = sub.add_parser("params", help="list the settings of a case, or the parameters of a model")
     p.add_argument("name", help="a case or a model (`summary` lists the models)")
     p.set_defaults(func=_params)
@@ -384,6 +346,10 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--json", metavar="FILE", help="write every figure to FILE")
     p.set_defaults(func=_bench)
+    words = sys.argv[1:] if argv is None else list(argv)
+    if missing is not None and words and not words[0].startswith("-") and words[0] not in sub.choices:
+        print(f"bipedsim: {missing}", file=sys.stderr)  # perhaps a walker's own command: its walkers are unavailable
+        return EXIT_BAD_INPUT
     args = ap.parse_args(argv)
     warnings.formatwarning = lambda message, *_args, **_kw: f"bipedsim: warning: {message}\n"
     if missing is not None:

@@ -72,10 +72,7 @@ class HybridSystem:
 
     @classmethod
     def of(cls, model: str, entry: Mapping) -> "HybridSystem":
-        """The declaration of `model` from its manifest entry's `walking` (DeclarationError if none)."""
-        if "walking" not in entry:
-            raise DeclarationError(f"model {model} declares no walking (its manifest entry has no `walking`: "
-                                   "a control module's export returns it, codegen/walking.py)")
+        """The declaration of `model` from its manifest entry's `walking` (codegen/walking.py)."""
         w = entry["walking"]
         phases = {name: PhaseSpec(name, p["constraint_set"], tuple(p["guards"]),
                                   MappingProxyType(dict(p["transitions"])), p.get("stance"),
@@ -147,8 +144,14 @@ def check(system: HybridSystem, points=(), constraint_sets=(), compiled: Mapping
 
 
 def declared(model: str) -> HybridSystem:
-    """The checked declaration of generated model `model` (from its manifest entry; no library loaded)."""
-    from .generated import model_entry
+    """The checked declaration of generated model `model` (from its manifest entry; no library loaded).
 
-    entry = model_entry(model)
+    A model not generated yet, or generated before its walking was declared, is StaleModelError
+    ("run `make codegen`"), as a stale model is everywhere else."""
+    from .generated import StaleModelError, manifest
+
+    entry = manifest()["models"].get(model)
+    if entry is None or "walking" not in entry:
+        why = "is not generated" if entry is None else "was generated without its walking declaration"
+        raise StaleModelError(f"the model {model!r} {why}: run `make codegen`")
     return check(HybridSystem.of(model, entry), entry["points"], entry["constraint_sets"], entry.get("phases", {}))

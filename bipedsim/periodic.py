@@ -4,15 +4,9 @@
     bipedsim.cycle("case3", v_gait_d=1.2)
 
 The map P is one stride (two steps, so the section is on the same leg) on a walker's own
-Poincare section:
-
-* olensek8 (olensek/poincare.py): the start of a left single support, the state with the stance
-  toe at x = 0 and the controller's memory (Ldot, the last speed, the hand-over torques).  Its
-  Jacobian from one stride's compiled variational sensitivities (olensek/sensitivity.py).
-* rabbit (rabbit/stride.py): just before the left toe strikes, the state with the stance toe at
-  x = 0.  Its Jacobian by central differences of whole strides (step 1e-6), in the coordinates
-  tangent to the section (the swing toe's height zero) without the horizontal translation.
-* braun7: not yet (its contact modes); `cycle` says so.
+Poincare section: the walker's `stride_problem` (bipedsim.walkers) gives it as a StrideProblem,
+with its Jacobian (a walker without one: `cycle` says so).  docs/modelling.md, "Studies", says
+what each walker's section and Jacobian are.
 
 The start is the run's own: the case walked stride by stride until the stride residual
 |P(z) - z| (max norm of the map's state) is below `close` (1e-3) or `settle_strides` strides
@@ -109,98 +103,6 @@ class Cycle:
         ])
 
 
-# --- the walkers' stride maps --------------------------------------------------------------
-
-def _olensek_problem(case: str, settings: dict, params: dict) -> StrideProblem:
-    from .olensek.poincare import StrideMap
-    from .olensek.sensitivity import StrideSensitivity
-
-    sm = StrideMap(case, settings, params)
-    sens = StrideSensitivity(sm)
-    z0 = sm.settle(1)
-
-    def step(z):
-        w, res = sm.walk(z)
-        if res.status != "walking":
-            raise RuntimeError(res.reason)
-        return sm.section(w, res), float(res.t[-1] - res.t[0])
-
-    n = sm.n
-    toe0 = sm.model.point_position("left_toe", z0[:n])  # where the section holds the stance toe
-
-    def retract(z):  # the configuration back on the toe's contact, the velocities consistent with it
-        z = z.copy()
-        for _ in range(3):
-            z[:n] -= np.linalg.pinv(sm.model.point_jacobian("left_toe", z[:n])) @ (
-                sm.model.point_position("left_toe", z[:n]) - toe0)
-        z[:2 * n] = sm.consistent(z[:2 * n])
-        return z
-
-    names = [*sm.model.coordinates, *(f"d{c}" for c in sm.model.coordinates), "Ldot", "v_prev"]
-    names += [f"u{i}" for i in range(z0.size - len(names))]
-    return StrideProblem(z0=z0, step=step, basis=sm.tangent_basis, jacobian=lambda z: sens.jacobian(z)[1],
-                         retract=retract, jacobian_method="compiled variational sensitivities (StrideSensitivity)",
-                         names=names[: z0.size])
-
-
-def _rabbit_problem(case: str, settings: dict, params: dict) -> StrideProblem:
-    from scipy.linalg import null_space
-
-    from .contact import hold_points
-    from .rabbit import stride
-    from .rabbit.walker import RabbitWalker, controller
-
-    walker = RabbitWalker(case, settings, params)
-    model = walker.model
-    n = model.n
-    ix = model.coordinates.index("x_hip")
-    res = walker.run(steps=2)
-    if res.status != "walking":
-        raise RuntimeError(res.reason)
-    z0 = stride._relative(walker, next(e.x_minus for e in reversed(res.events) if e.phase == "ss_right"), "right")
-
-    def step(z):  # stride.stride_map, keeping the run's time
-        w = RabbitWalker(case, settings, params)
-        ph = w.phases["ss_right"]
-        ph.set_controller(controller(ph, w.s, -1e3))
-        u = ph.closed_loop(z, 0.0)["u"]
-        x_plus, _ = hold_points(model, z, ("left_toe",))
-        r = w.run(steps=2, start=x_plus, leg="left", start_torques=u)
-        if r.status != "walking":
-            raise RuntimeError(f"the stride did not complete: {r.reason}")
-        return stride._relative(w, r.events[-1].x_minus, "right"), float(r.events[-1].t - r.t[0])
-
-    def height(z):
-        return model.point_position("left_toe", z[:n])[1]
-
-    def basis(z):
-        g = np.zeros((2, 2 * n))
-        g[0, :n] = model.point_jacobian("left_toe", z[:n])[1]  # the section: the swing toe's height
-        g[1, ix] = 1.0  # the translation (the map does not see it)
-        return null_space(g)
-
-    def jacobian(z, eps=1e-6):
-        B = basis(z)
-        cols = []
-        for j in range(B.shape[1]):
-            plus, _ = step(z + eps * B[:, j])
-            minus, _ = step(z - eps * B[:, j])
-            cols.append(B.T @ (plus - minus) / (2 * eps))
-        return np.column_stack(cols)
-
-    def retract(z):  # back onto the section (toe height zero) and the stance toe at x = 0
-        z = z.copy()
-        for _ in range(3):
-            J = model.point_jacobian("left_toe", z[:n])[1]
-            z[:n] -= J * height(z) / (J @ J)
-        return stride._relative(walker, z, "right")
-
-    names = [*model.coordinates, *(f"d{c}" for c in model.coordinates)]
-    return StrideProblem(z0=z0, step=step, basis=basis, jacobian=jacobian, retract=retract,
-                         jacobian_method="central differences of whole strides (step 1e-6)", names=names)
-
-
-PROBLEMS = {"olensek8": _olensek_problem, "rabbit": _rabbit_problem}
 
 
 # --- Newton --------------------------------------------------------------------------------
@@ -210,12 +112,12 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
     from .cases import walker_for
 
     t_start = time.perf_counter()
-    model = walker_for(case).MODEL
-    if model not in PROBLEMS:
+    walker = walker_for(case)
+    if walker.stride_problem is None:
         return Cycle(case, np.zeros(0), 2, float("nan"), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)),
-                     float("nan"), "not available", f"no stride map for {model} yet (its contact modes)", 0, 0,
+                     float("nan"), "not available", f"no stride map for {walker.MODEL} yet", 0, 0,
                      "", time.perf_counter() - t_start)
-    problem = PROBLEMS[model](case, settings, params)
+    problem = walker.stride_problem(case, settings, params)
     z = problem.z0
     strides = iterations = 0
     status, reason = "not converged", ""

@@ -52,6 +52,16 @@ class ModelTables:
         return getattr(importlib.import_module(module), function)
 
 
+@dataclass(frozen=True)
+class Command:
+    """A subcommand a walker adds to `python -m bipedsim` (a study of its own model)."""
+
+    name: str
+    help: str
+    arguments: Callable  # (argparse parser) -> None: its options
+    run: Callable  # (argparse namespace) -> exit code
+
+
 class Walker(Protocol):
     """What a walker provides (module attributes of its package)."""
 
@@ -80,11 +90,14 @@ class Walker(Protocol):
 
     DOUBLE_SUPPORT_BAND: tuple[float, float] | None  # its paper's double support, % of the cycle (None: human)
     WALKER: type  # its bipedsim.hybrid_walker.HybridWalker subclass: the hooks of its declared walking
+    COMMANDS: Sequence[Command]  # its own subcommands of `python -m bipedsim` (() when none)
+    # its stride map for `cycle`: (case, settings, params) -> bipedsim.periodic.StrideProblem (None: not yet)
+    stride_problem: Callable | None
 
 
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
            "run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical",
-           "DOUBLE_SUPPORT_BAND", "WALKER")
+           "DOUBLE_SUPPORT_BAND", "WALKER", "COMMANDS", "stride_problem")
 CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical")
 
 
@@ -104,6 +117,10 @@ def check_walker(walker: ModuleType) -> ModuleType:
         raise WalkerError(f"walker {name}: {', '.join(not_callable)} must be callable")
     if not isinstance(walker.TABLES, ModelTables):
         raise WalkerError(f"walker {name}: TABLES must be a bipedsim.walkers.ModelTables")
+    if not all(isinstance(c, Command) for c in walker.COMMANDS):
+        raise WalkerError(f"walker {name}: COMMANDS must be bipedsim.walkers.Command's")
+    if walker.stride_problem is not None and not callable(walker.stride_problem):
+        raise WalkerError(f"walker {name}: stride_problem must be callable or None")
     unsourced = sorted(set(walker.CASES) - set(walker.CASE_SOURCES))
     if unsourced:
         raise WalkerError(f"walker {name}: no CASE_SOURCES for {', '.join(unsourced)}")

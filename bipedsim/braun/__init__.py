@@ -9,6 +9,7 @@ The default contact-release reading is CONTACT_RELEASE_DEFAULT ("desired": the o
 reproduces the paper's gaits; docs/modelling.md).
 """
 
+from ..walkers import Command
 from ..walking import recorded_summary_extras as summary_extras
 from .cases import CASES, CHANGEABLE, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT, PAPER_SPEED, RELEASE_READINGS, SETTINGS
 from .analysis import clinical
@@ -43,6 +44,24 @@ def figures(result, out):
     return braun.figures(result, out)
 
 
+def _readings_arguments(p) -> None:
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting for every run (repeatable), e.g. friction_limit=0.6")
+    p.add_argument("--json", metavar="FILE")
+
+
+def _readings(args) -> int:
+    from .readings import command
+
+    return command(args)
+
+
+COMMANDS = (Command("readings", "every contact-release reading on every gait, side by side", _readings_arguments,
+                    _readings),)
+stride_problem = None  # not yet: its contact modes
+
+
 def runtime_libraries() -> tuple:
     """The feasible reading's C step (feasible.c)."""
     from .feasible_loop import library
@@ -50,6 +69,6 @@ def runtime_libraries() -> tuple:
     return (library,)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "DOUBLE_SUPPORT_BAND", "MODEL",
-           "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures", "run",
-           "runtime_libraries", "summary_extras"]
+__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "CONTACT_RELEASE_DEFAULT", "DOUBLE_SUPPORT_BAND",
+           "MODEL", "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures",
+           "run", "runtime_libraries", "stride_problem", "summary_extras"]

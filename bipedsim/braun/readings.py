@@ -59,3 +59,19 @@ def report(rows: list[dict], duration: float) -> str:
                      f"{row['mean_speed']:>6.3f} ({row['paper_mean_speed']:.2f}) {cot} "
                      f"{row['pulling_force_share']:>6.2f} {worst:>8.0f} N {row['wall_s']:>5.2f}s")
     return "\n".join(lines)
+
+
+def command(args) -> int:
+    """`python -m bipedsim readings [--duration S] [--set NAME=VALUE ...] [--json FILE]`."""
+    from ..output import check_json_path, progress, write_json
+    from ..settings import parse_assignments
+    from ..walking import EXIT_INTERRUPTED
+
+    json_path = check_json_path(args.json) if args.json is not None else None
+    overrides = parse_assignments(args.set)
+    with progress(total=len(CASES) * len(READINGS), desc="readings", unit=" runs") as bar:
+        rows = measure(duration=args.duration, overrides=overrides, on_run=lambda row: bar.update(1))
+    print(report(rows, args.duration))
+    if json_path is not None:
+        write_json(json_path, {"duration_s": args.duration, "complete": not interrupt_requested(), "runs": rows})
+    return EXIT_INTERRUPTED if interrupt_requested() else 0

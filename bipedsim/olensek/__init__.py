@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 from ..walking import StepRecord, WalkResult, check_run_length, recorded_summary_extras as summary_extras
 from ..settings import ChangeSchedule
+from ..walkers import Command
 from . import fidelity
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .cases import start as derived_settings
@@ -34,6 +35,27 @@ def figures(result, out):
     return olensek.figures(result, out)
 
 
+def _trends_arguments(p) -> None:
+    p.add_argument("--steps", type=int, default=60)
+    p.add_argument("--json", metavar="FILE")
+
+
+def _trends(args) -> int:
+    from .trends import command
+
+    return command(args)
+
+
+COMMANDS = (Command("trends", "the paper's trends across case1..case7 on settled cycles", _trends_arguments, _trends),)
+
+
+def stride_problem(case: str, settings: dict, params: dict):
+    """The stride map for `cycle` (bipedsim/olensek/poincare.py)."""
+    from .poincare import stride_problem as problem
+
+    return problem(case, settings, params)
+
+
 def runtime_libraries() -> tuple:
     return ()  # no C of its own beyond the engine's inner loop
 
@@ -56,4 +78,4 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
 
 
 __all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP", "SETTINGS", "TABLES",
-           "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
+           "WALKER", "COMMANDS", "clinical", "stride_problem", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]

@@ -108,3 +108,39 @@ class StrideMap:
             cols.append(B.T @ (plus - minus) / (2 * eps))  # back into the basis (B orthonormal)
         Jac = np.column_stack(cols)
         return np.linalg.eigvals(Jac), Jac
+
+
+def stride_problem(case: str, settings: dict, params: dict):
+    """The stride map for `cycle` (bipedsim.periodic.StrideProblem): the start of a left single support,
+    the state with the stance toe at x = 0 and the controller's memory (Ldot, the last speed, the
+    hand-over torques); its Jacobian from one stride's compiled variational sensitivities."""
+    from ..periodic import StrideProblem
+    from .sensitivity import StrideSensitivity
+
+
+    sm = StrideMap(case, settings, params)
+    sens = StrideSensitivity(sm)
+    z0 = sm.settle(1)
+
+    def step(z):
+        w, res = sm.walk(z)
+        if res.status != "walking":
+            raise RuntimeError(res.reason)
+        return sm.section(w, res), float(res.t[-1] - res.t[0])
+
+    n = sm.n
+    toe0 = sm.model.point_position("left_toe", z0[:n])  # where the section holds the stance toe
+
+    def retract(z):  # the configuration back on the toe's contact, the velocities consistent with it
+        z = z.copy()
+        for _ in range(3):
+            z[:n] -= np.linalg.pinv(sm.model.point_jacobian("left_toe", z[:n])) @ (
+                sm.model.point_position("left_toe", z[:n]) - toe0)
+        z[:2 * n] = sm.consistent(z[:2 * n])
+        return z
+
+    names = [*sm.model.coordinates, *(f"d{c}" for c in sm.model.coordinates), "Ldot", "v_prev"]
+    names += [f"u{i}" for i in range(z0.size - len(names))]
+    return StrideProblem(z0=z0, step=step, basis=sm.tangent_basis, jacobian=lambda z: sens.jacobian(z)[1],
+                         retract=retract, jacobian_method="compiled variational sensitivities (StrideSensitivity)",
+                         names=names[: z0.size])

@@ -136,3 +136,18 @@ def report(measures: dict[str, dict]) -> str:
     for text, order, ok, values in check(measures):
         lines.append(f"{'yes' if ok else 'NO ':<4} {text}: {order} ({', '.join(f'{v:.2f}' for v in values)})")
     return "\n".join(lines)
+
+
+def command(args) -> int:
+    """`python -m bipedsim trends [--steps N] [--json FILE]`: the measures, the claims, their JSON."""
+    from ..output import check_json_path, progress, write_json
+    from ..walking import EXIT_INTERRUPTED
+
+    json_path = check_json_path(args.json) if args.json is not None else None
+    with progress(total=7, desc="trends", unit=" cases") as bar:
+        measures = measure(steps=args.steps, on_run=lambda case: bar.update(1))
+    print(report(measures))
+    if json_path is not None:
+        write_json(json_path, {"measures": measures, "complete": not interrupt_requested(), "claims": [
+            {"claim": t, "order": o, "holds": ok, "values": v} for t, o, ok, v in check(measures)]})
+    return EXIT_INTERRUPTED if interrupt_requested() else 0

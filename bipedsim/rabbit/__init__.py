@@ -32,6 +32,16 @@ def derived_settings(values: dict) -> dict:
     return {}  # no `auto` settings
 
 
+COMMANDS = ()  # no studies of its own
+
+
+def stride_problem(case: str, settings: dict, params: dict):
+    """The stride map for `cycle` (bipedsim/rabbit/stride.py)."""
+    from .stride import stride_problem as problem
+
+    return problem(case, settings, params)
+
+
 def runtime_libraries() -> tuple:
     return ()  # no C of its own beyond the engine's inner loop
 
@@ -48,4 +58,4 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
 
 
 __all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP", "SETTINGS", "TABLES",
-           "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
+           "WALKER", "COMMANDS", "clinical", "stride_problem", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
