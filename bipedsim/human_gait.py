@@ -6,7 +6,8 @@ Control of Human Gait* (1991) and *Biomechanics and Motor Control of Human Movem
 *Clinical Gait Analysis* (2006): healthy adults on level ground at 1.2-1.4 m/s.
 
 Every quantity is of one leg (the left) over its gait cycle, 0 % at its initial contact
-(olensek8: the left toe strike; braun7: the left heel strike) to 100 % at the next:
+(the walker's left-foot strike: a toe or a heel strike) to 100 % at the next; the angles and
+moments are its walker's (`clinical` of the walker interface):
 
 * angles in degrees, clinical signs: hip flexion (thigh against the upper body), knee
   flexion, ankle dorsiflexion positive;

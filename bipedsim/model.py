@@ -65,7 +65,7 @@ class Model:
         self.inputs: tuple[str, ...] = tuple(entry["inputs"])
         self.points: tuple[str, ...] = tuple(entry["points"])
         self.constraint_sets = MappingProxyType({k: tuple(map(tuple, v)) for k, v in entry["constraint_sets"].items()})
-        # Controlled phases generated with the model (olensek8): params, outputs, guards, monitors.
+        # Controlled phases generated with the model (codegen/control.py): params, outputs, guards, monitors.
         self.phases = MappingProxyType(entry.get("phases", {}))
         self.parameter_info = {
             p["name"]: ParameterInfo(p["name"], p["default"], p["unit"], p["description"], p["domain"],
@@ -251,7 +251,7 @@ class Workspace:
 
 
 def load_model(name: str, backend: str | None = None, **params) -> Model:
-    """The generated model `name` ("olensek8" or "braun7") with parameters overridden.
+    """The generated model `name` (`model_names()`) with parameters overridden.
 
     Raises ValueError for an unknown model or parameter or a non-physical value, and
     StaleModelError when generated/ no longer matches the sources (run `make codegen`).

@@ -93,11 +93,12 @@ class Walker(Protocol):
     COMMANDS: Sequence[Command]  # its own subcommands of `python -m bipedsim` (() when none)
     # its stride map for `cycle`: (case, settings, params) -> bipedsim.periodic.StrideProblem (None: not yet)
     stride_problem: Callable | None
+    BENCH: str | None  # "module:attribute" of its bipedsim.bench.WalkerBench (None: no part of its own)
 
 
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
            "run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical",
-           "DOUBLE_SUPPORT_BAND", "WALKER", "COMMANDS", "stride_problem")
+           "DOUBLE_SUPPORT_BAND", "WALKER", "COMMANDS", "stride_problem", "BENCH")
 CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical")
 
 

@@ -1,9 +1,9 @@
-"""What a walking run produces, for both bipeds: a plain result that analysis, plots and
+"""What a walking run produces, for every biped: a plain result that analysis, plots and
 exporters read.
 
-A walker (bipedsim/olensek/walker.py, bipedsim/braun/walker.py) builds the hybrid
-system of its model, integrates it with bipedsim.hybrid.simulate and returns a
-`WalkResult`.  Status is "walking" (it reached the requested steps or duration with at
+A walker (a bipedsim.hybrid_walker.HybridWalker running its model's declared hybrid system)
+integrates it with bipedsim.hybrid.simulate and returns a `WalkResult` (its status by
+hybrid_walker.walk_status).  Status is "walking" (it reached the requested steps or duration with at
 least one step), "fell" (a fall guard fired: the reason names time, step and cause),
 "stalled" (it ended without completing a single step), "max_steps" (it reached the
 integrator step limit, `integrator_limit`), "interrupted" (SIGINT or SIGTERM) or "error"
@@ -55,11 +55,11 @@ class StepRecord:
     leg: str  # the stance leg
     t_start: float
     t_end: float
-    speed: float  # mean forward speed over the step (olensek8: eq. 31, hip; braun7: upper-body com)
-    step_length: float  # toe (olensek8) / heel (braun7) separation at the contact that ends the step
+    speed: float  # mean forward speed over the step (of the walker's reference point, eq. 31)
+    step_length: float  # the feet's separation at the contact that ends the step (at the walker's contact points)
     double_support: float  # duration of the double support that ends the step, s
     min_normal_force: float  # the stance foot's smallest normal force in the step's single support, N
-    push_off_velocity: float | None = None  # olensek8: the Ldot_st,d used in this step (eq. 30)
+    push_off_velocity: float | None = None  # a between-step controller's push-off in this step (None: none)
     extra: dict = field(default_factory=dict)
 
 

@@ -39,7 +39,7 @@ def test_median_time_counts_calls():
 
 @pytest.fixture(scope="module")
 def phase_states():
-    from bipedsim.bench.jacobians import settled_states
+    from bipedsim.olensek.bench import settled_states
 
     return settled_states(walk_steps=6)
 
@@ -117,7 +117,8 @@ def test_c_finite_differences_match_python(tmp_path, phase_states):
 
 def test_braun_closed_loop_jacobians_agree():
     from bipedsim.backend import DERIVATIVES, load_functions
-    from bipedsim.bench.jacobians import _fd_python, braun_modes, rel_err
+    from bipedsim.bench.jacobians import _fd_python, rel_err
+    from bipedsim.braun.bench import braun_modes
     from bipedsim.bench.precision import reference_jacobian
 
     model = bipedsim.load_model("braun7")

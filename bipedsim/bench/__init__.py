@@ -1,18 +1,18 @@
 """`make bench` (`python -m bipedsim bench [--quick] [--json FILE]`): measured here, in one run.
 
-1. Jacobians, compiled against numeric (jacobians.py): the closed-loop state derivative
-   of each olensek8 phase, its decoupling matrix and L_f^2 h, and the unconstrained
-   dynamics against Pinocchio's analytical derivatives; errors against an
+1. Jacobians, compiled against numeric (jacobians.py): each walker's closed-loop state
+   derivative at its states, its controlled phases' decoupling matrix and L_f^2 h, and every
+   model's unconstrained dynamics against Pinocchio's analytical derivatives; errors against an
    extended-precision reference (precision.py), finite-difference errors over steps.
 2. Per-call costs of the main compiled functions, in a C loop (harness.c) and from
    Python (ctypes, the checked API, casadi.external, CasADi's virtual machine).
-3. Whole runs: case3 for 60 steps, braun-nominal for 10 s (and under its feasible reading, from the
-   walking cycle; simulation alone).
+3. Whole runs: each walker's (simulation alone).
 4. Codegen: derivation, SX/CSE, writing and compilation per model, C size, and the
    derivation time of a generic planar chain of 3..15 links with its fitted exponent.
-5. The stride (Poincare) map of the settled case3 gait: its Jacobian and multipliers from
-   compiled variational sensitivities along one stride against central differences of
-   whole-stride simulations (jacobians.stride_map).
+5. A walker's stride (Poincare) map: its Jacobian and multipliers from compiled variational
+   sensitivities along one stride against central differences of whole-stride simulations.
+What a walker adds (its states, runs, stride map) is its WalkerBench, `BENCH` of its walker
+package ("module:attribute", e.g. bipedsim/olensek/bench.py): nothing here names a model.
 
 Timings are medians over batches after a warm-up; compare them as ratios within one
 run (the machine drifts).  Figures and the JSON go to build/bench/ unless --json says
@@ -28,7 +28,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +43,39 @@ from . import jacobians
 from .timing import build_harness, c_loop_ns, median_time
 
 OUT = ROOT / "build" / "bench"
+
+
+@dataclass(frozen=True)
+class WalkerBench:
+    """A walker's part of the benchmark (its walker package's BENCH names it, "module:attribute").
+
+    states: what its closed-loop Jacobians are evaluated at (for the table's heading)
+    runs: (label, case, settings, run length) of its whole runs
+    closed_loop(model, exe, quick) -> {phase or mode: jacobians.jacobian_row(...)}
+    lie_derivatives(model, quick) -> {phase: row} of its controlled phases (jacobians.lie_derivatives)
+    stride_map(quick) -> its stride map's Jacobian, compiled sensitivities against differences
+    """
+
+    states: str = ""
+    runs: tuple = ()
+    closed_loop: Callable | None = None
+    lie_derivatives: Callable | None = None
+    stride_map: Callable | None = None
+    stride_states: str = ""
+
+
+def walker_benches() -> dict[str, WalkerBench]:
+    """Every registered walker's WalkerBench, by model (walkers without one left out)."""
+    import importlib
+
+    from ..walkers import walkers
+
+    out = {}
+    for model, w in walkers().items():
+        if w.BENCH is not None:
+            module, attribute = w.BENCH.split(":")
+            out[model] = getattr(importlib.import_module(module), attribute)
+    return out
 TARGETS = {  # the issue's aims, checked in the table (no test asserts a time)
     "rhs_c_us": 2.0, "rhs_python_us": 5.0, "speedup_c": 5.0, "speedup_python": 20.0, "accuracy_gain": 1000.0,
     "realtime_factor": 200.0, "codegen_seconds": 20.0,
@@ -123,11 +158,7 @@ def whole_runs() -> dict:
     from ..cases import settings_table, walker_for
 
     out = {}
-    # the braun7 feasible reading (its QP in numpy, not on the C loop) from the walking cycle
-    feasible = {"contact_release": "feasible", "init_from": "cycle"}
-    for name, case, over, kw in (("case3", "case3", {}, {"steps": 60, "duration": None}),
-                                 ("braun-nominal", "braun-nominal", {}, {"steps": None, "duration": 10.0}),
-                                 ("braun-nominal/feasible", "braun-nominal", feasible, {"steps": None, "duration": 10.0})):
+    for name, case, over, kw in (run for bench in walker_benches().values() for run in bench.runs):
         settings, params = settings_table(case).resolve(case, over)
         result = walker_for(case).run(case, settings, params, **kw)
         out[name] = {"status": result.status, "simulated_s": result.simulated_time, "wall_s": result.wall_time,
@@ -144,14 +175,15 @@ def figures(result: dict, out: Path) -> list[Path]:
 
     paths = []
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for phase, row in result["closed_loop"]["olensek8"].items():
-        for kind, errors in row["fd_error_by_step"].items():
-            h = [float(k) for k in errors]
-            ax.loglog(h, list(errors.values()), "o-", ms=3, label=f"{phase} {kind} differences")
-        ax.axhline(row["jacobian_max_error"] or 1e-17, ls="--", lw=0.8, color="k")
+    for model, rows in result["closed_loop"].items():
+        for phase, row in rows.items():
+            for kind, errors in row["fd_error_by_step"].items():
+                h = [float(k) for k in errors]
+                ax.loglog(h, list(errors.values()), "o-", ms=3, label=f"{model} {phase} {kind} differences")
+            ax.axhline(row["jacobian_max_error"] or 1e-17, ls="--", lw=0.8, color="k")
     ax.set_xlabel("finite-difference step")
     ax.set_ylabel("max |J - J_ref| / max |J_ref|")
-    ax.set_title("olensek8 closed-loop Jacobian:\nfinite differences vs compiled AD (dashed)", fontsize=10)
+    ax.set_title("closed-loop Jacobians:\nfinite differences vs compiled AD (dashed)", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(out / "fd_error.png")
@@ -216,18 +248,20 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
             costs = section("codegen", lambda: codegen_costs(tmp, chain_max=9 if quick else 15))
             # the benchmark's derivatives library: its build time only when this run built it
             derivatives_build = section("derivatives_library_build_s", build_derivatives_library)
-            o8 = load_model("olensek8")
+            benches = walker_benches()
             closed = section("closed_loop", lambda: {
-                "olensek8": jacobians.closed_loop(o8, exe, quick),
-                "braun7": jacobians.braun_closed_loop(load_model("braun7"), exe, quick)})
-            lie = section("lie_derivatives", lambda: {"olensek8": jacobians.lie_derivatives(o8, quick)})
+                model: b.closed_loop(load_model(model), exe, quick) for model, b in benches.items() if b.closed_loop})
+            lie = section("lie_derivatives", lambda: {
+                model: b.lie_derivatives(load_model(model), quick) for model, b in benches.items() if b.lie_derivatives})
             aba = section("unconstrained_vs_pinocchio", lambda: {
                 name: jacobians.pinocchio_aba(load_model(name), exe, quick) for name in model_names()})
             lambdified = section("bias_jacobian_vs_lambdify", lambda: {
                 name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()})
             calls = section("per_call", lambda: {name: per_call_costs(name, exe, quick) for name in model_names()})
         runs = section("runs", whole_runs)
-        poincare = section("poincare", lambda: jacobians.stride_map(quick))
+        # the first walker's stride map with compiled sensitivities (the JSON's `poincare`)
+        stride = next((b for b in benches.values() if b.stride_map), None)
+        poincare = section("poincare", lambda: stride.stride_map(quick) | {"states": stride.stride_states})
     except _Interrupted as stop:
         from ..output import atomic_write
 
@@ -295,7 +329,8 @@ def _mark(ok: bool) -> str:
 def render(r: dict) -> str:
     T = TARGETS
     L = []
-    L.append("1. Jacobian of the closed-loop state derivative (olensek8: settled case3; braun7: braun-nominal)")
+    states = "; ".join(f"{m}: {b.states}" for m, b in walker_benches().items() if b.closed_loop)
+    L.append(f"1. Jacobian of the closed-loop state derivative ({states})")
     L.append(f"{'phase':<24} {'method':<26} {'C µs':>9} {'Python µs':>10} {'error':>9}")
     for phase, row in [(f"{m} {p}", row) for m, rows in r["closed_loop"].items() for p, row in rows.items()]:
         L.append(f"{phase:<24} {'right-hand side':<26} {row['rhs_c_us']:>9.2f} {row['rhs_python_us']:>10.2f} {'':>9}"
@@ -315,10 +350,10 @@ def render(r: dict) -> str:
                  f"({_mark(acc >= T['accuracy_gain'])})")
     L.append("")
     L.append("   decoupling matrix L_g L_f h and L_f^2 h (Python µs; errors of LgLfh / Lf2h)")
-    for phase, row in r["lie_derivatives"]["olensek8"].items():
+    for phase, row in [(f"{m} {p}", row) for m, rows in r["lie_derivatives"].items() for p, row in rows.items()]:
         for key, label in (("compiled", "compiled"), ("frost", "FROST: compiled dh/dq + numpy f, g"),
                            ("fd", "finite differences of L_f h")):
-            L.append(f"{phase:<9} {label:<36} {row[f'{key}_python_us']:>9.1f}   "
+            L.append(f"{phase:<18} {label:<36} {row[f'{key}_python_us']:>9.1f}   "
                      f"{row[f'{key}_LgLfh_error']:.1e} / {row[f'{key}_Lf2h_error']:.1e}")
     L.append("")
     L.append("   unconstrained dynamics d qdd / d (q, qd): compiled AD vs Pinocchio computeABADerivatives")
@@ -363,7 +398,8 @@ def render(r: dict) -> str:
     L.append(f"planar chain 3..{max(int(k) for k in c['chain'])} links: derivation time ~ n^{c['chain_exponent']:.2f}")
     L.append("")
     p = r["poincare"]
-    L.append("5. stride map of the settled case3 gait (Jacobian in the tangent coordinates: the state on the contact, the between-step memory, the hand-over torques)")
+    L.append(f"5. stride map of {p.get('states', '')} (Jacobian in the tangent coordinates: the state on the contact, "
+             "the between-step memory, the hand-over torques)")
     L.append(f"{'method':<44} {'wall s':>8} {'|lambda|max':>12}")
     L.append(f"{'compiled sensitivities along one stride':<44} {p['sensitivity_s']:>8.3f} "
              f"{p['spectral_radius']['sensitivity']:>12.6f}  ({p['sensitivity_stage_evaluations']} stage evaluations)")

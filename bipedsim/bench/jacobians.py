@@ -1,23 +1,18 @@
-"""Compiled symbolic derivatives against numeric ones: time per Jacobian and error.
+"""Compiled symbolic derivatives against numeric ones: time per Jacobian and error (the methods).
 
-For the closed-loop state derivative of each olensek8 phase (ss_left, ds_left at a
-settled case3 state) and of braun7 with one and with both feet down (braun-nominal):
+For a closed-loop state derivative at a walker's states (`jacobian_row`; which states: each
+walker's bench, bipedsim/<walker>/bench.py):
     compiled AD Jacobian   C loop, Python (ctypes), CasADi's virtual machine
     finite differences     forward and central over the compiled right-hand side, in C
                            and from Python
-and the decoupling matrix L_g L_f h with L_f^2 h: compiled, finite differences of the
-compiled L_f h, and FROST's way (compiled dh/dq and drift, numeric f and g from the
-compiled M, C qd + G and contact Jacobians, numpy solves).  For the unconstrained
-dynamics, Pinocchio's computeABADerivatives is the external reference.  Errors are
-max|J - J_ref| / max|J_ref| against an extended-precision reference (precision.py).
-And the stride (Poincare) map's Jacobian at the settled case3 gait: compiled variational
-sensitivities along one stride (olensek/sensitivity.py) against central differences of
-whole-stride simulations (olensek/poincare.py).
+and a controlled phase's decoupling matrix L_g L_f h with L_f^2 h (`lie_derivative_row`):
+compiled, finite differences of the compiled L_f h, and FROST's way (compiled dh/dq and drift,
+numeric f and g from the compiled M, C qd + G and contact Jacobians, numpy solves).  For the
+unconstrained dynamics, Pinocchio's computeABADerivatives is the external reference.  Errors
+are max|J - J_ref| / max|J_ref| against an extended-precision reference (precision.py).
 """
 
 from __future__ import annotations
-
-from functools import cache
 
 import json
 import os
@@ -33,28 +28,10 @@ from .precision import reference_jacobian, reference_value
 from .timing import c_loop_ns, median_time
 
 FD_STEPS = {"forward": 1.5e-8, "central": 6e-6}  # ~sqrt(eps) and ~cbrt(eps), for O(1) states
-PHASES = ("ss_left", "ds_left")
 
 
 def rel_err(a, ref) -> float:
     return float(np.max(np.abs(np.asarray(a) - ref)) / max(np.max(np.abs(ref)), 1e-300))
-
-
-@cache
-def settled_states(walk_steps: int = 12) -> dict:
-    """{phase: (x, t, c)} at the middle of a settled case3 phase (walked once per process; read only)."""
-    from ..cases import settings_table
-    from ..olensek.walker import OlensekWalker
-
-    settings, params = settings_table("case3").resolve("case3", {})
-    w = OlensekWalker("case3", settings, params)
-    res = w.run(steps=walk_steps)
-    out = {}
-    for name, c, a, b in w.segments(res):
-        if name in PHASES:
-            mid = (a + b) // 2
-            out[name] = (res.x[mid].copy(), float(res.t[mid]), c.copy())
-    return out
 
 
 def _fd_python(f, inputs, n_wrt, step, central):
@@ -76,7 +53,7 @@ def _fd_python(f, inputs, n_wrt, step, central):
     return np.column_stack(cols)
 
 
-def _jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: int, quick: bool) -> dict:
+def jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: int, quick: bool) -> dict:
     """Timings and errors of every method for the Jacobian of rhs over its first n_wrt inputs."""
     name = model.name
     _, deriv = load_functions(name, "compiled", DERIVATIVES)
@@ -109,38 +86,6 @@ def _jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt:
     return row
 
 
-def closed_loop(model, exe, quick: bool) -> dict:
-    """olensek8: the closed-loop Jacobian in single and double support (settled case3)."""
-    n = model.n
-    return {phase: _jacobian_row(model, exe, f"{phase}_closed_loop", f"{phase}_jacobian",
-                                 [x[:n], x[n:], np.array([t]), model.p, c], 2, quick)
-            for phase, (x, t, c) in settled_states().items()}
-
-
-def braun_modes(duration: float = 4.0) -> dict:
-    """{"single_support" | "double_support": (x, t, p, c, m)} from a braun-nominal walk."""
-    from ..braun import run
-    from ..cases import settings_table
-
-    settings, params = settings_table("braun-nominal").resolve("braun-nominal", {})
-    result = run("braun-nominal", settings, params, steps=None, duration=duration)
-    feet = result.extra["in_contact"].sum(axis=1)
-    out = {}
-    for label, count in (("single_support", 1), ("double_support", 2)):
-        idx = np.flatnonzero(feet == count)
-        i = int(idx[len(idx) // 2])
-        inputs = result.extra["mode_inputs"][result.phase[i]]
-        out[label] = (result.x[i].copy(), float(result.t[i]), inputs["p"], inputs["c"], inputs["m"])
-    return out
-
-
-def braun_closed_loop(model, exe, quick: bool) -> dict:
-    """braun7: the Gauss-principle closed loop's Jacobian with one foot and with both feet down."""
-    return {mode: _jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian",
-                                [x, np.array([t]), p, c, m], 1, quick)
-            for mode, (x, t, p, c, m) in braun_modes().items()}
-
-
 def fd_error_sweep(rhs, inputs, ref, n_wrt: int = 2) -> dict:
     """Error of forward and central differences for steps 1e-2 ... 1e-12."""
     steps = [10.0 ** -k for k in range(2, 13)]
@@ -162,13 +107,14 @@ def _numeric_f_g(model, phase, q, qd):
     return a_h + a_J @ lam_h, a_B + a_J @ lam_B
 
 
-def lie_derivatives(model, quick: bool) -> dict:
-    """L_g L_f h and L_f^2 h: compiled vs finite differences vs FROST's composition."""
+def lie_derivatives(model, states: dict, quick: bool) -> dict:
+    """L_g L_f h and L_f^2 h of each controlled phase at states {phase: (x, t, c)}: compiled vs finite
+    differences vs FROST's composition."""
     _, deriv = load_functions(model.name, "compiled", DERIVATIVES)
     _, vm = load_functions(model.name, "casadi", DERIVATIVES)
     reps = 200 if quick else 2000
     out = {}
-    for phase, (x, t, c) in settled_states().items():
+    for phase, (x, t, c) in states.items():
         n = model.n
         q, qd = x[:n], x[n:]
         inputs = [q, qd, np.array([t]), model.p, c]
@@ -213,7 +159,7 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
     rng = np.random.default_rng(3)
     n = model.n
     q = rng.uniform(-0.5, 0.5, n)
-    q[[i for i, k in enumerate(model.coordinates) if k in ("zH", "y")]] = 1.0
+    q[vertical_base(model, q)] = 1.0  # the base 1 m up
     qd, u = rng.normal(0, 1, n), rng.normal(0, 10, model.m)
     inputs = [q, qd, u, model.p]
     ref = reference_jacobian(vm_main["forward_dynamics"]._f, inputs)
@@ -230,6 +176,12 @@ def pinocchio_aba(model, exe, quick: bool) -> dict | None:
         "pinocchio_python_us": median_time(aba, reps) * 1e6,
         "pinocchio_max_error": rel_err(J_pin, ref),
     }
+
+
+def vertical_base(model, q) -> list[int]:
+    """The coordinates that move every named point straight up (the base's height)."""
+    J = np.array([model.point_jacobian(p, q) for p in model.points])  # (points, 2, n)
+    return [i for i in range(model.n) if np.allclose(J[:, 0, i], 0.0) and np.allclose(J[:, 1, i], 1.0)]
 
 
 def _compiled_jacobian(model, exe, fname: str, inputs: list, ref: np.ndarray, reps: int) -> dict:
@@ -277,39 +229,3 @@ def _leading(ev: np.ndarray, k: int = 3) -> np.ndarray:
 def multiplier_error(ev: np.ndarray, ev_ref: np.ndarray, k: int = 3) -> float:
     """max over the k largest multipliers of ev of the distance to the nearest of ev_ref."""
     return float(max(np.min(np.abs(ev_ref - lam)) for lam in _leading(ev, k)))
-
-
-def stride_map(quick: bool) -> dict:
-    """The stride map's Jacobian at the settled case3 gait: compiled sensitivities vs central
-    differences of whole-stride simulations (StrideMap.multipliers, eps 1e-6 and 1e-4)."""
-    from ..cases import settings_table
-    from ..olensek.poincare import StrideMap
-    from ..olensek.sensitivity import StrideSensitivity
-
-    settings, params = settings_table("case3").resolve("case3", {})
-    sm = StrideMap("case3", settings, params)
-    z = sm.settle(10 if quick else 30)
-    sens = StrideSensitivity(sm)
-    sens.jacobian(z)  # warm-up (loads the derivatives library)
-    times = []
-    for _ in range(3 if quick else 5):
-        t0 = time.perf_counter()
-        ev, J = sens.jacobian(z)
-        times.append(time.perf_counter() - t0)
-    evaluations = sens.n_evaluations // (len(times) + 1)
-    t0 = time.perf_counter()
-    ev_fd, J_fd = sm.multipliers(z)
-    fd_s = time.perf_counter() - t0
-    out = {
-        "sensitivity_s": float(np.median(times)), "fd_s": fd_s,
-        "sensitivity_stage_evaluations": evaluations, "fd_strides": 2 * J.shape[1],
-        "max_error": rel_err(J, J_fd), "multiplier_error": multiplier_error(ev, ev_fd),
-        "multipliers": {"sensitivity": [[float(v.real), float(v.imag)] for v in _leading(ev, 6)],
-                        "fd": [[float(v.real), float(v.imag)] for v in _leading(ev_fd, 6)]},
-        "spectral_radius": {"sensitivity": float(np.max(np.abs(ev))), "fd": float(np.max(np.abs(ev_fd)))},
-    }
-    if not quick:  # the finite differences' own error: a larger step agrees better at this tolerance
-        ev_fd4, J_fd4 = sm.multipliers(z, eps=1e-4)
-        out |= {"max_error_fd_eps_1e-4": rel_err(J, J_fd4), "multiplier_error_fd_eps_1e-4":
-                multiplier_error(ev, ev_fd4)}
-    return out

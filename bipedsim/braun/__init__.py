@@ -16,6 +16,7 @@ from .analysis import clinical
 from .model_tables import TABLES
 from .walker import BraunWalk, run
 
+BENCH = "bipedsim.braun.bench:BENCH"  # its part of `bipedsim bench` (bipedsim.bench.WalkerBench)
 MODEL = "braun7"
 WALKER = BraunWalk  # the hooks of its declared walking (codegen/models/braun7_control.py): modes, contact logic
 DOUBLE_SUPPORT_BAND = None  # compared with human walking's
@@ -69,6 +70,6 @@ def runtime_libraries() -> tuple:
     return (library,)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "CONTACT_RELEASE_DEFAULT", "DOUBLE_SUPPORT_BAND",
-           "MODEL", "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures",
-           "run", "runtime_libraries", "stride_problem", "summary_extras"]
+__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "CONTACT_RELEASE_DEFAULT",
+           "DOUBLE_SUPPORT_BAND", "MODEL", "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical",
+           "derived_settings", "figures", "run", "runtime_libraries", "stride_problem", "summary_extras"]

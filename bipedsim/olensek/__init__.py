@@ -17,6 +17,7 @@ from .model_tables import TABLES
 from .walker import OlensekWalker
 from .clinical import clinical
 
+BENCH = "bipedsim.olensek.bench:BENCH"  # its part of `bipedsim bench` (bipedsim.bench.WalkerBench)
 MODEL = "olensek8"
 WALKER = OlensekWalker  # the hooks of its declared walking (codegen/models/*_control.py)
 DOUBLE_SUPPORT_BAND = (5.0, 5.0)  # Fig. 10 of the paper
@@ -77,5 +78,6 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP", "SETTINGS", "TABLES",
-           "WALKER", "COMMANDS", "clinical", "stride_problem", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP",
+           "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries",
+           "stride_problem", "summary_extras"]

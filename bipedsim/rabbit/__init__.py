@@ -9,6 +9,7 @@ from .cases import CASES, CHANGEABLE, SETTINGS
 from .model_tables import TABLES
 from .walker import RabbitWalker
 
+BENCH = None  # no part of its own in `bipedsim bench` yet (bipedsim.bench.WalkerBench)
 MODEL = "rabbit"
 WALKER = RabbitWalker  # the hooks of its declared walking (codegen/models/*_control.py)
 DOUBLE_SUPPORT_BAND = None
@@ -57,5 +58,6 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return RabbitWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP", "SETTINGS", "TABLES",
-           "WALKER", "COMMANDS", "clinical", "stride_problem", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP",
+           "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries",
+           "stride_problem", "summary_extras"]
