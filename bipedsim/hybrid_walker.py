@@ -12,7 +12,6 @@ subclass that fills in its hooks, the parts that are really model-specific:
     at_step_start(t) -> dict     called as a step starts: changes due (--at); what it returns
                                  goes into the step's record (push_off_velocity, changes)
     step_done(record)            after each step: between-step adaptation
-    check_impact(...)            model-specific conditions on an impact (none by default)
     summary_extras(loads)        its summary keys
     apply_reset(reset, ...)      resets of kinds `contact` and `update` (the declaration's
                                  `next` None: a contact logic or state machine chooses)
@@ -75,7 +74,6 @@ class Loads:
 class HybridWalker:
     """One walk of a declared hybrid system; see the module docstring for the hooks."""
 
-    MODEL: str = ""  # the generated model's name (set by the subclass)
     H0, H_MAX = 1e-3, 0.01  # the engine's first and largest step, s
 
     def __init__(self, case: str, settings: dict, model, walking: HybridSystem | None = None):
@@ -103,9 +101,6 @@ class HybridWalker:
         return {}
 
     def step_done(self, record: StepRecord) -> None:
-        pass
-
-    def check_impact(self, reset: Reset, guard: str, t: float, x_plus: np.ndarray, impulses: dict) -> None:
         pass
 
     def summary_extras(self, loads: Loads) -> dict:
@@ -198,7 +193,6 @@ class HybridWalker:
                    f"leaves {', '.join(p for p, v in lift.items() if v <= 0)} on the ground")
             raise Stop("fell", f"t = {t:.4f} s, step {k}: the impact {why} (a double support, not modelled)",
                        {"guard": guard})
-        self.check_impact(reset, guard, t, x_plus, impulses)
         striking = impulses[reset.strike]
         self.impacts.append({
             "t": t, "k": k, "striking": leg_of(reset.strike), "striking_impulse": striking.tolist(),

@@ -21,8 +21,6 @@ import numpy as np
 from .hybrid import INTERRUPTED, Event
 
 EXIT_WALKING, EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERRUPTED = 0, 2, 3, 130
-# engine statuses a walker reports as they are (the others it maps to walking, fell or error)
-KEPT_STATUSES = (INTERRUPTED, "max_steps")
 # The integrator step limit of a walk follows what was asked for: this many accepted steps per
 # requested step or per simulated second (a settled walk needs about 150 per step and 300 per
 # second); reaching it is status "max_steps", not a numerical failure.

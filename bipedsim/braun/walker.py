@@ -429,9 +429,6 @@ class BraunWalk(HybridWalker):
     def step_count(self) -> int:
         return len(self.heel_strikes)
 
-    def controller(self, ph, t, x):  # the modes' controller vectors are control_vector(mode)
-        raise NotImplementedError
-
     def apply_changes(self, mode: Mode, t: float) -> Mode:
         """At a heel strike (a step start): the changes due (--at) start a new controller stage."""
         due = self.schedule.due(t, self.step_count() + 2)  # the step this heel strike starts (from 1)
