@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cache
 from types import MappingProxyType
 
 RESET_KINDS = ("impact", "release", "contact", "update")
@@ -143,6 +144,7 @@ def check(system: HybridSystem, points=(), constraint_sets=(), compiled: Mapping
     return system
 
 
+@cache
 def declared(model: str) -> HybridSystem:
     """The checked declaration of generated model `model` (from its manifest entry; no library loaded).
 

@@ -39,6 +39,11 @@ from .walking import StepRecord, WalkResult, integrator_limit
 SIDES = ("left", "right")
 
 
+def other(side: str) -> str:
+    """The other leg."""
+    return SIDES[1 - SIDES.index(side)]
+
+
 def leg_of(point: str) -> str | None:
     """The leg a named point belongs to, by its `left_`/`right_` prefix (None: neither)."""
     return next((side for side in SIDES if point.startswith(f"{side}_")), None)

@@ -19,17 +19,13 @@ import time
 import numpy as np
 
 from ..compiled_phase import CompiledPhase
-from ..hybrid_walker import SIDES, HybridWalker, Loads
+from ..hybrid_walker import HybridWalker, Loads, other
 from ..model import load_model
 from ..settings import ChangeSchedule
 from ..walking import StepRecord
 from . import cases, references
 from .between_step import PushOffAdaptation
 from .cases import CHANGEABLE, SETTINGS
-
-
-def other(side: str) -> str:
-    return SIDES[1 - SIDES.index(side)]
 
 
 def initial_state(model, s: dict) -> np.ndarray:

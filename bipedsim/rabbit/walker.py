@@ -21,14 +21,10 @@ import numpy as np
 
 from .. import handover
 from ..compiled_phase import CompiledPhase
-from ..hybrid_walker import SIDES, HybridWalker, Loads
+from ..hybrid_walker import HybridWalker, Loads, other
 from ..model import load_model
 from . import cases
 
-
-
-def other(side: str) -> str:
-    return SIDES[1 - SIDES.index(side)]
 
 
 def relabel(model, x: np.ndarray) -> np.ndarray:
