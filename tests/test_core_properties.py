@@ -367,7 +367,7 @@ def test_benchmark_error_is_measured_against_the_extended_precision_reference(mo
     model = bipedsim.load_model("olensek8")
     rng = np.random.default_rng(3)
     q, qd = rng.uniform(-1, 1, model.n), rng.normal(0, 1, model.n)
-    row = jacobians._jacobian_row(model, build_harness(tmp_path), "bias_forces", "bias_forces_jacobian",
+    row = jacobians.jacobian_row(model, build_harness(tmp_path), "bias_forces", "bias_forces_jacobian",
                                   [q, qd, model.p], 2, True)
     err = row["jacobian_max_error"]
     assert 0 < err < 1e-13
