@@ -139,9 +139,9 @@ def test_integrator_limit_follows_the_request_and_is_reported(monkeypatch):
     assert walking.integrator_limit(7000, None) > 7000 * 1000  # case3 takes about 150 per step
     assert walking.integrator_limit(None, 1e4) >= 1e4 * 1000
     monkeypatch.setattr(walking, "STEPS_PER_STEP", 50)
-    import bipedsim.olensek.walker as ow
+    import bipedsim.hybrid_walker as hw
 
-    monkeypatch.setattr(ow, "integrator_limit", walking.integrator_limit)
+    monkeypatch.setattr(hw, "integrator_limit", walking.integrator_limit)
     settings, params = settings_table("case3").resolve("case3", {})
     r = bipedsim.olensek.run("case3", settings, params, steps=5, duration=None)
     assert r.status == "max_steps" and "max_steps=250" in r.reason and r.exit_code() == 3
@@ -324,7 +324,7 @@ def test_an_interrupted_bench_keeps_its_finished_sections(tmp_path, monkeypatch)
 
     started = []
     monkeypatch.setattr(bench, "codegen_costs", codegen_then_ctrl_c)
-    monkeypatch.setattr(bench.jacobians, "closed_loop", lambda *a: started.append("closed_loop") or {})
+    monkeypatch.setattr(bench, "walker_benches", lambda: started.append("closed_loop") or {})
     try:
         code = bench.main(quick=True, json_path=str(tmp_path / "bench.json"))
     finally:
