@@ -220,7 +220,7 @@ class WheelPhase:
         return np.array([self.model.point_position(spoke(self.k + 1), q)[1], lam[1], phi + ALPHA + 0.2])
 
     def monitors(self, x):
-        q, qd = x[:3], x[3:]
+        q = x[:3]
         m = {"x_hub": q[0], "x_st": self.model.point_position(spoke(self.k), q)[0],
              "x_sw": self.model.point_position(spoke(self.k + 1), q)[0]}
         return m, {}

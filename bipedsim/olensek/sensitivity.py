@@ -28,9 +28,9 @@ import numpy as np
 from ..backend import DERIVATIVES, load_functions
 from ..contact import hold_points
 from ..hybrid import DOPRI5_A, DOPRI5_C
+from ..hybrid_walker import other
 from . import references
 from .between_step import gait_speed
-from .walker import other
 
 _A = [np.array(row) for row in DOPRI5_A]
 

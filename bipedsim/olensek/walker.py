@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from ..compiled_phase import CompiledPhase
-from ..hybrid_walker import HybridWalker, Loads, other
+from ..hybrid_walker import HybridWalker, Loads
 from ..model import load_model
 from ..settings import ChangeSchedule
 from ..walking import StepRecord
