@@ -92,7 +92,7 @@ def test_phase_expressions_are_the_runtime_phase():
     import casadi as cs
 
     from bipedsim.contact import hold_points
-    from bipedsim.olensek.walker import CompiledPhase
+    from bipedsim.compiled_phase import CompiledPhase
     from bipedsim.rabbit.walker import RabbitWalker, controller
 
     s, mp = settings_table("rabbit").resolve("rabbit", {})
@@ -158,8 +158,8 @@ def test_optimized_gait_keeps_its_constraints_in_simulation(optimized_run):
         tau = (r.t[keep] - st.t_start) / (st.t_end - st.t_start)
         assert np.min(z - clearance * 4 * tau * (1 - tau)) > -1e-3
     for imp in r.extra["impacts"]:
-        assert imp["impulse"][1] > 0 and imp["friction_ratio"] <= mu - margin + 1e-3
-        assert imp["takeoff_velocity"] >= LIFT_MIN - 1e-3
+        assert imp["striking_impulse"][1] > 0 and imp["friction_ratio"] <= mu - margin + 1e-3
+        assert min(imp["takeoff_velocity"].values()) >= LIFT_MIN - 1e-3  # the old stance toe lifting
 
 
 def test_optimize_refuses_bad_input(tmp_path):

@@ -54,10 +54,12 @@ def test_a_package_declares_a_walker_by_assigning_model(tmp_path):
     assert not declares_walker(registry.PACKAGE / "plotting") and not declares_walker(registry.PACKAGE / "bench")
 
 
-def test_an_optimizer_is_all_or_nothing():
+def test_an_optimizer_is_a_callable_or_none():
     some = next(iter(walkers().values()))
-    check_walker(_copy_of(some))  # without one: a walker all the same
-    with pytest.raises(WalkerError, match="has optimize_case but not OPTIMIZE_OPTIONS"):
-        check_walker(_copy_of(some, optimize_case=lambda *a, **k: {}))
-    with pytest.raises(WalkerError, match="optimize_case must be callable"):
-        check_walker(_copy_of(some, optimize_case="no", OPTIMIZE_OPTIONS={}))
+    fake = _copy_of(some)
+    fake.optimize_case = None  # no optimizer: a walker all the same (_copy_of's None removes a member)
+    assert check_walker(fake) is fake
+    with pytest.raises(WalkerError, match="optimize_case must be callable or None"):
+        check_walker(_copy_of(some, optimize_case="no"))
+    with pytest.raises(WalkerError, match="is missing OPTIMIZE_OPTIONS"):
+        check_walker(_copy_of(some, OPTIMIZE_OPTIONS=None))

@@ -10,7 +10,10 @@ from .model_tables import TABLES
 from .optimize import OPTIONS as OPTIMIZE_OPTIONS, optimize_case
 from .walker import RabbitWalker
 
+BENCH = None  # no part of its own in `bipedsim bench` yet (bipedsim.bench.WalkerBench)
 MODEL = "rabbit"
+WALKER = RabbitWalker  # the hooks of its declared walking (codegen/models/*_control.py)
+DOUBLE_SUPPORT_BAND = None
 DEFAULT_STEPS = 30
 _BODY = "RABBIT: Chevallereau et al. (2003), Table 1; Westervelt et al. (2007), Table 6.3; the gait: "
 CASE_SOURCES = {"rabbit": _BODY + "Bezier virtual constraints optimized at 0.75 m/s by `optimize` "
@@ -25,8 +28,22 @@ def figures(result, out):
     return rabbit_figures(result, out)
 
 
+def clinical(result, side: str = "left"):
+    return None  # point feet, no ankle: no clinical angles
+
+
 def derived_settings(values: dict) -> dict:
     return {}  # no `auto` settings
+
+
+COMMANDS = ()  # no studies of its own
+
+
+def stride_problem(case: str, settings: dict, params: dict):
+    """The stride map for `cycle` (bipedsim/rabbit/stride.py)."""
+    from .stride import stride_problem as problem
+
+    return problem(case, settings, params)
 
 
 def runtime_libraries() -> tuple:
@@ -44,5 +61,6 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return RabbitWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "OPTIMIZE_OPTIONS", "RUN_HELP", "SETTINGS", "TABLES",
-           "derived_settings", "figures", "optimize_case", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "DOUBLE_SUPPORT_BAND", "MODEL",
+           "OPTIMIZE_OPTIONS", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures",
+           "optimize_case", "run", "runtime_libraries", "stride_problem", "summary_extras"]

@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import optimize
 from ..model import load_model
-from ..olensek.walker import CompiledPhase
+from ..compiled_phase import CompiledPhase
 from . import cases
 from .walker import RabbitWalker, controller, relabel
 
