@@ -141,6 +141,7 @@ def test_wheel_and_sdist_contents(wheel_env):
                 "bipedsim/bench/harness.c"}
     expected |= {f"bipedsim/generated_models/{f['path']}" for e in files.values() for f in e["files"].values()}
     expected |= {str(p.relative_to(ROOT)) for p in (ROOT / "bipedsim").rglob("*.py")}  # every module, subpackage
+    expected |= {str(p.relative_to(ROOT)) for p in (ROOT / "bipedsim").rglob("*.toml")}  # rabbit's optimized gait
     assert expected <= names, sorted(expected - names)
     tops = {n.split("/")[0] for n in names}
     assert tops == {"bipedsim", wheel_env["wheel"].name.split("-py3")[0] + ".dist-info"}, tops  # no codegen, tests
