@@ -169,6 +169,10 @@ def _optimize(args) -> int:
     print("\n".join(f"{k}: {format(v, '.6g') if isinstance(v, float) else v}" for k, v in report.items()))
     if json_path is not None:
         output.write_json(json_path, report)
+    if report.get("check_status", "walking") != "walking":  # written (its header says so), but it does not walk
+        print(f"bipedsim: optimize {args.case}: the optimized gait does not walk under the runtime "
+              f"({report['check_status']}): {out} is written for inspection", file=sys.stderr)
+        return EXIT_FELL
     return 0
 
 

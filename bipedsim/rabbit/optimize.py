@@ -162,7 +162,7 @@ def optimize_case(case: str, settings: dict, model_params: dict, *, speed: float
     report = {"speed": speed, "cost": sol.cost, "status": sol.status, "success": sol.success,
               "iterations": sol.iterations, "solver_wall_s": sol.wall_s, "wall_s": wall, "step_time": sol.T,
               "step_length": speed * sol.T, "max_defect": sol.max_defect, "options": sol.extra["options"],
-              "variables": len(FREE), "method": "Hermite-Simpson collocation, IPOPT"}
+              "controller_variables": len(FREE), "method": "Hermite-Simpson collocation, IPOPT"}
     if not sol.success:
         raise RuntimeError(f"IPOPT did not converge ({sol.status}, {sol.iterations} iterations): no case file "
                            "written; try another --speed or looser options")
