@@ -2,28 +2,29 @@
 
     python -m bipedsim cycle case3 [--set NAME=VALUE ...] [--json FILE]
     bipedsim.cycle("case3", v_gait_d=1.2)
+    python -m bipedsim run case3 --set init_from=cycle     (a run started on the orbit: `orbit`)
 
 The map P is one stride (two steps, so the section is on the same leg) on a walker's own
-Poincare section:
+Poincare section; a walker that has one provides `stride_problem(case, settings, params)` (the
+optional member of bipedsim.walkers.Walker) returning a `StrideProblem`: the section's state
+z0 where the run's own start reaches it, the stride z -> P(z), the section's tangent basis,
+the retraction onto the section and, optionally, its own Jacobian (docs/modelling.md,
+"Studies", gives each walker's section).  Without one, the Jacobian is taken by central
+differences of whole strides along the tangent basis, each perturbed stride checked to visit
+the same sequence of modes (contact modes, phases) as the unperturbed one (`difference_jacobian`).
 
-* olensek8 (olensek/poincare.py): the start of a left single support, the state with the stance
-  toe at x = 0 and the controller's memory (Ldot, the last speed, the hand-over torques).  Its
-  Jacobian from one stride's compiled variational sensitivities (olensek/sensitivity.py).
-* rabbit (rabbit/stride.py): just before the left toe strikes, the state with the stance toe at
-  x = 0.  Its Jacobian by central differences of whole strides (step 1e-6), in the coordinates
-  tangent to the section (the swing toe's height zero) without the horizontal translation.
-* braun7: not yet (its contact modes); `cycle` says so.
-
-The start is the run's own: the case walked stride by stride until the stride residual
-|P(z) - z| (max norm of the map's state) is below `close` (1e-3) or `settle_strides` strides
-have passed; then Newton steps in the tangent coordinates, dz = -B (J - I)^-1 B^T (P(z) - z),
-until the residual is below `tol` (1e-6).  The Floquet multipliers are the eigenvalues of J at
-the fixed point; a perturbation shrinks by max|multiplier| per stride, so it halves in
-ln 2 / -ln max|multiplier| strides (x period_steps steps).
+From z0 the case is walked stride by stride until the stride residual |P(z) - z| (max norm of
+the map's state) is below `close` (1e-3) or `settle_strides` strides have passed; then Newton
+steps in the tangent coordinates, dz = -B (J - I)^-1 B^T (P(z) - z), until the residual is below
+`tol` (1e-6).  The Floquet multipliers are the eigenvalues of J at the fixed point; a
+perturbation shrinks by max|multiplier| per stride, so it halves in ln 2 / -ln max|multiplier|
+strides (x period_steps steps).  An interrupt (Ctrl-C) ends the search with status
+"interrupted" and the best point so far.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,21 +32,43 @@ from typing import Callable
 
 import numpy as np
 
+from .hybrid import interrupt_requested
+
 TOL = 1e-6
+STATUSES = ("converged", "not converged", "fell", "mode change", "interrupted", "not available")
+
+
+@dataclass
+class Stride:
+    """One application of the stride map."""
+
+    z: np.ndarray  # P(z), on the section
+    period: float  # its time, s
+    modes: tuple = ()  # the modes (contact modes, phases) it visited, in order
+
+
+class ModeChange(RuntimeError):
+    """A perturbed stride visited another sequence of modes than the stride it perturbs."""
 
 
 @dataclass
 class StrideProblem:
     """A walker's stride map in the form Newton needs."""
 
-    z0: np.ndarray  # the run's own start on the section
-    step: Callable  # z -> (P(z), period time in s); raises RuntimeError when the stride fails
-    basis: Callable  # z -> B (orthonormal columns: the tangent directions)
-    jacobian: Callable  # z -> J = B^T dP B
+    z0: np.ndarray  # the run's own start, walked onto the section
+    stride: Callable  # z -> Stride; raises RuntimeError when the stride does not complete
+    basis: Callable  # z -> B (orthonormal columns: the section's tangent directions)
     retract: Callable  # z -> z back on the section (after a Newton step)
+    jacobian: Callable | None = None  # z -> J = B^T dP B; None: difference_jacobian
     period_steps: int = 2
     jacobian_method: str = ""
+    section: str = ""  # what the section is (for the JSON and the text)
     names: list = field(default_factory=list)
+    eps: float = 1e-6  # the step of difference_jacobian
+
+    def step(self, z: np.ndarray) -> tuple[np.ndarray, float]:
+        s = self.stride(z)
+        return s.z, s.period
 
 
 @dataclass
@@ -58,13 +81,16 @@ class Cycle:
     jacobian: np.ndarray
     basis: np.ndarray
     residual: float
-    status: str  # "converged", "not converged", "fell", "not available"
+    status: str  # one of STATUSES
     reason: str
     iterations: int
     settle_strides: int
     jacobian_method: str
     wall_s: float
     names: list = field(default_factory=list)
+    section: str = ""
+    modes: tuple = ()  # the modes one stride of the fixed point visits
+    mode_check: str = ""  # how the perturbed strides of the Jacobian kept the mode sequence
 
     @property
     def max_multiplier(self) -> float:
@@ -81,17 +107,18 @@ class Cycle:
         return self.period_steps * math.log(2) / -math.log(m)
 
     def to_json(self) -> dict:
+        finite = lambda v: v if math.isfinite(v) else None  # noqa: E731  (JSON has no NaN)
         return {
-            "case": self.case, "status": self.status, "reason": self.reason,
+            "case": self.case, "status": self.status, "reason": self.reason, "section": self.section,
             "fixed_point": [float(v) for v in self.fixed_point],
             "fixed_point_names": list(self.names),
-            "period_steps": self.period_steps, "period_time": self.period_time,
+            "period_steps": self.period_steps, "period_time": finite(self.period_time),
             "multipliers": [[float(v.real), float(v.imag)] for v in self.multipliers],
-            "max_multiplier": self.max_multiplier,
-            "halving_steps": self.halving_steps if math.isfinite(self.halving_steps) else None,
-            "max_multiplier_finite": bool(math.isfinite(self.max_multiplier)),
-            "residual": self.residual, "newton_iterations": self.iterations,
-            "settle_strides": self.settle_strides, "jacobian": self.jacobian_method, "wall_s": self.wall_s,
+            "max_multiplier": finite(self.max_multiplier),
+            "halving_steps": finite(self.halving_steps),
+            "residual": finite(self.residual), "newton_iterations": self.iterations,
+            "settle_strides": self.settle_strides, "jacobian": self.jacobian_method, "mode_check": self.mode_check,
+            "modes": list(self.modes), "wall_s": self.wall_s,
         }
 
     def text(self) -> str:
@@ -100,156 +127,152 @@ class Cycle:
         lead = ", ".join(f"{complex(v):.4f}".strip("()") for v in self.multipliers[:4])
         return "\n".join([
             f"{self.case}: {self.status} ({self.reason})",
-            f"  period: {self.period_steps} steps, {self.period_time:.4f} s",
+            f"  section: {self.section}",
+            f"  period: {self.period_steps} steps, {self.period_time:.4f} s ({len(self.modes)} modes)",
             f"  residual |P(z*) - z*|: {self.residual:.2e} after {self.settle_strides} strides walked and "
-            f"{self.iterations} Newton steps ({self.jacobian_method})",
+            f"{self.iterations} Newton steps ({self.jacobian_method}{'; ' + self.mode_check if self.mode_check else ''})",
             f"  max |multiplier|: {self.max_multiplier:.4f}; a perturbation halves in {self.halving_steps:.2f} steps",
             f"  leading multipliers: {lead}",
             f"  wall time: {self.wall_s:.2f} s",
         ])
 
 
-# --- the walkers' stride maps --------------------------------------------------------------
+# --- pieces the walkers' stride problems share ------------------------------------------------
 
-def _olensek_problem(case: str, settings: dict, params: dict) -> StrideProblem:
-    from .olensek.poincare import StrideMap
-    from .olensek.sensitivity import StrideSensitivity
+def section_basis(consistent: Callable, x: np.ndarray, Nq: np.ndarray, Nv: np.ndarray,
+                  eps: float = 1e-6) -> np.ndarray:
+    """An orthonormal basis of a section's (q, qd) tangent space at x.
 
-    sm = StrideMap(case, settings, params)
-    sens = StrideSensitivity(sm)
-    z0 = sm.settle(1)
-
-    def step(z):
-        w, res = sm.walk(z)
-        if res.status != "walking":
-            raise RuntimeError(res.reason)
-        return sm.section(w, res), float(res.t[-1] - res.t[0])
-
-    n = sm.n
-    toe0 = sm.model.point_position("left_toe", z0[:n])  # where the section holds the stance toe
-
-    def retract(z):  # the configuration back on the toe's contact, the velocities consistent with it
-        z = z.copy()
-        for _ in range(3):
-            z[:n] -= np.linalg.pinv(sm.model.point_jacobian("left_toe", z[:n])) @ (
-                sm.model.point_position("left_toe", z[:n]) - toe0)
-        z[:2 * n] = sm.consistent(z[:2 * n])
-        return z
-
-    names = [*sm.model.coordinates, *(f"d{c}" for c in sm.model.coordinates), "Ldot", "v_prev"]
-    names += [f"u{i}" for i in range(z0.size - len(names))]
-    return StrideProblem(z0=z0, step=step, basis=sm.tangent_basis, jacobian=lambda z: sens.jacobian(z)[1],
-                         retract=retract, jacobian_method="compiled variational sensitivities (StrideSensitivity)",
-                         names=names[: z0.size])
+    Nq: configuration directions along the section's position constraints, Nv: velocity
+    directions along its velocity constraints (both null spaces); consistent(x): x with its
+    velocity made consistent with the constraints at its configuration.  The tangent space is
+    the image of Nq x Nv under the derivative of `consistent` (central differences): a
+    configuration direction moves the velocity constraint, and only with its velocity correction
+    are the input chart w -> consistent(x + B w) and the output coordinates B^T (x' - x) inverse
+    to first order (the plain null-space directions give a sheared map, other eigenvalues)."""
+    n = x.size // 2
+    kq, kv = Nq.shape[1], Nv.shape[1]
+    N = np.zeros((2 * n, kq + kv))
+    N[:n, :kq] = Nq
+    N[n:, kq:] = Nv
+    D = np.zeros((2 * n, 2 * n))
+    for j in range(2 * n):
+        d = np.zeros(2 * n)
+        d[j] = eps * max(1.0, abs(x[j]))
+        D[:, j] = (consistent(x + d) - consistent(x - d)) / (2 * d[j])
+    B, _ = np.linalg.qr(D @ N)
+    return B
 
 
-def _rabbit_problem(case: str, settings: dict, params: dict) -> StrideProblem:
-    from scipy.linalg import null_space
+def difference_jacobian(problem: StrideProblem, z: np.ndarray, ref: Stride) -> tuple[np.ndarray, str]:
+    """J = B^T dP B by central differences of whole strides (step problem.eps), and a note.
 
-    from .contact import hold_points
-    from .rabbit import stride
-    from .rabbit.walker import RabbitWalker, controller
-
-    walker = RabbitWalker(case, settings, params)
-    model = walker.model
-    n = model.n
-    ix = model.coordinates.index("x_hip")
-    res = walker.run(steps=2)
-    if res.status != "walking":
-        raise RuntimeError(res.reason)
-    z0 = stride._relative(walker, next(e.x_minus for e in reversed(res.events) if e.phase == "ss_right"), "right")
-
-    def step(z):  # stride.stride_map, keeping the run's time
-        w = RabbitWalker(case, settings, params)
-        ph = w.phases["ss_right"]
-        ph.set_controller(controller(ph, w.s, -1e3))
-        u = ph.closed_loop(z, 0.0)["u"]
-        x_plus, _ = hold_points(model, z, ("left_toe",))
-        r = w.run(steps=2, start=x_plus, leg="left", start_torques=u)
-        if r.status != "walking":
-            raise RuntimeError(f"the stride did not complete: {r.reason}")
-        return stride._relative(w, r.events[-1].x_minus, "right"), float(r.events[-1].t - r.t[0])
-
-    def height(z):
-        return model.point_position("left_toe", z[:n])[1]
-
-    def basis(z):
-        g = np.zeros((2, 2 * n))
-        g[0, :n] = model.point_jacobian("left_toe", z[:n])[1]  # the section: the swing toe's height
-        g[1, ix] = 1.0  # the translation (the map does not see it)
-        return null_space(g)
-
-    def jacobian(z, eps=1e-6):
-        B = basis(z)
-        cols = []
-        for j in range(B.shape[1]):
-            plus, _ = step(z + eps * B[:, j])
-            minus, _ = step(z - eps * B[:, j])
-            cols.append(B.T @ (plus - minus) / (2 * eps))
-        return np.column_stack(cols)
-
-    def retract(z):  # back onto the section (toe height zero) and the stance toe at x = 0
-        z = z.copy()
-        for _ in range(3):
-            J = model.point_jacobian("left_toe", z[:n])[1]
-            z[:n] -= J * height(z) / (J @ J)
-        return stride._relative(walker, z, "right")
-
-    names = [*model.coordinates, *(f"d{c}" for c in model.coordinates)]
-    return StrideProblem(z0=z0, step=step, basis=basis, jacobian=jacobian, retract=retract,
-                         jacobian_method="central differences of whole strides (step 1e-6)", names=names)
-
-
-PROBLEMS = {"olensek8": _olensek_problem, "rabbit": _rabbit_problem}
+    Every perturbed stride must visit ref's modes in the same order (the map is smooth only
+    within one mode sequence).  One that does not is retried with the step / 10 and / 100;
+    then a one-sided difference on the side that keeps the sequence is taken (first order);
+    with neither, ModeChange names the direction and the modes."""
+    B = problem.basis(z)
+    cols, retried, one_sided = [], 0, 0
+    for j in range(B.shape[1]):
+        b = B[:, j]
+        for k, eps in enumerate(problem.eps * np.array([1.0, 0.1, 0.01])):
+            plus, minus = problem.stride(z + eps * b), problem.stride(z - eps * b)
+            keep = plus.modes == ref.modes, minus.modes == ref.modes
+            if all(keep):
+                cols.append(B.T @ (plus.z - minus.z) / (2 * eps))
+                retried += k > 0
+                break
+        else:
+            if not any(keep):
+                other = plus.modes if plus.modes != ref.modes else minus.modes
+                first = next((i for i, (a, c) in enumerate(zip(ref.modes, other)) if a != c),
+                             min(len(ref.modes), len(other)))
+                raise ModeChange(f"a perturbation {eps:.0e} along tangent direction {j} changes the stride's mode "
+                                 f"sequence at mode {first} ({' -> '.join(ref.modes[first:first + 2])} becomes "
+                                 f"{' -> '.join(other[first:first + 2])}): the stride map is not smooth here")
+            side = plus if keep[0] else minus
+            cols.append((1 if keep[0] else -1) * B.T @ (side.z - ref.z) / eps)
+            one_sided += 1
+        if interrupt_requested():
+            raise RuntimeError("interrupted")
+    note = (f"all {2 * B.shape[1]} perturbed strides visit the same {len(ref.modes)} modes"
+            + (f" ({retried} directions with a smaller step" if retried else "")
+            + (f"{', ' if retried else ' ('}{one_sided} one-sided" if one_sided else "")
+            + (")" if retried or one_sided else ""))
+    return np.column_stack(cols), note
 
 
 # --- Newton --------------------------------------------------------------------------------
 
+def stride_problem(case: str, settings: dict, params: dict) -> StrideProblem | None:
+    """The walker's stride problem for `case`, or None when its walker has none."""
+    from .cases import walker_for
+
+    build = getattr(walker_for(case), "stride_problem", None)
+    return None if build is None else build(case, settings, params)
+
+
 def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, close: float = 1e-3,
-               settle_strides: int = 40, max_newton: int = 8) -> Cycle:
+               settle_strides: int = 40, max_newton: int = 8, problem: StrideProblem | None = None) -> Cycle:
+    """The fixed point of `case`'s stride map (settings and params resolved, as settings_table gives)."""
     from .cases import walker_for
 
     t_start = time.perf_counter()
-    model = walker_for(case).MODEL
-    if model not in PROBLEMS:
-        return Cycle(case, np.zeros(0), 2, float("nan"), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)),
-                     float("nan"), "not available", f"no stride map for {model} yet (its contact modes)", 0, 0,
-                     "", time.perf_counter() - t_start)
-    problem = PROBLEMS[model](case, settings, params)
+    empty = np.zeros((0, 0))
+    problem = problem or stride_problem(case, settings, params)  # bad settings raise ValueError here, before work
+    if problem is None:
+        return Cycle(case, np.zeros(0), 2, float("nan"), np.zeros(0), empty, empty, float("nan"), "not available",
+                     f"no stride map for {walker_for(case).MODEL} (its walker has no stride_problem)", 0, 0, "",
+                     time.perf_counter() - t_start)
     z = problem.z0
     strides = iterations = 0
-    status, reason = "not converged", ""
+    r, T, ref, note = float("nan"), float("nan"), None, ""
+
+    def ended(status, reason):
+        return Cycle(case, z, problem.period_steps, T, np.zeros(0), empty, empty, r, status, reason, iterations,
+                     strides, problem.jacobian_method, time.perf_counter() - t_start, problem.names, problem.section,
+                     ref.modes if ref is not None else ())
+
     try:
-        Pz, T = problem.step(z)
-        r = float(np.max(np.abs(Pz - z)))
+        ref = problem.stride(z)
+        r, T = float(np.max(np.abs(ref.z - z))), ref.period
         while r > close and strides < settle_strides:  # walk until close
-            z = Pz
-            Pz, T = problem.step(z)
-            r = float(np.max(np.abs(Pz - z)))
+            if interrupt_requested():
+                return ended("interrupted", f"interrupted while walking to the cycle (residual {r:.1e})")
+            z = ref.z
+            ref = problem.stride(z)
+            r, T = float(np.max(np.abs(ref.z - z))), ref.period
             strides += 1
-        J = B = None
-        while r > tol and iterations < max_newton:
+        while True:
             B = problem.basis(z)
-            J = problem.jacobian(z)
-            dz = -B @ np.linalg.solve(J - np.eye(J.shape[0]), B.T @ (Pz - z))
+            if problem.jacobian is not None:
+                J = problem.jacobian(z)
+            else:
+                J, note = difference_jacobian(problem, z, ref)
+            if r <= tol or iterations >= max_newton:
+                break
+            if interrupt_requested():
+                return ended("interrupted", f"interrupted in Newton step {iterations + 1} (residual {r:.1e})")
+            dz = -B @ np.linalg.solve(J - np.eye(J.shape[0]), B.T @ (ref.z - z))
             z = problem.retract(z + dz)
-            Pz, T = problem.step(z)
-            r = float(np.max(np.abs(Pz - z)))
+            ref = problem.stride(z)
+            r, T = float(np.max(np.abs(ref.z - z))), ref.period
             iterations += 1
-        B = problem.basis(z)
-        J = problem.jacobian(z)
-        if r <= tol:
-            status, reason = "converged", f"residual {r:.1e} <= {tol:.0e}"
-        else:
-            reason = f"residual {r:.1e} > {tol:.0e} after {iterations} Newton steps"
-    except RuntimeError as exc:  # a stride that fell
-        return Cycle(case, z, problem.period_steps, float("nan"), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)),
-                     float("nan"), "fell", str(exc), iterations, strides, problem.jacobian_method,
-                     time.perf_counter() - t_start, problem.names)
+    except ModeChange as exc:
+        return ended("mode change", str(exc))
+    except RuntimeError as exc:  # a stride that fell, or an interrupt during one
+        if interrupt_requested():
+            return ended("interrupted", f"interrupted (residual so far {r:.1e})")
+        return ended("fell", str(exc))
+    if r <= tol:
+        status, reason = "converged", f"residual {r:.1e} <= {tol:.0e}"
+    else:
+        status, reason = "not converged", f"residual {r:.1e} > {tol:.0e} after {iterations} Newton steps"
     ev = np.linalg.eigvals(J)
     ev = ev[np.argsort(-np.abs(ev), kind="stable")]
     return Cycle(case, z, problem.period_steps, T, ev, J, B, r, status, reason, iterations, strides,
-                 problem.jacobian_method, time.perf_counter() - t_start, problem.names)
+                 problem.jacobian_method, time.perf_counter() - t_start, problem.names, problem.section, ref.modes,
+                 note)
 
 
 def cycle(case: str, **settings) -> Cycle:
@@ -258,3 +281,37 @@ def cycle(case: str, **settings) -> Cycle:
 
     s, params = settings_table(case).resolve(case, settings)
     return find_cycle(case, s, params)
+
+
+# --- runs started on the orbit (init_from=cycle) ---------------------------------------------
+
+_ORBITS: dict = {}  # the last few orbits by their settings: a run and its repeats share one search
+
+
+def orbit(case: str, settings: dict, params: dict) -> tuple[Cycle, StrideProblem]:
+    """The converged cycle of `case` (settings resolved; init_from is ignored: the search starts from
+    the case's own start) and its problem; a ValueError says why there is none.  Interrupted, the
+    cycle as far as it got (status "interrupted", not kept)."""
+    settings = dict(settings) | {"init_from": "rest"}
+    key = json.dumps([case, settings, params], sort_keys=True, default=str)
+    if key not in _ORBITS:
+        problem = stride_problem(case, settings, params)
+        if problem is None:
+            raise ValueError(f"init_from=cycle: {case} has no stride map (its walker has no stride_problem)")
+        c = find_cycle(case, settings, params, problem=problem)
+        if c.status == "interrupted":  # the run starts where the search stopped, and stops at once
+            return c, problem
+        if c.status != "converged":
+            raise ValueError(f"init_from=cycle: no periodic gait of {case} with these settings to start on "
+                             f"({c.status}: {c.reason}); `python -m bipedsim cycle {case}` with the same settings "
+                             "says more, or use init_from=rest")
+        while len(_ORBITS) >= 8:
+            _ORBITS.pop(next(iter(_ORBITS)))
+        _ORBITS[key] = (c, problem)
+    return _ORBITS[key]
+
+
+def start_source(c: Cycle) -> dict:
+    """What a run started on the orbit records as its initial_state_source."""
+    return {"from": "cycle", "status": c.status, "section": c.section, "residual": c.residual,
+            "max_multiplier": c.max_multiplier, "period_time": c.period_time, "x": [float(v) for v in c.fixed_point]}

@@ -72,6 +72,14 @@ class Setting:
         return check_limits(self.name, v, self.limits, self.unit, f" ({self.description})")
 
 
+def init_from_setting(rest: str, group: str, orbit: str = "") -> Setting:
+    """The start of a run, the same for every walker with a stride map: `rest` says what
+    init_from=rest starts from; `orbit` what the cycle's settings leave out, if anything."""
+    return Setting("init_from", "rest", "-", f"'rest': {rest}; 'cycle': on the periodic gait, the fixed point "
+                   "that `python -m bipedsim cycle` finds with the same settings" + (f" {orbit}" if orbit else "")
+                   + " (time 0 on its Poincare section; docs/modelling.md, Studies)", "rest|cycle", group)
+
+
 class SettingsTable:
     """The settings of a walker: defaults, cases, and the model's physical parameters."""
 

@@ -2,7 +2,7 @@
 
 A walker package is a subpackage `bipedsim/<package>/` whose `__init__.py` assigns `MODEL` (the
 generated model it walks); the package module itself is the walker and must provide every
-member of `Walker` below.  It is checked when it is registered: one missing is refused with a
+member of `Walker` below (`stride_problem` is optional).  It is checked when it is registered: one missing is refused with a
 message naming what is missing.  Nothing here names a model: adding a walker is adding a package
 (docs/adding-a-model.md).
 """
@@ -74,10 +74,15 @@ class Walker(Protocol):
 
     def runtime_libraries(self) -> Sequence[Callable]: ...  # its own C code's builders (`bipedsim build`)
 
+    # optional (OPTIONAL below): the stride map of `cycle` and `--set init_from=cycle`
+    # (bipedsim/periodic.py), a bipedsim.periodic.StrideProblem; without it `cycle` says "not available"
+    def stride_problem(self, case: str, settings: dict, model_params: dict) -> Any: ...
+
 
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
            "run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
 CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
+OPTIONAL = ("stride_problem",)  # callable when present
 
 
 class WalkerError(TypeError):
@@ -91,7 +96,7 @@ def check_walker(walker: ModuleType) -> ModuleType:
     if missing:
         raise WalkerError(f"walker {name} is missing {', '.join(missing)} (a walker provides {', '.join(MEMBERS)}; "
                           "see bipedsim/walkers.py)")
-    not_callable = [m for m in CALLABLE if not callable(getattr(walker, m))]
+    not_callable = [m for m in CALLABLE + OPTIONAL if hasattr(walker, m) and not callable(getattr(walker, m))]
     if not_callable:
         raise WalkerError(f"walker {name}: {', '.join(not_callable)} must be callable")
     if not isinstance(walker.TABLES, ModelTables):

@@ -10,7 +10,7 @@ import pytest
 import bipedsim
 from bipedsim.cases import settings_table
 from bipedsim.cli import main
-from bipedsim.periodic import PROBLEMS, find_cycle
+from bipedsim.periodic import find_cycle, stride_problem
 
 
 def _measured_rates(case: str, eps: float = 1e-3, strides: int = 5):
@@ -22,7 +22,7 @@ def _measured_rates(case: str, eps: float = 1e-3, strides: int = 5):
     settings, params = settings_table(case).resolve(case, {})
     c = find_cycle(case, settings, params)
     assert c.status == "converged", c.reason
-    problem = PROBLEMS[bipedsim.cases.walker_for(case).MODEL](case, settings, params)
+    problem = stride_problem(case, settings, params)
     lam, left, right = sl.eig(c.jacobian, left=True)
     i = int(np.argmax(np.abs(lam)))
     z = problem.retract(c.fixed_point + eps * c.basis @ np.real(right[:, i]))

@@ -13,6 +13,7 @@ from . import fidelity
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .cases import start as derived_settings
 from .model_tables import TABLES
+from .poincare import start_on_cycle, stride_problem
 from .walker import OlensekWalker
 
 MODEL = "olensek8"
@@ -47,10 +48,14 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
         steps = DEFAULT_STEPS
     walker = OlensekWalker(case, settings, model_params)
     walker.schedule = schedule
-    result = walker.run(steps=steps, duration=duration, on_step=on_step)
+    start, source = {}, {"from": "rest"}
+    if settings["init_from"] == "cycle":  # the fixed point of `cycle` (poincare.py), its memory in the walker
+        start, source = start_on_cycle(walker, case, settings, model_params)
+    result = walker.run(steps=steps, duration=duration, on_step=on_step, **start)
+    result.extra["initial_state_source"] = result.extra["summary"]["initial_state_source"] = source
     result.extra["summary"]["fidelity"] = fidelity.targets(result)  # the gait targets, settled cycle
     return result
 
 
 __all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
-           "figures", "run", "runtime_libraries", "summary_extras"]
+           "figures", "run", "runtime_libraries", "stride_problem", "summary_extras"]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ..settings import TOLERANCE, Setting
+from ..settings import TOLERANCE, Setting, init_from_setting
 
 CASE = "case (Table 2)"
 CTRL = "within-step control"
@@ -73,6 +73,7 @@ SETTINGS = [
     Setting("init_pelvis", 0.0, "rad", "pelvis angle q_P", "real", INIT),
     Setting("init_vx", "auto", "m/s", "hip forward velocity; auto: v_gait_d", "real|auto", INIT),
     Setting("init_vz", 0.0, "m/s", "hip vertical velocity", "real", INIT),
+    init_from_setting("the initial state of the settings above", INIT),
 ]
 
 # Table 2 (cadence 110 steps/min throughout).

@@ -17,8 +17,11 @@ import numpy as np
 from scipy.linalg import null_space
 
 from ..contact import hold_points
-from .sensitivity import numeric_jacobian
+from ..periodic import Stride, StrideProblem, section_basis
 from .walker import OlensekWalker
+
+SECTION = ("the start of a left single support (the right toe's take-off): (q, qd) with the stance (left) toe "
+           "at x = 0, and the controller's memory (Ldot, the last step's speed, the hand-over torques)")
 
 
 class StrideMap:
@@ -86,13 +89,9 @@ class StrideMap:
         directions the velocity correction of a configuration direction has a component along
         the velocity directions, a shear that changes the eigenvalues (case3: 0.70 against 0.60)."""
         n, m = self.n, z.size - 2 * self.n - 2
-        J = self.model.point_jacobian("left_toe", z[:n])
-        Nq = null_space(J)
+        Nq = null_space(self.model.point_jacobian("left_toe", z[:n]))  # J dqd = 0 is linear in qd: the same space
+        tangent = section_basis(self.consistent, z[:2 * n], Nq, Nq)
         k = Nq.shape[1]
-        N = np.zeros((2 * n, 2 * k))
-        N[:n, :k] = Nq
-        N[n:, k:] = Nq  # velocity directions of the toe at rest (J qd = 0 is linear in qd)
-        tangent, _ = np.linalg.qr(numeric_jacobian(self.consistent, z[:2 * n]) @ N)
         B = np.zeros((2 * n + 2 + m, 2 * k + 2 + m))
         B[:2 * n, :2 * k] = tangent
         B[2 * n:, 2 * k:] = np.eye(2 + m)  # the controller's memory: Ldot, v_prev, the torques
@@ -108,3 +107,49 @@ class StrideMap:
             cols.append(B.T @ (plus - minus) / (2 * eps))  # back into the basis (B orthonormal)
         Jac = np.column_stack(cols)
         return np.linalg.eigvals(Jac), Jac
+
+
+def stride_problem(case: str, settings: dict, params: dict) -> StrideProblem:
+    """The stride map for `cycle` (bipedsim/periodic.py): SECTION; its Jacobian from one stride's
+    compiled variational sensitivities (sensitivity.StrideSensitivity)."""
+    from .sensitivity import StrideSensitivity
+
+    sm = StrideMap(case, settings, params)
+    sens = StrideSensitivity(sm)
+    z0 = sm.settle(1)
+
+    def stride(z):
+        w, res = sm.walk(z)
+        if res.status != "walking":
+            raise RuntimeError(res.reason)
+        return Stride(sm.section(w, res), float(res.t[-1] - res.t[0]), tuple(name for _, name in res.entries))
+
+    n = sm.n
+    toe0 = sm.model.point_position("left_toe", z0[:n])  # where the section holds the stance toe
+
+    def retract(z):  # the configuration back on the toe's contact, the velocities consistent with it
+        z = z.copy()
+        for _ in range(3):
+            z[:n] -= np.linalg.pinv(sm.model.point_jacobian("left_toe", z[:n])) @ (
+                sm.model.point_position("left_toe", z[:n]) - toe0)
+        z[:2 * n] = sm.consistent(z[:2 * n])
+        return z
+
+    names = [*sm.model.coordinates, *(f"d{c}" for c in sm.model.coordinates), "Ldot", "v_prev"]
+    names += [f"u{i}" for i in range(z0.size - len(names))]
+    return StrideProblem(z0=z0, stride=stride, basis=sm.tangent_basis, jacobian=lambda z: sens.jacobian(z)[1],
+                         retract=retract, jacobian_method="compiled variational sensitivities (StrideSensitivity)",
+                         section=SECTION, names=names[: z0.size])
+
+
+def start_on_cycle(walker: OlensekWalker, case: str, settings: dict, params: dict) -> tuple[dict, dict]:
+    """init_from=cycle: the walker's memory set to the fixed point's, and the run's start
+    (walker.run keywords) there; with the start's record (initial_state_source)."""
+    from ..periodic import orbit, start_source
+
+    c, problem = orbit(case, settings, params)
+    sm = StrideMap(case, settings, params)
+    x, Ldot, v_prev, u = sm.split(c.fixed_point)
+    walker.adaptation.Ldot = Ldot
+    walker.adaptation.speeds = [v_prev]
+    return {"start": sm.consistent(x), "leg": "left", "start_torques": u}, start_source(c)

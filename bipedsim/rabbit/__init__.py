@@ -7,6 +7,7 @@ from collections.abc import Callable
 from ..walking import StepRecord, WalkResult, check_run_length, recorded_summary_extras as summary_extras
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .model_tables import TABLES
+from .stride import start_on_cycle, stride_problem
 from .walker import RabbitWalker
 
 MODEL = "rabbit"
@@ -38,8 +39,14 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
         raise ValueError("rabbit does not take --at changes yet")
     if steps is None and duration is None:
         steps = DEFAULT_STEPS
-    return RabbitWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
+    walker = RabbitWalker(case, settings, model_params)
+    start, source = {}, {"from": "rest"}
+    if settings["init_from"] == "cycle":  # the fixed point of `cycle` (stride.py): its impact starts the run
+        start, source = start_on_cycle(walker, case, settings, model_params)
+    result = walker.run(steps=steps, duration=duration, on_step=on_step, **start)
+    result.extra["initial_state_source"] = result.extra["summary"]["initial_state_source"] = source
+    return result
 
 
 __all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
-           "figures", "run", "runtime_libraries", "summary_extras"]
+           "figures", "run", "runtime_libraries", "stride_problem", "summary_extras"]

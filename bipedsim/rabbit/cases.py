@@ -3,7 +3,7 @@ the feedback, the falls and the start.  `python -m bipedsim params rabbit` lists
 
 from __future__ import annotations
 
-from ..settings import TOLERANCE, Setting
+from ..settings import TOLERANCE, Setting, init_from_setting
 from . import gait
 
 GAIT = "gait (symmetric design)"
@@ -39,6 +39,7 @@ SETTINGS = [
     Setting("atol", 1e-10, "-", "integrator absolute tolerance", "positive", SIM, TOLERANCE),
     Setting("init_theta_dot", 1.2, "rad/s", "stance leg angular rate at the start (on the gait's posture at "
             "s = 0, the left leg standing)", "positive", INIT),
+    init_from_setting("the gait's posture at s = 0 with init_theta_dot", INIT),
 ]
 CHANGEABLE: tuple[str, ...] = ()  # no --at changes yet (the walker refuses them)
 CASES = {"rabbit": {}}
