@@ -219,7 +219,12 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
 
     t_start = time.perf_counter()
     empty = np.zeros((0, 0))
-    problem = problem or stride_problem(case, settings, params)  # bad settings raise ValueError here, before work
+    try:  # bad settings raise ValueError here, before any walking
+        problem = problem or stride_problem(case, settings, params)
+    except RuntimeError as exc:  # the start does not walk onto the section
+        return Cycle(case, np.zeros(0), 2, float("nan"), np.zeros(0), empty, empty, float("nan"),
+                     "interrupted" if interrupt_requested() else "fell", str(exc), 0, 0, "",
+                     time.perf_counter() - t_start)
     if problem is None:
         return Cycle(case, np.zeros(0), 2, float("nan"), np.zeros(0), empty, empty, float("nan"), "not available",
                      f"no stride map for {walker_for(case).MODEL} (its walker has no stride_problem)", 0, 0, "",

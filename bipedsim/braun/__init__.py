@@ -14,6 +14,14 @@ from .cases import CASES, CHANGEABLE, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT
 from .model_tables import TABLES
 from .walker import run
 
+
+def stride_problem(case: str, settings: dict, model_params: dict):
+    """The stride map of `cycle` (bipedsim/braun/stride.py: a left heel strike's section)."""
+    from .stride import stride_problem as problem
+
+    return problem(case, settings, model_params)
+
+
 MODEL = "braun7"
 CASE_SOURCES = {"braun-nominal": "Braun & Goldfarb (2009), Table II, Fig. 4 (nominal gait, 0.88 m/s)",
                 "braun-fast": "Braun & Goldfarb (2009), Table II, Fig. 5 (fast gait, 0.96 m/s)",
@@ -48,4 +56,5 @@ def runtime_libraries() -> tuple:
 
 
 __all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "MODEL", "PAPER_SPEED", "RUN_HELP",
-           "SETTINGS", "TABLES", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
+           "SETTINGS", "TABLES", "derived_settings", "figures", "run", "runtime_libraries", "stride_problem",
+           "summary_extras"]

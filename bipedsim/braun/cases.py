@@ -7,7 +7,7 @@ angles in degrees; docs/modelling.md gives the reason for each default.
 
 from __future__ import annotations
 
-from ..settings import SLOPE, TOLERANCE, Setting
+from ..settings import SLOPE, TOLERANCE, Setting, init_from_setting
 
 CTRL = "controller (eq. 8, Table II)"
 CONTACT = "contact logic"
@@ -105,12 +105,8 @@ SETTINGS = [
     *[Setting(f"init_{name}", 0.0, unit, f"printed q(0): {name}", "real", INIT)
       for name, unit in (("x", "m"), ("y", "m"), ("theta", "rad"), ("theta1", "rad"), ("theta2", "rad"),
                          ("theta3", "rad"), ("theta4", "rad"), ("theta5", "rad"), ("theta6", "rad"))],
-    Setting("init_from", "rest", "-", "'rest': the printed q(0) at rest (the paper); 'cycle': the state just after "
-            "the last right heel strike before init_cycle_time of the same gait and settings walked under "
-            "contact_release=desired on flat ground without the push (a start on the walking cycle: from rest the feasible reading "
-            "falls backwards, see docs/modelling.md)", "rest|cycle", INIT),
-    Setting("init_cycle_time", 10.0, "s", "under init_from=cycle, how long the desired-reading walk runs before "
-            "its state is taken", "positive", INIT, (0.0, 60.0), ("init_from", ("cycle",))),
+    init_from_setting("the printed q(0) at rest (the paper)", INIT, "without the disturbances and model changes, "
+                      "which then act from t = 0 (from rest the feasible reading falls backwards, see docs/modelling.md)"),
     Setting("init_contacts", "right_flat", "-", "the contacts the printed q(0) is corrected onto",
             "|".join(INIT_CONTACTS), INIT),
     Setting("init_state_right", "1", "-", "right leg's state at t = 0 (Fig. 3)", STATE_CHOICES, INIT),

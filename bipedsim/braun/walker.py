@@ -450,8 +450,10 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     schedule = ChangeSchedule(changes, SETTINGS, CHANGEABLE)
     t_end = float(duration) if duration is not None else (1e6 if steps is not None else 10.0)
     source = {"from": "rest"}
-    if start is None and settings["init_from"] == "cycle":
-        start, source = cycle_state(case, settings, model_params)
+    if start is None and settings["init_from"] == "cycle":  # the fixed point of `cycle` (stride.py)
+        from .stride import start_on_cycle
+
+        start, source = start_on_cycle(case, settings, model_params)
     elif start is not None:
         source = {"from": "given state"}
     walk = BraunWalk(settings, model_params, in_c)
@@ -525,21 +527,3 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     result.extra["summary"]["changes"] = schedule.record()
     return result
 
-
-def cycle_state(case: str, settings: dict, model_params: dict) -> tuple[dict, dict]:
-    """The state just after the last right heel strike before init_cycle_time of the case
-    walked from rest under contact_release=desired on flat ground without the push
-    (init_from=cycle; a slope then starts at t = 0, the state kept relative to the ground)."""
-    t_cycle = float(settings["init_cycle_time"])
-    pre = dict(settings) | {"contact_release": "desired", "push_force": 0.0, "slope_deg": 0.0, "slope_start": 0.0,
-                            "init_from": "rest"}
-    res = run(case, pre, model_params, duration=t_cycle)
-    strikes = [ev for ev in res.events if "right" in ev.info.get("heel_strike", ())]
-    if res.status != "walking" or not strikes:
-        raise ValueError(f"init_from=cycle: the contact_release=desired walk of {case} for init_cycle_time="
-                         f"{t_cycle:g} s gave no right heel strike to start from ({res.status}: {res.reason}); "
-                         "use init_from=rest or other settings")
-    ev = strikes[-1]
-    source = {"from": "cycle", "reading": "desired", "t": float(ev.t), "states": list(ev.info["states"]),
-              "x": ev.x_plus.tolist()}
-    return {"x": ev.x_plus, "states": ev.info["states"]}, source
