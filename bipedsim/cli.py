@@ -126,10 +126,14 @@ def _cycle(args) -> int:
 
     settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
     json_path = output.check_json_path(args.json) if args.json is not None else None
-    result = find_cycle(args.case, settings, model_params)
+    result = find_cycle(args.case, settings, model_params)  # a setting a stride map refuses: ValueError, before work
     print(result.text())
-    if json_path is not None:
+    if result.status != "converged":
+        print(f"bipedsim: {args.case}: cycle {result.status} ({result.reason})", file=sys.stderr)
+    if json_path is not None:  # whatever the status: an interrupted search keeps its best point
         output.write_json(json_path, result.to_json() | {"settings": settings, "params": model_params})
+    if result.status == "interrupted" or interrupt_requested():
+        return EXIT_INTERRUPTED
     return 0 if result.status == "converged" else 3
 
 
@@ -356,7 +360,8 @@ def main(argv=None) -> int:
     p.add_argument("--fps", type=float, default=25.0, help="frames per second of the file (default 25)")
     p.set_defaults(func=_animate)
     p = sub.add_parser("cycle", help="the periodic gait: a fixed point of the stride map (Newton), its period "
-                       "and Floquet multipliers (olensek8, rabbit)")
+                       "and Floquet multipliers (exit 0 converged, 2 bad input, 3 not converged or fell, 130 "
+                       "interrupted)")
     p.add_argument("case", help="the case (`python -m bipedsim cases`)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a setting (repeatable)")
     p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "

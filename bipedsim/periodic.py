@@ -195,10 +195,11 @@ def difference_jacobian(problem: StrideProblem, z: np.ndarray, ref: Stride) -> t
             one_sided += 1
         if interrupt_requested():
             raise RuntimeError("interrupted")
-    note = (f"all {2 * B.shape[1]} perturbed strides visit the same {len(ref.modes)} modes"
-            + (f" ({retried} directions with a smaller step" if retried else "")
-            + (f"{', ' if retried else ' ('}{one_sided} one-sided" if one_sided else "")
-            + (")" if retried or one_sided else ""))
+    n = 2 * B.shape[1]
+    note = (f"all {n} perturbed strides visit the same {len(ref.modes)} modes" if not one_sided else
+            f"{n - one_sided} of {n} perturbed strides visit the same {len(ref.modes)} modes ({one_sided} one-sided)")
+    if retried:
+        note += f"; {retried} directions with a smaller step"
     return np.column_stack(cols), note
 
 
@@ -265,6 +266,8 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             iterations += 1
     except ModeChange as exc:
         return ended("mode change", str(exc))
+    except np.linalg.LinAlgError as exc:  # J - I singular: a multiplier at 1 (a ValueError, but not bad input)
+        return ended("not converged", f"Newton step {iterations + 1}: J - I is singular ({exc})")
     except RuntimeError as exc:  # a stride that fell, or an interrupt during one
         if interrupt_requested():
             return ended("interrupted", f"interrupted (residual so far {r:.1e})")

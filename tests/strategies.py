@@ -22,7 +22,7 @@ SPREAD = 1.5  # positive values: case value * 2**[-SPREAD, SPREAD]
 REAL_SPAN = {"rad": 0.3, "m": 0.1, "m/s": 0.3, "deg": 10.0, "N m/rad": 20.0, "N m s/rad": 5.0, "N": 50.0,
              "s": 0.5, "-": 0.5, "m|rad": 1e-5}
 # settings whose cost grows with the value: drawn in a cheaper part of their documented range
-CHEAP = {"init_cycle_time": (0.2, 3.0), "stall_time": (0.2, 4.0), "push_start": (0.0, 2.0)}
+CHEAP = {"stall_time": (0.2, 4.0), "push_start": (0.0, 2.0)}
 PARAM_SPREAD = 1.0  # model parameters: default * 2**[-1, 1]
 
 

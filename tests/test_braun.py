@@ -595,7 +595,7 @@ def test_feasible_reading_walks_from_the_cycle_without_a_pulling_force():
     assert r.status == "walking", r.reason
     Fx, Fz = r.forces[:, [0, 2]], r.forces[:, [1, 3]]
     assert np.all(np.abs(Fx) <= 0.6 * Fz + 1e-6)  # a foot in the air carries nothing: 0 <= 0
-    assert e["initial_state_source"]["from"] == "cycle" and e["initial_state_source"]["t"] > 9.0
+    assert e["initial_state_source"]["from"] == "cycle" and e["initial_state_source"]["residual"] < 1e-6
     assert e["pulling_force_share"] == 0.0 and e["worst_pulling_force"] >= -1e-6
     assert e["worst_pulling_knee_moment"] >= -1e-6 and e["worst_pulling_normal_impulse"] >= -1e-9
     assert -1.0 < e["worst_pulling_knee_impulse"] <= 0.0
@@ -732,8 +732,8 @@ def test_bad_input_names_the_value():
         run("braun-nominal", s, mp, duration=1.0, start={"x": np.zeros(18), "states": (1, 5)})
     with pytest.raises(ValueError, match="init_from"):
         _resolve("braun-nominal", init_from="standing")
-    s, mp = _resolve("braun-nominal", init_from="cycle", init_cycle_time=0.2)  # no right heel strike yet
-    with pytest.raises(ValueError, match="init_from=cycle: .* gave no right heel strike"):
+    s, mp = _resolve("braun-nominal", init_from="cycle", theta_b=120)  # leaning back: no gait to start on
+    with pytest.raises(ValueError, match="init_from=cycle: no periodic gait of braun-nominal"):
         run("braun-nominal", s, mp, duration=1.0)
 
 

@@ -147,9 +147,14 @@ def test_integrator_limit_follows_the_request_and_is_reported(monkeypatch):
     assert r.status == "max_steps" and "max_steps=250" in r.reason and r.exit_code() == 3
 
 
-def test_pre_run_length_is_bounded():
-    with pytest.raises(ValueError, match=r"init_cycle_time = 1e\+09 is outside \[0, 60\]"):
-        settings_table("braun-nominal").resolve("braun-nominal", {"init_from": "cycle", "init_cycle_time": "1e9"})
+def test_the_walk_before_a_cycle_start_is_bounded():
+    """init_from=cycle walks to the orbit before the run (periodic.find_cycle): at most
+    settle_strides strides, then at most max_newton Newton steps (no setting makes it longer)."""
+    from bipedsim.periodic import find_cycle
+
+    s, mp = settings_table("braun-nominal").resolve("braun-nominal", {})
+    c = find_cycle("braun-nominal", s, mp, settle_strides=2, max_newton=1)  # it needs 22 strides to get close
+    assert c.settle_strides == 2 and c.iterations == 1 and c.status in ("converged", "not converged")
 
 
 # --- 6. the API never returns NaN silently --------------------------------------------------------------

@@ -119,7 +119,7 @@ def stride_problem(case: str, settings: dict, params: dict) -> StrideProblem:
 
     def stride_under(s):
         def stride(z):
-            r = run(case, s, params, steps=2, start=_start(z, n))
+            r = run(case, s, params, steps=2, start=_start(z, n), raw=True)  # the engine's result: no analysis
             ev = r.events[-1] if r.events else None
             if r.status != "walking" or ev is None or "left" not in ev.info.get("heel_strike", ()):
                 raise RuntimeError(f"the stride did not reach the next left heel strike ({r.status}: {r.reason})")

@@ -436,7 +436,7 @@ class BraunWalk:
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
         on_step: Callable[[StepRecord], None] | None = None, start: dict | None = None,
-        in_c: bool = True, changes=()) -> WalkResult:
+        in_c: bool = True, changes=(), raw: bool = False) -> WalkResult:
     """Simulate braun7 walking: the case's settings (resolved), physical parameters by name.
 
     start: {"x": state, "states": (right, left)} to start from a state of a walk (a heel
@@ -444,7 +444,8 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     items touching there.  in_c=False runs every step in Python (the reference the C inner
     loop and the feasible reading's C step are tested against).  changes: [(TIME, NAME, VALUE)] of
     CHANGEABLE settings, each applied at the first heel strike at or after TIME (at TIME 0: from
-    the start, step 1)."""
+    the start, step 1).  raw=True returns the engine's bipedsim.hybrid.Result alone, without the
+    analysis (for the stride map's many short walks, stride.py)."""
     t_setup = time.perf_counter()
     check_run_length(steps, duration)
     schedule = ChangeSchedule(changes, SETTINGS, CHANGEABLE)
@@ -510,6 +511,8 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
                    on_sample=live.sample if live is not None else None,
                    max_steps=integrator_limit(steps, t_end if duration is None and steps is None else duration))
     wall = time.perf_counter() - t0
+    if raw:
+        return res
     if walk._feasible_steps is not None:  # the QPs solved in C count too
         system.qp_infeasible_calls += walk._feasible_steps.infeasible_calls
         system.qp_worst_violation = max(system.qp_worst_violation, walk._feasible_steps.worst_violation)
