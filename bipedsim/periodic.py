@@ -272,12 +272,13 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
         if interrupt_requested():
             return ended("interrupted", f"interrupted (residual so far {r:.1e})")
         return ended("fell", str(exc))
-    if r <= tol:
-        status, reason = "converged", f"residual {r:.1e} <= {tol:.0e}"
-    else:
-        status, reason = "not converged", f"residual {r:.1e} > {tol:.0e} after {iterations} Newton steps"
     ev = np.linalg.eigvals(J)
     ev = ev[np.argsort(-np.abs(ev), kind="stable")]
+    if r <= tol:
+        status, reason = "converged", f"residual {r:.1e} <= {tol:.0e}"
+    else:  # the multipliers are those of the last point (an unstable orbit has one outside the unit circle)
+        status, reason = "not converged", (f"residual {r:.1e} > {tol:.0e} after {iterations} Newton steps; "
+                                           f"max |multiplier| {np.abs(ev[0]):.3g} at the last point")
     return Cycle(case, z, problem.period_steps, T, ev, J, B, r, status, reason, iterations, strides,
                  problem.jacobian_method, time.perf_counter() - t_start, problem.names, problem.section, ref.modes,
                  note)

@@ -131,10 +131,10 @@ def test_a_run_started_on_the_cycle_is_periodic_from_its_first_stride(case):
 
 
 def test_braun7_init_from_cycle_starts_a_disturbed_run_on_the_undisturbed_orbit():
-    """The disturbances and model changes act from t = 0 on the gait's orbit: the same start with
-    and without a heavier robot, and the heavier robot walks away from it."""
+    """The ground's disturbances (a push, a slope) act from t = 0 on the gait's orbit: the same
+    start with and without a -5 deg slope, and on the slope it walks away from it."""
     s0, mp = settings_table("braun-nominal").resolve("braun-nominal", {"init_from": "cycle"})
-    s1, _ = settings_table("braun-nominal").resolve("braun-nominal", {"init_from": "cycle", "mass_scale": "1.1"})
+    s1, _ = settings_table("braun-nominal").resolve("braun-nominal", {"init_from": "cycle", "slope_deg": "-5"})
     a = walker_for("braun-nominal").run("braun-nominal", s0, mp, steps=2, duration=None)
     b = walker_for("braun-nominal").run("braun-nominal", s1, mp, steps=2, duration=None)
     assert np.array_equal(a.x[0], b.x[0]) and a.status == b.status == "walking"

@@ -105,8 +105,8 @@ SETTINGS = [
     *[Setting(f"init_{name}", 0.0, unit, f"printed q(0): {name}", "real", INIT)
       for name, unit in (("x", "m"), ("y", "m"), ("theta", "rad"), ("theta1", "rad"), ("theta2", "rad"),
                          ("theta3", "rad"), ("theta4", "rad"), ("theta5", "rad"), ("theta6", "rad"))],
-    init_from_setting("the printed q(0) at rest (the paper)", INIT, "without the disturbances and model changes, "
-                      "which then act from t = 0 (from rest the feasible reading falls backwards, see docs/modelling.md)"),
+    init_from_setting("the printed q(0) at rest (the paper)", INIT, "without the push and the slope, which then act "
+                      "from t = 0 (from rest the feasible reading falls backwards, see docs/modelling.md)"),
     Setting("init_contacts", "right_flat", "-", "the contacts the printed q(0) is corrected onto",
             "|".join(INIT_CONTACTS), INIT),
     Setting("init_state_right", "1", "-", "right leg's state at t = 0 (Fig. 3)", STATE_CHOICES, INIT),

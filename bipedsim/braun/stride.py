@@ -20,10 +20,11 @@ visit the unperturbed one's modes in order (periodic.difference_jacobian says wh
 when one does not).
 
 A stride map needs an autonomous system: a push (push_force) and a slope that starts later
-(slope_start > 0) are disturbances at a time, refused by `cycle`; init_from=cycle starts a run
-on the orbit of its settings without the disturbances and model changes (DISTURBANCES: the
-push, the slope, the mass and length scales, the controller's model error), which then act
-from t = 0, as they hit the walking gait.
+(slope_start > 0) are disturbances at a time, refused by `cycle`.  init_from=cycle starts a run
+on the orbit of its settings without the ground's disturbances (DISTURBANCES: the push and the
+slope), which then act from t = 0 as they would hit the walking gait; the robot's own
+properties (mass and length scales, the controller's model error) are part of its orbit (a
+state of another robot's orbit would not even stand on the ground: its lengths differ).
 """
 
 from __future__ import annotations
@@ -34,18 +35,15 @@ from scipy.linalg import null_space
 from ..contact import impact_map
 from ..periodic import Stride, StrideProblem, orbit, section_basis, start_source
 from .cases import DIST, SETTINGS
-from .system import ITEM_ROW, ITEMS, ROWS, independent_rows
+from .system import ITEM_ROW, ROWS, independent_rows
 from .walker import BraunWalk, Mode, run
 
 SECTION = ("just after a left heel strike (its impact and active set applied): (q, qd) with the left heel at "
            "x = 0, and the leg states (right, left) of Fig. 3")
-DISTURBANCES = tuple(s.name for s in SETTINGS if s.group == DIST)
+DISTURBANCES = tuple(s.name for s in SETTINGS if s.group == DIST and s.name.startswith(("push_", "slope_")))
 TIMED = {"push_force": 0.0, "slope_start": 0.0}  # disturbances at a time: not part of a stride map
 SEED_READING = "desired"  # the reading that walks from rest; the others start from its walk (docs/modelling.md)
 N_STATES = 2  # (right, left) after the 2 n continuous entries of z
-# an item at rest on its constraint at the section: gap and rate within these (the exact state has
-# ~1e-12; other items are mm and cm/s away: the swing foot, the right heel lifted at heel-off)
-REST_GAP, REST_RATE = 1e-4, 1e-3
 
 
 def check_autonomous(settings: dict) -> None:
@@ -67,8 +65,9 @@ class Section:
         self.heel_x = ROWS.index("left_heel_x")
 
     def resting(self, x: np.ndarray) -> list[str]:
-        rows, rates, _ = self.system.rows(x[:self.n], x[self.n:])
-        return [k for k in ITEMS if abs(rows[ITEM_ROW[k]]) <= REST_GAP and abs(rates[ITEM_ROW[k]]) <= REST_RATE]
+        """The items at rest on their constraint, as the walker judges them (gap_tol, rate 1e-6): a run
+        started at x sets its contacts (and, under the feasible reading, its watched items) from them."""
+        return self.system.resting(x[:self.n], x[self.n:])
 
     def normalize(self, x: np.ndarray) -> np.ndarray:
         out = x.copy()
@@ -160,8 +159,8 @@ def stride_problem(case: str, settings: dict, params: dict) -> StrideProblem:
 
 
 def orbit_settings(case: str, settings: dict) -> dict:
-    """The settings of the orbit a run with init_from=cycle starts on: the disturbances and model
-    changes (DISTURBANCES) at the case's own values."""
+    """The settings of the orbit a run with init_from=cycle starts on: the ground's disturbances
+    (DISTURBANCES: the push, the slope) at the case's own values."""
     from .. import cases
 
     own, _ = cases.settings_table(case).resolve(case, {})
