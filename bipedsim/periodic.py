@@ -309,6 +309,8 @@ def orbit(case: str, settings: dict, params: dict) -> tuple[Cycle, StrideProblem
             raise ValueError(f"init_from=cycle: {case} has no stride map (its walker has no stride_problem)")
         c = find_cycle(case, settings, params, problem=problem)
         if c.status == "interrupted":  # the run starts where the search stopped, and stops at once
+            if not c.fixed_point.size:  # interrupted before the section was reached: nothing to start from
+                raise KeyboardInterrupt
             return c, problem
         if c.status != "converged":
             raise ValueError(f"init_from=cycle: no periodic gait of {case} with these settings to start on "
