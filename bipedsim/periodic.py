@@ -249,21 +249,26 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             ref = problem.stride(z)
             r, T = float(np.max(np.abs(ref.z - z))), ref.period
             strides += 1
-        while True:
-            B = problem.basis(z)
+        def linearize(z, ref):  # the tangent basis at z and J there
             if problem.jacobian is not None:
-                J = problem.jacobian(z)
-            else:
-                J, note = difference_jacobian(problem, z, ref)
-            if r <= tol or iterations >= max_newton:
-                break
+                return problem.basis(z), problem.jacobian(z), ""
+            return problem.basis(z), *difference_jacobian(problem, z, ref)
+
+        B, J, note = linearize(z, ref)
+        at = z
+        while r > tol and iterations < max_newton:  # chord Newton: J kept while it contracts by 4 a step
             if interrupt_requested():
                 return ended("interrupted", f"interrupted in Newton step {iterations + 1} (residual {r:.1e})")
             dz = -B @ np.linalg.solve(J - np.eye(J.shape[0]), B.T @ (ref.z - z))
             z = problem.retract(z + dz)
-            ref = problem.stride(z)
+            ref, r_before = problem.stride(z), r
             r, T = float(np.max(np.abs(ref.z - z))), ref.period
             iterations += 1
+            if tol < r and r > 0.25 * r_before and iterations < max_newton:
+                B, J, note = linearize(z, ref)
+                at = z
+        if at is not z:  # the multipliers at the point reached
+            B, J, note = linearize(z, ref)
     except ModeChange as exc:
         return ended("mode change", str(exc))
     except np.linalg.LinAlgError as exc:  # J - I singular: a multiplier at 1 (a ValueError, but not bad input)

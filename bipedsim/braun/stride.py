@@ -134,9 +134,9 @@ def stride_problem(case: str, settings: dict, params: dict) -> StrideProblem:
     z0 = np.concatenate([section.normalize(ev.x_plus), ev.info["states"]])
     if settings["contact_release"] != SEED_READING:  # walk the seed reading's own gait until close
         seed_stride = stride_under(seed)
-        for _ in range(40):
+        for _ in range(40):  # near enough (1e-2) for the reading's own strides to take over
             z1 = seed_stride(z0).z
-            done = np.max(np.abs(z1 - z0)) < 1e-3
+            done = np.max(np.abs(z1 - z0)) < 1e-2
             z0 = z1
             if done:
                 break
