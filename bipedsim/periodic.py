@@ -232,7 +232,7 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
                      time.perf_counter() - t_start)
     z = problem.z0
     strides = iterations = 0
-    r, T, ref, note = float("nan"), float("nan"), None, ""
+    r, T, ref, note, stalled = float("nan"), float("nan"), None, "", ""
 
     def ended(status, reason):
         return Cycle(case, z, problem.period_steps, T, np.zeros(0), empty, empty, r, status, reason, iterations,
@@ -255,7 +255,7 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             return problem.basis(z), *difference_jacobian(problem, z, ref)
 
         B, J, note = linearize(z, ref)
-        at = z
+        at, fresh, stalls = z, True, 0
         while r > tol and iterations < max_newton:  # chord Newton: J kept while it contracts by 4 a step
             if interrupt_requested():
                 return ended("interrupted", f"interrupted in Newton step {iterations + 1} (residual {r:.1e})")
@@ -264,7 +264,12 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             ref, r_before = problem.stride(z), r
             r, T = float(np.max(np.abs(ref.z - z))), ref.period
             iterations += 1
-            if tol < r and r > 0.25 * r_before and iterations < max_newton:
+            stalls = stalls + 1 if fresh and r > 0.5 * r_before else 0
+            if stalls == 3:  # three times a fresh J did not halve the residual: not smooth here, or no fixed point near
+                stalled = f"; Newton stalls ({r_before:.1e} -> {r:.1e} with a fresh Jacobian)"
+                break
+            fresh = tol < r and r > 0.25 * r_before and iterations < max_newton
+            if fresh:
                 B, J, note = linearize(z, ref)
                 at = z
         if at is not z:  # the multipliers at the point reached
@@ -282,7 +287,7 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
     if r <= tol:
         status, reason = "converged", f"residual {r:.1e} <= {tol:.0e}"
     else:  # the multipliers are those of the last point (an unstable orbit has one outside the unit circle)
-        status, reason = "not converged", (f"residual {r:.1e} > {tol:.0e} after {iterations} Newton steps; "
+        status, reason = "not converged", (f"residual {r:.1e} > {tol:.0e} after {iterations} Newton steps{stalled}; "
                                            f"max |multiplier| {np.abs(ev[0]):.3g} at the last point")
     return Cycle(case, z, problem.period_steps, T, ev, J, B, r, status, reason, iterations, strides,
                  problem.jacobian_method, time.perf_counter() - t_start, problem.names, problem.section, ref.modes,

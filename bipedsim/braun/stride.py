@@ -154,7 +154,7 @@ def stride_problem(case: str, settings: dict, params: dict) -> StrideProblem:
 
     names = [*section.model.coordinates, *(f"d{c}" for c in section.model.coordinates), "state_right", "state_left"]
     return StrideProblem(z0=z0, stride=stride, basis=basis, retract=retract,
-                         jacobian_method="central differences of whole strides (step 1e-6), mode-checked",
+                         jacobian_method="central differences of whole strides (step 1e-4), mode-checked", eps=1e-4,
                          section=SECTION, names=names)
 
 
