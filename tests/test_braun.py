@@ -463,7 +463,6 @@ def test_keeps_walking_ten_seconds_after_a_disturbance(case, what):
     assert r.steps[-1].t_end > end - 1.5  # still stepping at the end
 
 
-NO_ORBIT = "no orbit"  # init_from=cycle finds no periodic gait to start on (an unstable orbit: Newton stalls)
 FEASIBLE_ROBUSTNESS = {  # docs/modelling.md, the feasible reading's robustness: None walks, else the fall time
     "push +200 N at 3 s": (dict(push_force=200, push_start=3.0), (None, None, None)),
     "push +200 N at 5.3 s": (dict(push_force=200, push_start=5.3), (None, None, 9.17)),
@@ -471,7 +470,7 @@ FEASIBLE_ROBUSTNESS = {  # docs/modelling.md, the feasible reading's robustness:
     "push -200 N at 5.3 s": (dict(push_force=-200, push_start=5.3), (8.14, None, 6.50)),
     "slope +5": (dict(slope_deg=5), (1.82, 3.43, 3.05)), "slope -5": (dict(slope_deg=-5), (None, None, None)),
     "mass +10%": (dict(mass_scale=1.1), (None, None, None)),
-    "mass -10%": (dict(mass_scale=0.9), (NO_ORBIT, None, NO_ORBIT)),
+    "mass -10%": (dict(mass_scale=0.9), (None, None, None)),
     "length +10%": (dict(length_scale=1.1), (None, None, None)),
     "length -10%": (dict(length_scale=0.9), (None, None, None)),
 }
@@ -486,10 +485,6 @@ def test_feasible_reading_robustness_as_reported(what):
     for case, fall in zip(("braun-nominal", "braun-fast", "braun-slow"), outcomes):
         s, mp = _resolve(case, contact_release="feasible", init_from="cycle", **{k: str(v) for k, v in over.items()})
         end = 15.0 if "push_start" in over else 10.0
-        if fall == NO_ORBIT:
-            with pytest.raises(ValueError, match="init_from=cycle: no periodic gait"):
-                run(case, s, mp, steps=None, duration=end)
-            continue
         r = run(case, s, mp, steps=None, duration=end)
         if fall is None:
             assert r.status == "walking", (case, r.reason)

@@ -66,7 +66,7 @@ def test_cycle_case3_converges_and_matches_the_stride_map():
 def test_braun7_cycle_converges_on_its_heel_strike_section_in_one_mode_sequence(case):
     """Every gait: a fixed point to 1e-6 whose stride passes the Fig. 3 state machine through
     one heel strike of each leg, every perturbed stride of the Jacobian in the same modes, the
-    leg states part of the state, stable (measured 0.765 / 0.623 / 0.315)."""
+    leg states part of the state, stable (measured 0.765 / 0.622 / 0.314)."""
     c, problem = _cycle(case)
     assert c.status == "converged" and c.residual < 1e-6, c.reason
     assert c.period_steps == 2 and 1.4 < c.period_time < 2.0
