@@ -115,6 +115,7 @@ class Cycle:
             "period_steps": self.period_steps, "period_time": finite(self.period_time),
             "multipliers": [[float(v.real), float(v.imag)] for v in self.multipliers],
             "max_multiplier": finite(self.max_multiplier),
+            "max_multiplier_finite": bool(math.isfinite(self.max_multiplier)),
             "halving_steps": finite(self.halving_steps),
             "residual": finite(self.residual), "newton_iterations": self.iterations,
             "settle_strides": self.settle_strides, "jacobian": self.jacobian_method, "mode_check": self.mode_check,

@@ -127,7 +127,7 @@ def stride_problem(case: str, settings: dict, params: dict) -> StrideProblem:
         return stride
 
     seed = settings | {"contact_release": SEED_READING}
-    r = run(case, seed, params, steps=2)  # from rest, to its first left heel strike
+    r = run(case, seed, params, steps=2, raw=True)  # from rest, to its first left heel strike
     ev = next((e for e in r.events if "left" in e.info.get("heel_strike", ())), None)
     if r.status != "walking" or ev is None:
         raise RuntimeError(f"{case} does not walk to a left heel strike from rest ({r.status}: {r.reason})")
