@@ -250,13 +250,14 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             ref = problem.stride(z)
             r, T = float(np.max(np.abs(ref.z - z))), ref.period
             strides += 1
+
         def linearize(z, ref):  # the tangent basis at z and J there
             if problem.jacobian is not None:
                 return problem.basis(z), problem.jacobian(z), ""
             return problem.basis(z), *difference_jacobian(problem, z, ref)
 
         B, J, note = linearize(z, ref)
-        at, fresh, stalls = z, True, 0
+        at, fresh, stalls, best = z, True, 0, (z, ref, r)
         while r > tol and iterations < max_newton:  # chord Newton: J kept while it contracts by 4 a step
             if interrupt_requested():
                 return ended("interrupted", f"interrupted in Newton step {iterations + 1} (residual {r:.1e})")
@@ -265,6 +266,8 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             ref, r_before = problem.stride(z), r
             r, T = float(np.max(np.abs(ref.z - z))), ref.period
             iterations += 1
+            if r < best[2]:
+                best = (z, ref, r)
             stalls = stalls + 1 if fresh and r > 0.5 * r_before else 0
             if stalls == 3:  # three times a fresh J did not halve the residual: not smooth here, or no fixed point near
                 stalled = f"; Newton stalls ({r_before:.1e} -> {r:.1e} with a fresh Jacobian)"
@@ -273,6 +276,9 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             if fresh:
                 B, J, note = linearize(z, ref)
                 at = z
+        if r > best[2]:  # the chord steps went astray: the best point reached
+            z, ref, r = best
+            T = ref.period
         if at is not z:  # the multipliers at the point reached
             B, J, note = linearize(z, ref)
     except ModeChange as exc:

@@ -476,7 +476,8 @@ FEASIBLE_ROBUSTNESS = {  # docs/modelling.md, the feasible reading's robustness:
 }
 
 
-@pytest.mark.parametrize("what", FEASIBLE_ROBUSTNESS)
+@pytest.mark.parametrize("what", [pytest.param(w, marks=pytest.mark.slow) if w.startswith(("mass", "length")) else w
+                                  for w in FEASIBLE_ROBUSTNESS])  # a scaled robot: its own orbit searched, 15 s
 def test_feasible_reading_robustness_as_reported(what):
     """The feasible reading from the walking cycle: each gait walks to 15 s after a push (9.5 s
     or more after it) or 10 s on a slope or a scaled model, or falls when the table says

@@ -12,7 +12,7 @@ import bipedsim
 from bipedsim import hybrid, periodic
 from bipedsim.cases import settings_table, walker_for
 from bipedsim.cli import main
-from bipedsim.periodic import find_cycle, stride_problem
+from bipedsim.periodic import find_cycle
 
 BRAUN = ["braun-nominal", "braun-fast", "braun-slow"]
 HORIZONTAL = {"olensek8": "xH", "rabbit": "x_hip", "braun7": "x"}  # the translation the sections remove
