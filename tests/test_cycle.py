@@ -188,7 +188,7 @@ def test_an_interrupted_cycle_exits_130_and_keeps_its_best_point(monkeypatch, tm
 def test_a_walker_without_a_stride_map_is_not_available(monkeypatch):
     import bipedsim.braun as braun
 
-    monkeypatch.delattr(braun, "stride_problem")
+    monkeypatch.setattr(braun, "stride_problem", None)  # a walker without one (bipedsim.walkers: None)
     assert main(["cycle", "braun-nominal"]) == 3
     assert find_cycle("braun-nominal", *settings_table("braun-nominal").resolve("braun-nominal", {})).status == \
         "not available"

@@ -9,14 +9,18 @@ from collections.abc import Callable
 
 from ..walking import StepRecord, WalkResult, check_run_length, recorded_summary_extras as summary_extras
 from ..settings import ChangeSchedule
+from ..walkers import Command
 from . import fidelity
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .cases import start as derived_settings
 from .model_tables import TABLES
-from .poincare import start_on_cycle, stride_problem
 from .walker import OlensekWalker
+from .clinical import clinical
 
+BENCH = "bipedsim.olensek.bench:BENCH"  # its part of `bipedsim bench` (bipedsim.bench.WalkerBench)
 MODEL = "olensek8"
+WALKER = OlensekWalker  # the hooks of its declared walking (codegen/models/*_control.py)
+DOUBLE_SUPPORT_BAND = (5.0, 5.0)  # Fig. 10 of the paper
 DEFAULT_STEPS = 60
 CASE_SOURCES = {case: f"Olensek & Matjacic (2010), Table 2, {case.replace('case', 'case ')} (v_gait_d {c['v_gait_d']} "
                       f"m/s, q_T_d {c['q_T_d']} rad, Ldot_st_ankle_v_d {c['Ldot_st_ankle_v_d']} m/s)"
@@ -30,6 +34,27 @@ def figures(result, out):
     from ..plotting import olensek
 
     return olensek.figures(result, out)
+
+
+def _trends_arguments(p) -> None:
+    p.add_argument("--steps", type=int, default=60)
+    p.add_argument("--json", metavar="FILE")
+
+
+def _trends(args) -> int:
+    from .trends import command
+
+    return command(args)
+
+
+COMMANDS = (Command("trends", "the paper's trends across case1..case7 on settled cycles", _trends_arguments, _trends),)
+
+
+def stride_problem(case: str, settings: dict, params: dict):
+    """The stride map for `cycle` (bipedsim/olensek/poincare.py)."""
+    from .poincare import stride_problem as problem
+
+    return problem(case, settings, params)
 
 
 def runtime_libraries() -> tuple:
@@ -50,6 +75,8 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     walker.schedule = schedule
     start, source = {}, {"from": "rest"}
     if settings["init_from"] == "cycle":  # the fixed point of `cycle` (poincare.py), its memory in the walker
+        from .poincare import start_on_cycle
+
         start, source = start_on_cycle(walker, case, settings, model_params)
     result = walker.run(steps=steps, duration=duration, on_step=on_step, **start)
     result.extra["initial_state_source"] = result.extra["summary"]["initial_state_source"] = source
@@ -57,5 +84,6 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "MODEL", "RUN_HELP", "SETTINGS", "TABLES", "derived_settings",
-           "figures", "run", "runtime_libraries", "stride_problem", "summary_extras"]
+__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP",
+           "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries",
+           "stride_problem", "summary_extras"]
