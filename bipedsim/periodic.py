@@ -5,8 +5,8 @@
     python -m bipedsim run case3 --set init_from=cycle     (a run started on the orbit: `orbit`)
 
 The map P is one stride (two steps, so the section is on the same leg) on a walker's own
-Poincare section; a walker that has one provides `stride_problem(case, settings, params)` (the
-optional member of bipedsim.walkers.Walker) returning a `StrideProblem`: the section's state
+Poincare section; a walker that has one provides `stride_problem(case, settings, params)` (a
+member of bipedsim.walkers.Walker, None without one) returning a `StrideProblem`: the section's state
 z0 where the run's own start reaches it, the stride z -> P(z), the section's tangent basis,
 the retraction onto the section and, optionally, its own Jacobian (docs/modelling.md,
 "Studies", gives each walker's section).  Without one, the Jacobian is taken by central
