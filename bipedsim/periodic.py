@@ -321,7 +321,13 @@ def orbit(case: str, settings: dict, params: dict) -> tuple[Cycle, StrideProblem
     settings = dict(settings) | {"init_from": "rest"}
     key = json.dumps([case, settings, params], sort_keys=True, default=str)
     if key not in _ORBITS:
-        problem = stride_problem(case, settings, params)
+        try:
+            problem = stride_problem(case, settings, params)
+        except RuntimeError as exc:  # the start does not walk onto the section
+            if interrupt_requested():  # nothing to start from
+                raise KeyboardInterrupt from None
+            raise ValueError(f"init_from=cycle: no periodic gait of {case} with these settings to start on (its "
+                             f"start does not reach the section: {exc}); use init_from=rest") from None
         if problem is None:
             raise ValueError(f"init_from=cycle: {case} has no stride map (its walker has no stride_problem)")
         c = find_cycle(case, settings, params, problem=problem)

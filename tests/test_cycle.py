@@ -148,6 +148,13 @@ def test_init_from_cycle_without_a_cycle_says_so():
         walker_for("braun-nominal").run("braun-nominal", s, mp, steps=2, duration=None)
 
 
+def test_init_from_cycle_from_a_start_that_falls_says_so():
+    """A start that falls before the section (found by the fuzz test: case3 with handover=torques)."""
+    s, mp = settings_table("case3").resolve("case3", {"init_from": "cycle", "handover": "torques"})
+    with pytest.raises(ValueError, match="init_from=cycle: no periodic gait of case3 .* does not reach the section"):
+        walker_for("case3").run("case3", s, mp, steps=1, duration=None)
+
+
 def test_bad_input_is_refused_before_any_walking(monkeypatch, capsys, tmp_path):
     """A push or a later slope makes no periodic gait: exit 2 before a stride is walked."""
     walked = []
