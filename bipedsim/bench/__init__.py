@@ -412,5 +412,8 @@ def render(r: dict) -> str:
                  f"multipliers {p['multiplier_error_fd_eps_1e-4']:.1e}")
     lead = ", ".join(f"{complex(*v):.4f}".strip("()") for v in p["multipliers"]["sensitivity"][:3])
     L.append(f"{'':<44} leading multipliers: {lead}")
+    if "cycle_s" in p:  # `cycle` of the same case: the walk to the fixed point, Newton, the multipliers
+        L.append(f"{'cycle ' + p['cycle_case'] + ' (target < 2 s)':<44} {p['cycle_s']:>8.3f} "
+                 f"{p['cycle_max_multiplier']:>12.6f}  ({p['cycle_status']}, residual {p['cycle_residual']:.1e})")
     return "\n".join(L)
 

@@ -78,6 +78,13 @@ def stride_map(quick: bool) -> dict:
                         "fd": [[float(v.real), float(v.imag)] for v in _leading(ev_fd, 6)]},
         "spectral_radius": {"sensitivity": float(np.max(np.abs(ev))), "fd": float(np.max(np.abs(ev_fd)))},
     }
+    # `cycle case3` (bipedsim.periodic): from the run's start to the fixed point and its multipliers (issue #11: < 2 s)
+    from ..periodic import find_cycle
+
+    t0 = time.perf_counter()
+    c = find_cycle("case3", settings, params)
+    out |= {"cycle_case": "case3", "cycle_s": time.perf_counter() - t0, "cycle_status": c.status,
+            "cycle_residual": c.residual, "cycle_max_multiplier": c.max_multiplier}
     if not quick:  # the finite differences' own error: a larger step agrees better at this tolerance
         ev_fd4, J_fd4 = sm.multipliers(z, eps=1e-4)
         out |= {"max_error_fd_eps_1e-4": rel_err(J, J_fd4), "multiplier_error_fd_eps_1e-4":
