@@ -6,16 +6,18 @@ z = (q, qd, s_right, s_left): the configuration with the left heel at x = 0 (the
 invariant under translation; the slope tilts gravity, not the ground's x axis), the velocities,
 and the state machine's leg states (Fig. 3; s_left = 1 there).  One application walks two
 steps (a right, then the next left heel strike).  The section's constraints are those of the
-items at rest on their constraint there (gap and rate zero: the left heel, the left knee at
-its stop, the right toe on the ground in the gaits of Table II): their gaps, and the left
-heel's x, fix the configuration's normal directions, their rows' rates the velocity's.
+items at rest on their constraint there (gap and rate zero: under `desired` the left heel, both
+knees at their stops and the whole right foot; under `feasible` the right heel already lifts):
+their gaps, and the left heel's x, fix the configuration's normal directions, their rows' rates
+the velocity's.
 
-The Jacobian is by central differences of whole strides (step 1e-6) in the section's tangent
-coordinates (periodic.section_basis, periodic.difference_jacobian): a stride passes 10-12
-contact-mode changes (releases, impacts, knee stops, the active-set choice after each), and
-the compiled variational equations exist for olensek8 only; differentiating through the modes
-would need each event's saltation and the active-set choice held fixed, which the mode
-check below gives whole strides without new code generation.  Every perturbed stride must
+The Jacobian is by central differences of whole strides (step 1e-4: under the feasible reading
+the map is rough below ~1e-4 at the default tolerances, its QP changing working set inside a
+mode) in the section's tangent coordinates (periodic.section_basis, periodic.difference_jacobian).
+Not compiled sensitivities: a stride passes 7-11 contact modes (releases, impacts, knee stops,
+the active-set choice after each); the compiled variational equations exist for olensek8's
+phases only, and differentiating through the modes needs each event's saltation with the
+active set held, which whole strides that keep the mode sequence give without new code.  Every perturbed stride must
 visit the unperturbed one's modes in order (periodic.difference_jacobian says what happens
 when one does not).
 
