@@ -467,17 +467,19 @@ def test_keeps_walking_ten_seconds_after_a_disturbance(case, what):
 
 FEASIBLE_ROBUSTNESS = {  # docs/modelling.md, the feasible reading's robustness: None walks, else the fall time
     "push +200 N at 3 s": (dict(push_force=200, push_start=3.0), (None, None, None)),
-    "push +200 N at 5.3 s": (dict(push_force=200, push_start=5.3), (None, None, 9.16)),
-    "push -200 N at 3 s": (dict(push_force=-200, push_start=3.0), (6.01, 4.87, 4.96)),
-    "push -200 N at 5.3 s": (dict(push_force=-200, push_start=5.3), (8.11, None, 6.50)),
-    "slope +5": (dict(slope_deg=5), (1.40, 1.77, 1.85)), "slope -5": (dict(slope_deg=-5), (None, None, None)),
-    "mass +10%": (dict(mass_scale=1.1), (None, None, None)), "mass -10%": (dict(mass_scale=0.9), (2.17, None, 1.44)),
+    "push +200 N at 5.3 s": (dict(push_force=200, push_start=5.3), (None, None, 9.17)),
+    "push -200 N at 3 s": (dict(push_force=-200, push_start=3.0), (6.24, None, 6.97)),
+    "push -200 N at 5.3 s": (dict(push_force=-200, push_start=5.3), (8.14, None, 6.50)),
+    "slope +5": (dict(slope_deg=5), (1.82, 3.43, 3.05)), "slope -5": (dict(slope_deg=-5), (None, None, None)),
+    "mass +10%": (dict(mass_scale=1.1), (None, None, None)),
+    "mass -10%": (dict(mass_scale=0.9), (None, None, None)),
     "length +10%": (dict(length_scale=1.1), (None, None, None)),
-    "length -10%": (dict(length_scale=0.9), (1.88, None, 3.06)),
+    "length -10%": (dict(length_scale=0.9), (None, None, None)),
 }
 
 
-@pytest.mark.parametrize("what", FEASIBLE_ROBUSTNESS)
+@pytest.mark.parametrize("what", [pytest.param(w, marks=pytest.mark.slow) if w.startswith(("mass", "length")) else w
+                                  for w in FEASIBLE_ROBUSTNESS])  # a scaled robot: its own orbit searched, 15 s
 def test_feasible_reading_robustness_as_reported(what):
     """The feasible reading from the walking cycle: each gait walks to 15 s after a push (9.5 s
     or more after it) or 10 s on a slope or a scaled model, or falls when the table says
@@ -597,7 +599,7 @@ def test_feasible_reading_walks_from_the_cycle_without_a_pulling_force():
     assert r.status == "walking", r.reason
     Fx, Fz = r.forces[:, [0, 2]], r.forces[:, [1, 3]]
     assert np.all(np.abs(Fx) <= 0.6 * Fz + 1e-6)  # a foot in the air carries nothing: 0 <= 0
-    assert e["initial_state_source"]["from"] == "cycle" and e["initial_state_source"]["t"] > 9.0
+    assert e["initial_state_source"]["from"] == "cycle" and e["initial_state_source"]["residual"] < 1e-6
     assert e["pulling_force_share"] == 0.0 and e["worst_pulling_force"] >= -1e-6
     assert e["worst_pulling_knee_moment"] >= -1e-6 and e["worst_pulling_normal_impulse"] >= -1e-9
     assert -1.0 < e["worst_pulling_knee_impulse"] <= 0.0
@@ -736,8 +738,8 @@ def test_bad_input_names_the_value():
         run("braun-nominal", s, mp, duration=1.0, start={"x": np.zeros(18), "states": (1, 5)})
     with pytest.raises(ValueError, match="init_from"):
         _resolve("braun-nominal", init_from="standing")
-    s, mp = _resolve("braun-nominal", init_from="cycle", init_cycle_time=0.2)  # no right heel strike yet
-    with pytest.raises(ValueError, match="init_from=cycle: .* gave no right heel strike"):
+    s, mp = _resolve("braun-nominal", init_from="cycle", contact_release="physical")  # it falls: no gait to start on
+    with pytest.raises(ValueError, match="init_from=cycle: no periodic gait of braun-nominal"):
         run("braun-nominal", s, mp, duration=1.0)
 
 

@@ -17,6 +17,15 @@ from .model_tables import TABLES
 from .walker import BraunWalk, run
 
 BENCH = "bipedsim.braun.bench:BENCH"  # its part of `bipedsim bench` (bipedsim.bench.WalkerBench)
+
+
+def stride_problem(case: str, settings: dict, model_params: dict):
+    """The stride map of `cycle` (bipedsim/braun/stride.py: a left heel strike's section)."""
+    from .stride import stride_problem as problem
+
+    return problem(case, settings, model_params)
+
+
 MODEL = "braun7"
 WALKER = BraunWalk  # the hooks of its declared walking (codegen/models/braun7_control.py): modes, contact logic
 DOUBLE_SUPPORT_BAND = None  # compared with human walking's
@@ -60,7 +69,6 @@ def _readings(args) -> int:
 
 COMMANDS = (Command("readings", "every contact-release reading on every gait, side by side", _readings_arguments,
                     _readings),)
-stride_problem = None  # not yet: its contact modes
 optimize_case, OPTIMIZE_OPTIONS = None, {}  # no optimizer yet (`optimize`)
 
 

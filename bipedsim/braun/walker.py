@@ -440,7 +440,7 @@ class BraunWalk(HybridWalker):
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
         on_step: Callable[[StepRecord], None] | None = None, start: dict | None = None,
-        in_c: bool = True, changes=()) -> WalkResult:
+        in_c: bool = True, changes=(), raw: bool = False) -> WalkResult:
     """Simulate braun7 walking: the case's settings (resolved), physical parameters by name.
 
     start: {"x": state, "states": (right, left)} to start from a state of a walk (a heel
@@ -448,14 +448,17 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     items touching there.  in_c=False runs every step in Python (the reference the C inner
     loop and the feasible reading's C step are tested against).  changes: [(TIME, NAME, VALUE)] of
     CHANGEABLE settings, each applied at the first heel strike at or after TIME (at TIME 0: from
-    the start, step 1)."""
+    the start, step 1).  raw=True returns the engine's bipedsim.hybrid.Result alone, without the
+    analysis (for the stride map's many short walks, stride.py)."""
     t_setup = time.perf_counter()
     check_run_length(steps, duration)
     schedule = ChangeSchedule(changes, SETTINGS, CHANGEABLE)
     t_end = float(duration) if duration is not None else (1e6 if steps is not None else 10.0)
     source = {"from": "rest"}
-    if start is None and settings["init_from"] == "cycle":
-        start, source = cycle_state(case, settings, model_params)
+    if start is None and settings["init_from"] == "cycle":  # the fixed point of `cycle` (stride.py)
+        from .stride import start_on_cycle
+
+        start, source = start_on_cycle(case, settings, model_params)
     elif start is not None:
         source = {"from": "given state"}
     walk = BraunWalk(settings, model_params, in_c, case)
@@ -511,6 +514,8 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
                          h_max=float(settings["h_max"]), on_event=on_event,
                          on_sample=live.sample if live is not None else None)
     wall = time.perf_counter() - t0
+    if raw:
+        return res
     if walk._feasible_steps is not None:  # the QPs solved in C count too
         system.qp_infeasible_calls += walk._feasible_steps.infeasible_calls
         system.qp_worst_violation = max(system.qp_worst_violation, walk._feasible_steps.worst_violation)
@@ -522,21 +527,3 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     result.extra["summary"]["changes"] = schedule.record()
     return result
 
-
-def cycle_state(case: str, settings: dict, model_params: dict) -> tuple[dict, dict]:
-    """The state just after the last right heel strike before init_cycle_time of the case
-    walked from rest under contact_release=desired on flat ground without the push
-    (init_from=cycle; a slope then starts at t = 0, the state kept relative to the ground)."""
-    t_cycle = float(settings["init_cycle_time"])
-    pre = dict(settings) | {"contact_release": "desired", "push_force": 0.0, "slope_deg": 0.0, "slope_start": 0.0,
-                            "init_from": "rest"}
-    res = run(case, pre, model_params, duration=t_cycle)
-    strikes = [ev for ev in res.events if "right" in ev.info.get("heel_strike", ())]
-    if res.status != "walking" or not strikes:
-        raise ValueError(f"init_from=cycle: the contact_release=desired walk of {case} for init_cycle_time="
-                         f"{t_cycle:g} s gave no right heel strike to start from ({res.status}: {res.reason}); "
-                         "use init_from=rest or other settings")
-    ev = strikes[-1]
-    source = {"from": "cycle", "reading": "desired", "t": float(ev.t), "states": list(ev.info["states"]),
-              "x": ev.x_plus.tolist()}
-    return {"x": ev.x_plus, "states": ev.info["states"]}, source

@@ -74,7 +74,13 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
         steps = DEFAULT_STEPS
     walker = OlensekWalker(case, settings, model_params)
     walker.schedule = schedule
-    result = walker.run(steps=steps, duration=duration, on_step=on_step)
+    start, source = {}, {"from": "rest"}
+    if settings["init_from"] == "cycle":  # the fixed point of `cycle` (poincare.py), its memory in the walker
+        from .poincare import start_on_cycle
+
+        start, source = start_on_cycle(walker, case, settings, model_params)
+    result = walker.run(steps=steps, duration=duration, on_step=on_step, **start)
+    result.extra["initial_state_source"] = result.extra["summary"]["initial_state_source"] = source
     result.extra["summary"]["fidelity"] = fidelity.targets(result)  # the gait targets, settled cycle
     return result
 

@@ -58,7 +58,15 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
         raise ValueError("rabbit does not take --at changes yet")
     if steps is None and duration is None:
         steps = DEFAULT_STEPS
-    return RabbitWalker(case, settings, model_params).run(steps=steps, duration=duration, on_step=on_step)
+    walker = RabbitWalker(case, settings, model_params)
+    start, source = {}, {"from": "rest"}
+    if settings["init_from"] == "cycle":  # the fixed point of `cycle` (stride.py): its impact starts the run
+        from .stride import start_on_cycle
+
+        start, source = start_on_cycle(walker, case, settings, model_params)
+    result = walker.run(steps=steps, duration=duration, on_step=on_step, **start)
+    result.extra["initial_state_source"] = result.extra["summary"]["initial_state_source"] = source
+    return result
 
 
 __all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "DOUBLE_SUPPORT_BAND", "MODEL",
