@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -39,18 +40,21 @@ def _params(args) -> int:
     from .cases import all_cases, settings_table, walker_for
     from .model import load_model
 
-    if args.name in model_names():
+    is_model, is_case = args.name in model_names(), args.name in all_cases()
+    if not (is_model or is_case):
+        raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
+                         f"models: {', '.join(model_names())}")
+    if is_case:  # a case may share its model's name (rabbit): then both tables, the case's first
+        print(f"settings of {args.name} (change any with --set NAME=VALUE):")
+        # settings whose value is `auto` follow others: show what they take
+        print(settings_table(args.name).listing(args.name, walker_for(args.name).derived_settings))
+    if is_model:
         model = load_model(args.name)
+        if is_case:
+            print(f"\nparameters of the model {args.name} (change any with --set NAME=VALUE):")
         print(f"{'name':<18} {'default':<12} {'unit':<8} description")
         for k, info in model.parameter_info.items():
             print(f"{k:<18} {info.default:<12.6g} {info.unit:<8} {info.description} ({info.domain})")
-        return 0
-    if args.name not in all_cases():
-        raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
-                         f"models: {', '.join(model_names())}")
-    print(f"settings of {args.name} (change any with --set NAME=VALUE):")
-    # settings whose value is `auto` follow others: show what they take
-    print(settings_table(args.name).listing(args.name, walker_for(args.name).derived_settings))
     return 0
 
 
@@ -426,3 +430,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:  # the second Ctrl-C: abort at once
         print("bipedsim: aborted (second interrupt); nothing more was written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of our output went away (`params case3 | head`): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor one at exit's flush
+        return 128 + signal.SIGPIPE

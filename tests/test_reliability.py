@@ -388,3 +388,22 @@ def test_an_interrupt_does_not_outlive_its_run():
     with hybrid.interruptible():
         hybrid.INTERRUPTS.signal = "SIGINT"  # as the handler does
     assert hybrid.interrupt_requested() is None
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    """`params case3 | head -1`: the reader has gone; no traceback, the shell's SIGPIPE status."""
+    read, write = os.pipe()
+    os.close(read)  # every write to the pipe fails (EPIPE)
+    try:
+        proc = subprocess.run([*PY, "params", "case3"], cwd=ROOT, stdout=write, stderr=subprocess.PIPE, timeout=60)
+    finally:
+        os.close(write)
+    assert proc.returncode == 128 + signal.SIGPIPE and b"Traceback" not in proc.stderr, proc.stderr
+
+
+def test_params_of_a_case_named_as_its_model_lists_both():
+    out = _bs("params", "rabbit")
+    assert out.returncode == 0, out.stderr
+    settings, _, parameters = out.stdout.partition("parameters of the model rabbit")
+    assert "theta_minus" in settings and "alpha_torso_0" in settings
+    assert "torso_mass" in parameters and "femur_inertia" in parameters
