@@ -29,6 +29,8 @@ import numpy as np
 from .generated import ROOT, _sha256, generated_dir, installed, model_entry
 
 CFLAGS = ("-O3", "-fPIC", "-shared")
+# set (to anything): a missing library is an error, never compiled here (a sweep's workers: the sweep built them)
+NO_COMPILE = "BIPEDSIM_NO_COMPILE"
 MAIN, DERIVATIVES = "main", "derivatives"  # the runtime's library; the benchmark's, built on demand
 _c_double_p = ctypes.POINTER(ctypes.c_double)
 _warned_fallback = False
@@ -125,6 +127,10 @@ def compile_source(src: Path, cc: str | None = None) -> Path:
     for d in dirs:
         if verified(d / "lib" / name):
             return d / "lib" / name
+    if os.environ.get(NO_COMPILE):
+        raise BuildError(f"{src.name} has no compiled library in {', '.join(str(d / 'lib') for d in dirs)} and "
+                         f"compiling is off here ({NO_COMPILE} is set, as in a sweep's workers): build it first "
+                         "(`python -m bipedsim build`) where this process finds it (BIPEDSIM_BUILD_DIR)")
     problems = []
     for d in dirs:
         try:
@@ -273,7 +279,7 @@ def load_functions(name: str, backend: str | None = None, library: str = MAIN) -
         try:
             path = shared_library(name, library=library)
         except BuildError as exc:
-            if chosen:  # asked for by name: no silent substitute
+            if chosen or os.environ.get(NO_COMPILE):  # asked for by name, or compiling is off: no silent substitute
                 raise
             if not _warned_fallback:  # chosen automatically (no writable build directory, say): the same functions
                 print(f"bipedsim: {exc}; using CasADi's serialized functions (slower, same numbers)", file=sys.stderr)

@@ -54,16 +54,13 @@ def _params(args) -> int:
 
 
 def _run(args) -> int:
-    from . import analysis, output
-    from .cases import settings_table, walker_for
+    from . import output
+    from .api import plan
     from .hybrid import INTERRUPTS
-    from .settings import ChangeSchedule, parse_assignments, parse_changes
+    from .settings import parse_assignments, parse_changes
 
     _apply_config(args)
-    walker = walker_for(args.case)
-    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
-    changes = args.file_changes + parse_changes(args.at)
-    ChangeSchedule(changes, walker.SETTINGS, walker.CHANGEABLE)  # checked before any work
+    planned = plan(args.case, args.overrides | parse_assignments(args.set), args.file_changes + parse_changes(args.at))
     json_path = output.check_json_path(args.json) if args.json is not None else None
     extras = _field_extras(args)
     run_dir = output.RunDir.open(args.out) if args.out is not None else None  # locked until the end
@@ -90,13 +87,9 @@ def _run(args) -> int:
 
         INTERRUPTS.progress = heartbeat if not bar.disable else None
         with bar:
-            result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
-                                on_step=on_step, changes=changes)
+            walk = planned.run(args.steps, args.duration, on_step=on_step)
         INTERRUPTS.progress = None
-        from .config import run_record
-
-        result.extra["run"] = run_record(args.case, args.steps, args.duration, changes)
-        summary = analysis.summary(result)
+        result, summary = walk.result, walk.summary
         if not args.quiet:
             print(output.summary_text(summary))
         elif result.status != "walking":
@@ -245,27 +238,14 @@ def _readings(args) -> int:
 
 
 def _build(args) -> int:
-    from concurrent.futures import ThreadPoolExecutor
+    from .libraries import build
 
-    from .backend import compiler, shared_library
-    from .generated import check_current
-
-    if compiler() is None:
+    built = build()
+    if built is None:
         print("bipedsim: no C compiler found; the runtime will use CasADi's serialized functions", file=sys.stderr)
         return 0
-    names = model_names()
-    for name in names:
-        check_current(name)
-    from .steploop import library
-    from .walkers import walkers
-
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # one compiler per core
-        # the engine's inner loop, and the walkers' own C (e.g. a feasible step)
-        loops = [pool.submit(build) for build in (library, *(b for w in walkers().values() for b in w.runtime_libraries()))]
-        for name, lib in zip(names, pool.map(shared_library, names)):
-            print(f"{name}: {lib}")
-        for loop in loops:
-            loop.result()
+    for name, lib in built.items():
+        print(f"{name}: {lib}")
     return 0
 
 

@@ -1,0 +1,30 @@
+"""Compiling every library a run needs, in advance: `python -m bipedsim build`, and a sweep before it
+starts (its workers then only load them)."""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+
+def build(models=None) -> dict[str, Path] | None:
+    """Compile the generated models' libraries (all, or `models`), the engine's inner loop and the
+    walkers' own C (e.g. a feasible step), one compiler per core; {model: library path}, or None
+    without a C compiler (the runtime then uses CasADi's serialized functions)."""
+    from .backend import compiler, shared_library
+    from .generated import check_current, model_names
+    from .steploop import library
+    from .walkers import walkers
+
+    if compiler() is None:
+        return None
+    names = list(models or model_names())
+    for name in names:
+        check_current(name)
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        loops = [pool.submit(b) for b in (library, *(b for w in walkers().values() for b in w.runtime_libraries()))]
+        built = dict(zip(names, pool.map(shared_library, names)))
+        for loop in loops:
+            loop.result()
+    return built
