@@ -25,4 +25,21 @@ def cycle(case: str, **settings):
     return _cycle(case, **settings)
 
 
-__all__ = ["Model", "StaleModelError", "__version__", "cycle", "load_model", "model_names"]
+def run(case: str, steps: int | None = None, duration: float | None = None, **settings):
+    """Walk `case` (settings as `--set`, changes=[(TIME, NAME, VALUE)] as `--at`): a bipedsim.api.Walk
+    (summary, trajectories, events, plot(out), save(out)); `python -m bipedsim run CASE`."""
+    from .api import run as _run
+
+    return _run(case, steps, duration, **settings)
+
+
+def sweep(case: str, grid: dict | None = None, **options):
+    """Walk `case` at every point of `grid` ({NAME: "START:STOP:N" | "V1,V2" | values}) and/or `random=N`
+    points in `ranges` ({NAME: (LO, HI)}), in parallel (workers=, dask=), stored in `out` (resume=):
+    a pandas.DataFrame, a row a point; `python -m bipedsim sweep CASE` (bipedsim.sweep.sweep)."""
+    from .sweep import sweep as _sweep
+
+    return _sweep(case, grid, **options)
+
+
+__all__ = ["Model", "StaleModelError", "__version__", "cycle", "load_model", "model_names", "run", "sweep"]

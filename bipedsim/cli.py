@@ -126,6 +126,17 @@ def _cycle(args) -> int:
     return 0 if result.status == "converged" else 3
 
 
+def _sweep(args) -> int:
+    from .settings import parse_assignments
+    from .sweep import Sweep, parse_grid, parse_ranges, report, run_sweep
+
+    spec = Sweep.make(args.case, parse_grid(args.grid), parse_ranges(args.range), args.random, args.seed,
+                      parse_assignments(args.set), args.steps, args.duration, args.cycle)
+    table = run_sweep(spec, args.workers, args.dask, args.out, args.resume, args.plot)
+    print(report(table, args.out))
+    return EXIT_INTERRUPTED if table.attrs["interrupted"] else 0
+
+
 def _apply_config(args) -> None:
     """--config FILE: the case, settings, --at changes and run length from the file (--set wins,
     --steps / --duration replace, --at adds)."""
@@ -342,6 +353,34 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "
                    "max_multiplier, residual, status as JSON")
     p.set_defaults(func=_cycle)
+    p = sub.add_parser("sweep", help="walk a case at every point of a grid or random sample, in parallel, into "
+                       "DIR/results.parquet (resumable) with figures", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="a row a point: its swept settings, the run's summary flattened (status, reason, fall_cause, "
+                              "mean_speed,\n  settled_speed, settled_step_length, settled_cadence, "
+                              "settled_double_support_fraction, ..., wall_time),\n  with --cycle max_multiplier and "
+                              "cycle_status; a failed point is a row with its reason.\n"
+                              "exit codes: 0 every point has a row, 2 bad input (before any point runs), 130 "
+                              "interrupted\n  (the finished points are kept: --resume runs the others). docs/sweeps.md.")
+    p.add_argument("case", help="the case (`python -m bipedsim cases`)")
+    p.add_argument("--grid", action="append", default=[], metavar="NAME=START:STOP:N|NAME=V1,V2,...",
+                   help="a swept setting: N evenly spaced values from START to STOP, or the values listed "
+                        "(repeatable: the grid is their product)")
+    p.add_argument("--random", type=int, metavar="N", help="N random points, uniform in the --range boxes")
+    p.add_argument("--range", action="append", default=[], metavar="NAME=LO:HI", help="a randomly swept setting")
+    p.add_argument("--seed", type=int, default=0, help="the random points' seed (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a setting for every point")
+    p.add_argument("--steps", type=int, help="steps to walk at each point")
+    p.add_argument("--duration", type=float, help="simulated seconds to walk at each point")
+    p.add_argument("--cycle", action="store_true", help="also find each point's periodic gait: max_multiplier")
+    p.add_argument("--workers", type=int, help="worker processes (default: the cores; 1: in this process)")
+    p.add_argument("--dask", metavar="ADDRESS|local", help="run on the dask cluster at ADDRESS, or on a "
+                   "LocalCluster of --workers processes")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep.json, results.parquet, parts/, figures")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in DIR: only points without a row run")
+    p.add_argument("--plot", action="append", metavar="QUANTITY", help="a column to draw (repeatable; default "
+                   "settled_speed, settled_step_length, settled_cadence, cost_of_transport, max_multiplier, "
+                   "those the table has)")
+    p.set_defaults(func=_sweep)
     p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
     p.set_defaults(func=_cases)
     p = sub.add_parser("trends", help="olensek8: the paper's trends across case1..case7 on settled cycles")

@@ -191,6 +191,18 @@ def write_run(result: WalkResult, summary: dict, out: Path) -> list[Path]:
     return [out / k for k in RUN_FILES]
 
 
+def lock_directory(path: Path, what: str) -> int:
+    """An exclusive lock on directory `path`, held until os.close(fd) (or the process ends); a
+    ValueError if another bipedsim process holds it."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise ValueError(f"{what} is in use by another bipedsim run: wait for it or give another directory") from None
+    return fd
+
+
 class RunDir:
     """An --out directory for one run: checked and locked before the run, replaced after it."""
 
@@ -213,13 +225,7 @@ class RunDir:
             raise ValueError(f"--out {arg!r} is a non-empty directory that is not a bipedsim run directory "
                              f"(it holds {', '.join(entries[:3])}{', ...' if len(entries) > 3 else ''}): "
                              "give a new or empty directory, or a previous run's")
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise ValueError(f"--out {arg!r} is in use by another bipedsim run: wait for it or give another "
-                             "directory") from None
+        fd = lock_directory(path, f"--out {arg!r}")
         for e in os.listdir(path):  # what a killed run left behind
             if e.startswith(".staging-"):
                 shutil.rmtree(path / e, ignore_errors=True)
