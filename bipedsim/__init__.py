@@ -36,8 +36,8 @@ def run(case: str, steps: int | None = None, duration: float | None = None, **se
 def sweep(case: str, grid: dict | None = None, **options):
     """Walk `case` at every point of `grid` ({NAME: "START:STOP:N" | "V1,V2" | values}) and/or `random=N`
     points in `ranges` ({NAME: (LO, HI)}), in parallel (workers=, dask=), stored in `out` (resume=):
-    a pandas.DataFrame, a row a point; `python -m bipedsim sweep CASE` (bipedsim.sweep.sweep)."""
-    from .sweep import sweep as _sweep
+    a pandas.DataFrame, a row a point; `python -m bipedsim sweep CASE` (bipedsim.sweeps.sweep)."""
+    from .sweeps import sweep as _sweep
 
     return _sweep(case, grid, **options)
 

@@ -128,7 +128,7 @@ def _cycle(args) -> int:
 
 def _sweep(args) -> int:
     from .settings import parse_assignments
-    from .sweep import Sweep, parse_grid, parse_ranges, report, run_sweep
+    from .sweeps import Sweep, parse_grid, parse_ranges, report, run_sweep
 
     spec = Sweep.make(args.case, parse_grid(args.grid), parse_ranges(args.range), args.random, args.seed,
                       parse_assignments(args.set), args.steps, args.duration, args.cycle)

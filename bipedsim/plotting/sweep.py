@@ -1,4 +1,4 @@
-"""Figures of a sweep (bipedsim/sweep.py): one summary quantity a figure, `DIR/<quantity>.png`.
+"""Figures of a sweep (bipedsim/sweeps.py): one summary quantity a figure, `DIR/<quantity>.png`.
 
 Over one swept setting: the quantity against it (walking points joined), and over two: a heat map
 on the grid (a scatter for random points), the other settings' values each a line / a panel

@@ -1,5 +1,6 @@
 """Parameter sweeps: every point of a grid or a random sample walked in parallel, into a table that
-grows as points finish and resumes where an interrupted sweep stopped.
+grows as points finish and resumes where an interrupted sweep stopped.  (The module is `sweeps`:
+`bipedsim.sweep` is the function.)
 
     python -m bipedsim sweep case3 --grid v_gait_d=0.8:1.2:5 --grid q_T_d=0,0.05 --out out/sweep
     bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.2:5"}, workers=2, out="out/sweep")   # a DataFrame
@@ -573,7 +574,7 @@ class SweepDir:
             out = {r["key"]: r for r in pq.read_table(self.path / self.RESULTS).to_pylist()}
         for part in sorted(self.parts.glob("*.parquet")) if self.parts.is_dir() else ():
             out |= {r["key"]: r for r in pq.read_table(part).to_pylist()}
-        return {k: {c: v for c, v in r.items() if v is not None} for k, r in out.items()}  # null: not in the row
+        return out
 
     def add(self, row: dict) -> None:
         """One finished point, atomically: parts/<key>.parquet."""
