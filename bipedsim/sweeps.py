@@ -55,7 +55,7 @@ SKIPPED_KEYS = ("model", "case", "per_step", "human_comparison", "bipedsim")
 FIRST_COLUMNS = ("status", "reason", "fall_cause", "steps", "simulated_time", "mean_speed", "settled_speed",
                  "settled_step_length", "settled_cadence", "settled_double_support_fraction",
                  "settled_periodicity_residual", "cost_of_transport", "max_multiplier", "cycle_status",
-                 "cycle_residual", "wall_time", "point_wall_time")
+                 "cycle_residual", "wall_time", "point_wall_time", "point_cpu_time")
 LAST_COLUMNS = ("warnings", "worker", "session", "key")
 
 
@@ -281,7 +281,7 @@ def run_point(task: dict) -> dict:
     status "error" with its reason; a run ended by an interrupt has status "interrupted" (not kept)."""
     from .api import plan
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     row = dict(task["swept"])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -296,7 +296,9 @@ def run_point(task: dict) -> dict:
     if interrupt_requested():
         row["status"] = INTERRUPTED
     messages = list(dict.fromkeys(str(w.message) for w in caught))
-    return row | {"point_wall_time": time.perf_counter() - t0, "warnings": "; ".join(messages) or None,
+    # the point's wall and CPU time in its worker: their ratio shows how much CPU the machine gave it
+    return row | {"point_wall_time": time.perf_counter() - t0, "point_cpu_time": time.process_time() - cpu0,
+                  "warnings": "; ".join(messages) or None,
                   "worker": f"{socket.gethostname()}:{os.getpid()}", "key": task["key"]}
 
 

@@ -23,7 +23,7 @@ from bipedsim.cli import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # columns that differ between identical runs: where and how long
-VARYING = ("worker", "point_wall_time", "wall_time", "setup_time", "realtime_factor", "session", "cycle_wall_time")
+VARYING = ("worker", "point_wall_time", "point_cpu_time", "wall_time", "setup_time", "realtime_factor", "session", "cycle_wall_time")
 
 
 def test_grid_points():
