@@ -65,13 +65,11 @@ def lines(df, x: str, q: str, by: list[str], out: Path) -> Path:
     return path
 
 
-def heat_map(df, x: str, y: str, q: str, out: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+def _heat(fig, ax, df, x: str, y: str, q: str) -> None:
     xs, ys = np.sort(df[x].unique()), np.sort(df[y].unique())
     walking = df["status"] == "walking"
-    on_grid = len(xs) * len(ys) == len(df)
     vals = df[q].where(walking).astype(float)
-    if on_grid:
+    if len(xs) * len(ys) == len(df):  # a grid
         grid = np.full((len(ys), len(xs)), np.nan)
         grid[np.searchsorted(ys, df[y]), np.searchsorted(xs, df[x])] = vals
         m = ax.pcolormesh(_edges(xs.astype(float)), _edges(ys.astype(float)), np.ma.masked_invalid(grid),
@@ -82,14 +80,26 @@ def heat_map(df, x: str, y: str, q: str, out: Path) -> Path:
     _marks(ax, df[x], df[y], df["status"])
     ax.set_xlabel(x)
     ax.set_ylabel(y)
-    ax.set_title(f"{df.attrs.get('case', '')} {q}".strip())
+    ax.set_title(f"{df.attrs.get('case', '')} {q}".strip(), fontsize=10)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper right")
+
+
+def heat_map(df, x: str, y: str, q: str, out: Path) -> Path:
+    return maps(df, x, y, [q], out / f"{q}.png")
+
+
+def maps(df, x: str, y: str, quantities: list[str], path: Path, title: str | None = None) -> Path:
+    """Heat maps of `quantities` side by side over settings x and y, in one file."""
+    fig, axes = plt.subplots(1, len(quantities), figsize=(6 * len(quantities), 4.5), squeeze=False)
+    for ax, q in zip(axes[0], quantities):
+        _heat(fig, ax, df, x, y, q)
+    if title:
+        fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    path = out / f"{q}.png"
     fig.savefig(path, dpi=90)
     plt.close(fig)
-    return path
+    return Path(path)
 
 
 def figures(df, swept: list[str], quantities: list[str], out: Path) -> list[Path]:
