@@ -82,6 +82,7 @@ def test_failed_point_is_a_row(tmp_path):
     assert df["steps"][0] == 3 and np.isnan(df["steps"][1])
     stored = __import__("pandas").read_parquet(tmp_path / "s" / "results.parquet")
     assert list(stored["status"]) == ["walking", "error"] and not list((tmp_path / "s" / "parts").iterdir())
+    assert (tmp_path / "s" / "settled_speed.png").is_file()  # a line over v_gait_d, the failed point marked
 
 
 def _crashing_task(task):
@@ -129,6 +130,7 @@ def test_process_pool_and_local_cluster_give_the_serial_table(serial_table, tmp_
     pooled = bipedsim.sweep("case3", grid=grid, steps=8, workers=2, progress=False, out=tmp_path / "pool")
     assert pooled.attrs["engine"].startswith("process pool") and pooled["worker"].nunique() == 2
     _same(table, pooled)
+    assert {Path(p).name for p in pooled.attrs["figures"]} >= {"settled_speed.png", "settled_cadence.png"}  # maps
     clustered = bipedsim.sweep("case3", grid=grid, steps=8, workers=2, dask="local", progress=False)
     assert clustered.attrs["engine"].startswith("dask LocalCluster")
     _same(table, clustered)
@@ -138,7 +140,7 @@ def test_resume_after_sigint_reruns_nothing_finished(tmp_path):
     """A sweep interrupted half-way (SIGINT) keeps its finished points (exit 130); --resume runs
     only the others: counted by the session that ran each row."""
     out = tmp_path / "s"
-    cmd = [sys.executable, "-m", "bipedsim", "sweep", "case3", "--grid", "v_gait_d=0.8:1.1:12", "--steps", "30",
+    cmd = [sys.executable, "-m", "bipedsim", "sweep", "case3", "--grid", "v_gait_d=0.8:1.1:16", "--steps", "30",
            "--workers", "2", "--out", str(out)]
     env = os.environ | {"PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -153,23 +155,24 @@ def test_resume_after_sigint_reruns_nothing_finished(tmp_path):
     assert proc.returncode == 130, err
     first = __import__("pandas").read_parquet(out / "results.parquet")
     k = len(first)
-    assert 3 <= k < 12 and set(first["session"]) == {0}
-    assert main(["sweep", "case3", "--grid", "v_gait_d=0.8:1.1:12", "--steps", "30", "--workers", "2", "--out",
+    assert 3 <= k < 16 and set(first["session"]) == {0}
+    assert main(["sweep", "case3", "--grid", "v_gait_d=0.8:1.1:16", "--steps", "30", "--workers", "2", "--out",
                  str(out), "--resume"]) == 0
     final = __import__("pandas").read_parquet(out / "results.parquet")
-    assert len(final) == 12 and final["key"].is_unique
-    assert (final["session"] == 0).sum() == k and (final["session"] == 1).sum() == 12 - k  # nothing finished re-ran
+    assert len(final) == 16 and final["key"].is_unique
+    assert (final["session"] == 0).sum() == k and (final["session"] == 1).sum() == 16 - k  # nothing finished re-ran
     sessions = json.loads((out / "sweep.json").read_text())["sessions"]
-    assert [s["ran"] for s in sessions] == [k, 12 - k] and sessions[1]["skipped"] == k
+    assert [s["ran"] for s in sessions] == [k, 16 - k] and sessions[1]["skipped"] == k
+    assert sessions[0]["interrupted"] and not sessions[1]["interrupted"]
     kept = first.set_index("key")
     assert (final.set_index("key").loc[kept.index, "settled_speed"] == kept["settled_speed"]).all()
     # a finished sweep resumed runs nothing; another sweep's definition is refused
-    assert bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.1:12"}, steps=30, out=out, resume=True,
+    assert bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.1:16"}, steps=30, out=out, resume=True,
                           progress=False).attrs["ran"] == 0
     with pytest.raises(ValueError, match="other steps"):
-        bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.1:12"}, steps=20, out=out, resume=True)
+        bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.1:16"}, steps=20, out=out, resume=True)
     with pytest.raises(ValueError, match="holds a sweep already"):
-        bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.1:12"}, steps=30, out=out)
+        bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.1:16"}, steps=30, out=out)
 
 
 def test_workers_compile_nothing(tmp_path):

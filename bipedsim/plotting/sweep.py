@@ -81,8 +81,8 @@ def _heat(fig, ax, df, x: str, y: str, q: str) -> None:
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     ax.set_title(f"{df.attrs.get('case', '')} {q}".strip(), fontsize=10)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, loc="upper right")
+    if ax.get_legend_handles_labels()[0]:  # below the map, not over its cells
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
 
 
 def heat_map(df, x: str, y: str, q: str, out: Path) -> Path:
@@ -97,7 +97,7 @@ def maps(df, x: str, y: str, quantities: list[str], path: Path, title: str | Non
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
 
