@@ -431,9 +431,9 @@ class Dask:
     """A dask.distributed cluster through its concurrent.futures-style Client: an existing one at
     `address`, or (address "local") a LocalCluster of `workers` single-threaded worker processes."""
 
-    def __init__(self, address: str, workers: int, model: str):
+    def __init__(self, address: str, workers: int, model: str, task=None):
         _require("distributed", "--dask")
-        self.address, self.workers, self.model = address, workers, model
+        self.address, self.workers, self.model, self.task = address, workers, model, task or _dask_task
         self.name = (f"dask LocalCluster ({workers} worker processes)" if address == "local"
                      else f"dask cluster at {address}")
 
@@ -441,6 +441,7 @@ class Dask:
         import logging
 
         from distributed import Client, LocalCluster, wait
+        from distributed.scheduler import KilledWorker
 
         cluster = None
         if self.address == "local":
@@ -454,7 +455,7 @@ class Dask:
                 raise ValueError(f"--dask {self.address}: cannot connect ({exc})") from None
         try:
             self._check(client)
-            futures = {client.submit(_dask_task, t, key=f"bipedsim-sweep-{t['key']}", pure=False): t for t in tasks}
+            futures = {client.submit(self.task, t, key=f"bipedsim-sweep-{t['key']}", pure=False): t for t in tasks}
             while futures:
                 if interrupt_requested():
                     client.cancel(list(futures))
@@ -467,12 +468,13 @@ class Dask:
                     task = futures.pop(f)
                     if f.status == "finished":
                         on_row(f.result())
-                    elif f.status == "error":
+                    elif f.status == "error":  # run_point catches the run's errors: this is the worker's
                         exc = f.exception()
-                        why = (f"the worker process died running this point ({exc})" if type(exc).__name__ ==
-                               "KilledWorker" else f"{type(exc).__name__}: {exc}")
-                        on_row(crashed_row(task, why) if type(exc).__name__ == "KilledWorker"
-                               else dict(task["swept"]) | {"status": "error", "reason": why, "key": task["key"]})
+                        if isinstance(exc, KilledWorker):  # it died each time the scheduler retried the point
+                            on_row(crashed_row(task, f"the worker process died running this point ({exc})"))
+                        else:
+                            on_row(dict(task["swept"]) | {"status": "error", "reason": f"{type(exc).__name__}: {exc}",
+                                                          "key": task["key"]})
         finally:
             client.close()
             if cluster is not None:

@@ -101,6 +101,20 @@ def test_a_worker_crash_is_a_row():
     assert all(by[i]["status"] == "walking" for i in (0, 1, 3, 4))
 
 
+@pytest.mark.slow
+def test_a_dask_worker_crash_is_a_row():
+    """On a LocalCluster, a point that kills its worker (no retries allowed) is a row of status crashed."""
+    dask = pytest.importorskip("dask")
+    tasks = [{"key": f"k{i}", "swept": {"i": i}} for i in range(4)]
+    rows = []
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        sw.Dask("local", 2, "olensek8", task=_crashing_task).run(tasks, rows.append)
+    by = {r["i"]: r for r in rows}
+    assert sorted(by) == [0, 1, 2, 3] and len(rows) == 4
+    assert by[2]["status"] == sw.CRASHED and "died" in by[2]["reason"]
+    assert all(by[i]["status"] == "walking" for i in (0, 1, 3))
+
+
 @pytest.fixture(scope="module")
 def serial_table():
     grid = {"v_gait_d": "0.9,1.0", "q_T_d": "0,0.05"}
@@ -190,7 +204,11 @@ def test_api_run(tmp_path):
     traj = walk.trajectories()
     assert traj["t"].shape == traj["xH"].shape == (len(walk.t),) and walk.events
     assert walk.summary["steps"] == 4 and walk.summary["settled"]["speed"] > 0
-    written = walk.plot(tmp_path / "fig")
-    assert written and all(p.suffix == ".png" and p.stat().st_size > 0 for p in written)
+    written = walk.save(tmp_path / "run")  # as `run --out`: the data, then the figures (what plot() draws)
+    assert {"trajectory.npz", "summary.json", "settings.json"} <= {p.name for p in written}
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["settled"]["speed"] == \
+        walk.summary["settled"]["speed"]
+    figures = walk.plot(tmp_path / "fig")
+    assert figures and {p.name for p in figures} <= {p.name for p in written}
     with pytest.raises(ValueError, match="v_gait_d"):
         bipedsim.run("case3", steps=4, v_gait_d=-1)
