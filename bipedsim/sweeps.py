@@ -348,7 +348,15 @@ def worker_check(model: str) -> dict:
 
 # --- engines ----------------------------------------------------------------------------------
 
-class Serial:
+class _Local:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+
+class Serial(_Local):
     """Every point in this process, in turn."""
 
     name = "serial (this process)"
@@ -360,7 +368,7 @@ class Serial:
             on_row(run_point(task))
 
 
-class Pool:
+class Pool(_Local):
     """A concurrent.futures.ProcessPoolExecutor of `workers` processes (fork where there is one: the
     workers start with this process's loaded libraries).  At most `workers` points are in flight, so a
     worker that dies (a crash breaks the whole pool) leaves few suspects: each is run again alone, and
@@ -437,48 +445,59 @@ class Dask:
         self.name = (f"dask LocalCluster ({workers} worker processes)" if address == "local"
                      else f"dask cluster at {address}")
 
-    def run(self, tasks, on_row) -> None:
+    def __enter__(self):
+        """Connect (or start the LocalCluster) and check every worker: before the sweep writes anything."""
         import logging
 
-        from distributed import Client, LocalCluster, wait
-        from distributed.scheduler import KilledWorker
+        from distributed import Client, LocalCluster
 
-        cluster = None
+        self.cluster = None
         if self.address == "local":
-            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
-            client = Client(cluster)
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                        dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
         else:
             try:
-                client = Client(self.address, timeout="20s")
+                self.client = Client(self.address, timeout="20s")
             except (OSError, TimeoutError) as exc:
                 raise ValueError(f"--dask {self.address}: cannot connect ({exc})") from None
         try:
-            self._check(client)
-            futures = {client.submit(self.task, t, key=f"bipedsim-sweep-{t['key']}", pure=False): t for t in tasks}
-            while futures:
-                if interrupt_requested():
-                    client.cancel(list(futures))
-                    return
-                try:
-                    done, _ = wait(list(futures), timeout=0.2, return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    continue
-                for f in done:
-                    task = futures.pop(f)
-                    if f.status == "finished":
-                        on_row(f.result())
-                    elif f.status == "error":  # run_point catches the run's errors: this is the worker's
-                        exc = f.exception()
-                        if isinstance(exc, KilledWorker):  # it died each time the scheduler retried the point
-                            on_row(crashed_row(task, f"the worker process died running this point ({exc})"))
-                        else:
-                            on_row(dict(task["swept"]) | {"status": "error", "reason": f"{type(exc).__name__}: {exc}",
-                                                          "key": task["key"]})
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            self._check(self.client)
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def run(self, tasks, on_row) -> None:
+        from distributed import wait
+        from distributed.scheduler import KilledWorker
+
+        client = self.client
+        futures = {client.submit(self.task, t, key=f"bipedsim-sweep-{t['key']}", pure=False): t for t in tasks}
+        while futures:
+            if interrupt_requested():
+                client.cancel(list(futures))
+                return
+            try:
+                done, _ = wait(list(futures), timeout=0.2, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for f in done:
+                task = futures.pop(f)
+                if f.status == "finished":
+                    on_row(f.result())
+                elif f.status == "error":  # run_point catches the run's errors: this is the worker's
+                    exc = f.exception()
+                    if isinstance(exc, KilledWorker):  # it died each time the scheduler retried the point
+                        on_row(crashed_row(task, f"the worker process died running this point ({exc})"))
+                    else:
+                        on_row(dict(task["swept"]) | {"status": "error", "reason": f"{type(exc).__name__}: {exc}",
+                                                      "key": task["key"]})
 
     def _check(self, client) -> None:
         """Every worker loads the libraries without compiling, with the generated model we have."""
@@ -523,17 +542,37 @@ class SweepDir:
         self._new_parts = 0
 
     @classmethod
-    def open(cls, arg, definition: dict, resume: bool) -> "SweepDir":
-        from .output import _check_writable_dir, lock_directory
-
+    def check(cls, arg, definition: dict, resume: bool) -> None:
+        """--out DIR checked, nothing made or locked (before the engine starts)."""
         if not str(arg).strip():
             raise ValueError("--out '' names no directory: give one, e.g. --out out/sweep")
         path = Path(arg)
         if path.exists() and not path.is_dir():
             raise ValueError(f"--out {arg}: an existing file, not a directory")
+        cls._manifest(arg, path, definition, resume)
+
+    @classmethod
+    def open(cls, arg, definition: dict, resume: bool) -> "SweepDir":
+        """--out DIR checked, made and locked; its sweep.json to continue, or a new one."""
+        from .output import _check_writable_dir, lock_directory
+
+        cls.check(arg, definition, resume)
+        path = Path(arg)
         _check_writable_dir(path, f"--out {arg}")
+        fd = lock_directory(path, f"--out {arg}")
+        try:
+            manifest = cls._manifest(arg, path, definition, resume)  # again, now that it is ours
+        except BaseException:
+            os.close(fd)
+            raise
+        return cls(path, fd, manifest)
+
+    @classmethod
+    def _manifest(cls, arg, path: Path, definition: dict, resume: bool) -> dict:
+        """The sweep.json of DIR to continue (--resume, the same definition) or a new one (a new or empty
+        DIR, with or without --resume)."""
         manifest_path = path / cls.MANIFEST
-        entries = [e for e in os.listdir(path) if not e.startswith(".")]
+        entries = [e for e in os.listdir(path) if not e.startswith(".")] if path.is_dir() else []
         if manifest_path.is_file():
             try:
                 manifest = json.loads(manifest_path.read_text())
@@ -551,8 +590,7 @@ class SweepDir:
             raise ValueError(f"--out {arg} is a non-empty directory that is not a sweep's: give a new or empty one")
         else:
             manifest = {"definition": definition, "sessions": []}
-        fd = lock_directory(path, f"--out {arg}")
-        return cls(path, fd, manifest)
+        return manifest
 
     def start_session(self, info: dict) -> int:
         from . import __version__
@@ -633,13 +671,22 @@ def run_sweep(spec: Sweep, workers=None, dask=None, out=None, resume=False, plot
     """Run the points of `spec` without a row yet (all without --out); the table (a DataFrame) of every
     row, with attrs "ran" (points run now), "skipped" (rows found), "interrupted", "engine", "figures"."""
     from .libraries import build
-    from .output import progress
 
     _require("pandas", "sweep")
     _require("pyarrow", "sweep")
     if resume and out is None:
         raise ValueError("--resume continues the sweep in --out DIR: give it")
+    if out is not None:
+        SweepDir.check(out, spec.definition, resume)
     runner = engine(workers, dask, spec.model)
+    build([spec.model])  # before the sweep: the workers only load the libraries
+    with runner:  # a cluster connected and its workers checked before anything is written
+        return _run(spec, runner, out, resume, plot, show_progress)
+
+
+def _run(spec: Sweep, runner, out, resume, plot, show_progress):
+    from .output import progress
+
     store = SweepDir.open(out, spec.definition, resume) if out is not None else None
     rows, to_run = {}, spec.tasks
     try:
@@ -647,15 +694,16 @@ def run_sweep(spec: Sweep, workers=None, dask=None, out=None, resume=False, plot
             rows = {k: r for k, r in store.rows().items() if r.get("status") != CRASHED}
             to_run = [t for t in spec.tasks if t["key"] not in rows]
         skipped = len(spec.tasks) - len(to_run)
-        if to_run:
-            build([spec.model])  # before the sweep: the workers only load the libraries
         session = store.start_session({"engine": runner.name, "points": len(spec.tasks), "skipped": skipped,
                                        "swept": spec.swept}) if store is not None else 0
         counts = {"fell": 0, "failed": 0}
         ran = 0
-        bar = progress(total=len(to_run), desc=f"sweep {spec.case}", unit=" points")
-        if not show_progress:
-            bar.disable = True
+        if show_progress:  # on a terminal (stderr): count, falls, failures, time left
+            bar = progress(total=len(to_run), desc=f"sweep {spec.case}", unit=" points")
+        else:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(to_run), disable=True)
 
         def on_row(row):
             nonlocal ran
