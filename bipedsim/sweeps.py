@@ -451,10 +451,15 @@ class Dask:
 
         from distributed import Client, LocalCluster
 
+        import dask
+
         self.cluster = None
         if self.address == "local":
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+            # one point a worker at a time (no point queued behind a running one): a worker that dies
+            # takes only its own point with it (the scheduler retries it, then calls it KilledWorker)
+            with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         else:
             try:

@@ -94,7 +94,8 @@ def _crashing_task(task):
 def test_a_worker_crash_is_a_row():
     tasks = [{"key": f"k{i}", "swept": {"i": i}} for i in range(5)]
     rows = []
-    sw.Pool(2, task=_crashing_task).run(tasks, rows.append)
+    with sw.Pool(2, task=_crashing_task) as pool:
+        pool.run(tasks, rows.append)
     by = {r["i"]: r for r in rows}
     assert sorted(by) == [0, 1, 2, 3, 4] and len(rows) == 5  # every point once
     assert by[2]["status"] == sw.CRASHED and "died" in by[2]["reason"]
@@ -103,16 +104,23 @@ def test_a_worker_crash_is_a_row():
 
 @pytest.mark.slow
 def test_a_dask_worker_crash_is_a_row():
-    """On a LocalCluster, a point that kills its worker (no retries allowed) is a row of status crashed."""
-    dask = pytest.importorskip("dask")
+    """On a LocalCluster, a point that kills its worker (no retries allowed) is a row of status crashed.
+    A point the scheduler had given the same worker dies with it (dask's KilledWorker counts it too):
+    it is crashed as well, and a --resume runs it again."""
+    pytest.importorskip("distributed")  # before config.set: its defaults are dask's config from then on
+    import dask
+
     tasks = [{"key": f"k{i}", "swept": {"i": i}} for i in range(4)]
     rows = []
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        sw.Dask("local", 2, "olensek8", task=_crashing_task).run(tasks, rows.append)
+        with sw.Dask("local", 2, "olensek8", task=_crashing_task) as cluster:
+            cluster.run(tasks, rows.append)
     by = {r["i"]: r for r in rows}
     assert sorted(by) == [0, 1, 2, 3] and len(rows) == 4
     assert by[2]["status"] == sw.CRASHED and "died" in by[2]["reason"]
-    assert all(by[i]["status"] == "walking" for i in (0, 1, 3))
+    others = [by[i] for i in (0, 1, 3)]
+    assert all(r["status"] == "walking" or (r["status"] == sw.CRASHED and "died" in r["reason"]) for r in others)
+    assert any(r["status"] == "walking" for r in others)  # the cluster went on after the crash
 
 
 @pytest.fixture(scope="module")
