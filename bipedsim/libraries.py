@@ -8,11 +8,12 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 
-def build(models=None) -> dict[str, Path] | None:
+def build(models=None, derivatives: bool = False) -> dict[str, Path] | None:
     """Compile the generated models' libraries (all, or `models`), the engine's inner loop and the
     walkers' own C (e.g. a feasible step), one compiler per core; {model: library path}, or None
-    without a C compiler (the runtime then uses CasADi's serialized functions)."""
-    from .backend import compiler, shared_library
+    without a C compiler (the runtime then uses CasADi's serialized functions).  derivatives: the
+    models' derivatives libraries too (the compiled sensitivities a cycle's Newton steps use)."""
+    from .backend import DERIVATIVES, compiler, shared_library
     from .generated import check_current, model_names
     from .steploop import library
     from .walkers import walkers
@@ -24,6 +25,8 @@ def build(models=None) -> dict[str, Path] | None:
         check_current(name)
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         loops = [pool.submit(b) for b in (library, *(b for w in walkers().values() for b in w.runtime_libraries()))]
+        if derivatives:
+            loops += [pool.submit(shared_library, name, library=DERIVATIVES) for name in names]
         built = dict(zip(names, pool.map(shared_library, names)))
         for loop in loops:
             loop.result()

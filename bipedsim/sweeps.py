@@ -259,7 +259,7 @@ def flatten(summary: dict, prefix: str = "") -> dict:
 
 def fall_cause(status: str, reason: str) -> str | None:
     """What ended a fall: the reason after its time and step ("t = 1.68 s, step 3 (ss_left): CAUSE")."""
-    return reason.partition(": ")[2] or reason if status == "fell" else None
+    return (reason.partition(": ")[2] or reason) if status == "fell" else None
 
 
 def cycle_row(case: str, overrides: dict) -> dict:
@@ -326,10 +326,11 @@ def _dask_task(task: dict) -> dict:
     return run_point(task)
 
 
-def worker_check(model: str) -> dict:
-    """On a worker, before any point: load `model`, the engine's loop and the walker's own C without
-    compiling; {"error": why} or {"provenance": the generated model's digests}."""
-    from .backend import NO_COMPILE
+def worker_check(model: str, derivatives: bool = False) -> dict:
+    """On a worker, before any point: load `model` (with `derivatives`, its derivatives library too),
+    the engine's loop and the walker's own C without compiling; {"error": why} or {"provenance": the
+    generated model's digests}."""
+    from .backend import DERIVATIVES, NO_COMPILE, load_functions
     from .generated import provenance
     from .model import load_model
     from .steploop import library
@@ -338,6 +339,8 @@ def worker_check(model: str) -> dict:
     os.environ[NO_COMPILE] = "1"
     try:
         load_model(model)
+        if derivatives:
+            load_functions(model, None, DERIVATIVES)
         library()
         for build in walker_of_model(model).runtime_libraries():
             build()
@@ -439,9 +442,10 @@ class Dask:
     """A dask.distributed cluster through its concurrent.futures-style Client: an existing one at
     `address`, or (address "local") a LocalCluster of `workers` single-threaded worker processes."""
 
-    def __init__(self, address: str, workers: int, model: str, task=None):
+    def __init__(self, address: str, workers: int, model: str, task=None, derivatives: bool = False):
         _require("distributed", "--dask")
         self.address, self.workers, self.model, self.task = address, workers, model, task or _dask_task
+        self.derivatives = derivatives  # the workers need the derivatives library too (--cycle)
         self.name = (f"dask LocalCluster ({workers} worker processes)" if address == "local"
                      else f"dask cluster at {address}")
 
@@ -509,7 +513,7 @@ class Dask:
         from .generated import provenance
 
         ours = _jsonable(provenance(self.model))
-        for worker, answer in client.run(worker_check, self.model).items():
+        for worker, answer in client.run(worker_check, self.model, self.derivatives).items():
             if "error" in answer:
                 raise ValueError(f"dask worker {worker} cannot run {self.model}: {answer['error']} (README: a "
                                  "cluster's workers)")
@@ -520,7 +524,7 @@ class Dask:
                                  f"than this one ({ours.get('version')}, {str(ours.get('manifest_sha256'))[:12]})")
 
 
-def engine(workers: int | None, dask: str | None, model: str):
+def engine(workers: int | None, dask: str | None, model: str, cycle: bool = False):
     """The engine for --workers / --dask (checked)."""
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
         raise ValueError(f"--workers takes a whole number >= 1, got {workers!r}")
@@ -529,7 +533,7 @@ def engine(workers: int | None, dask: str | None, model: str):
             raise ValueError("--dask takes a scheduler address (tcp://host:8786) or `local`")
         if dask != "local" and workers is not None:
             raise ValueError("--workers is for a local engine; a dask cluster at an address has its own workers")
-        return Dask(str(dask), int(workers or os.cpu_count() or 1), model)
+        return Dask(str(dask), int(workers or os.cpu_count() or 1), model, derivatives=cycle)
     workers = int(workers or os.cpu_count() or 1)
     return Serial() if workers == 1 else Pool(workers)
 
@@ -683,8 +687,8 @@ def run_sweep(spec: Sweep, workers=None, dask=None, out=None, resume=False, plot
         raise ValueError("--resume continues the sweep in --out DIR: give it")
     if out is not None:
         SweepDir.check(out, spec.definition, resume)
-    runner = engine(workers, dask, spec.model)
-    build([spec.model])  # before the sweep: the workers only load the libraries
+    runner = engine(workers, dask, spec.model, spec.cycle)
+    build([spec.model], derivatives=spec.cycle)  # before the sweep: the workers only load the libraries
     with runner:  # a cluster connected and its workers checked before anything is written
         return _run(spec, runner, out, resume, plot, show_progress)
 
