@@ -36,8 +36,10 @@ import math
 import os
 import signal
 import socket
+import threading
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -438,6 +440,21 @@ class Pool(_Local):
                     return
 
 
+@contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the LocalCluster starts its processes: they keep ignoring it (an ignored
+    signal survives exec), so a Ctrl-C on the terminal is the sweep's to handle, not a traceback in
+    each worker.  (A Ctrl-C in these few seconds is lost.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+
+
 class Dask:
     """A dask.distributed cluster through its concurrent.futures-style Client: an existing one at
     `address`, or (address "local") a LocalCluster of `workers` single-threaded worker processes."""
@@ -461,7 +478,7 @@ class Dask:
         if self.address == "local":
             # one point a worker at a time (no point queued behind a running one): a worker that dies
             # takes only its own point with it (the scheduler retries it, then calls it KilledWorker)
-            with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}), _sigint_ignored():
                 self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                             dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
