@@ -159,25 +159,28 @@ def test_process_pool_and_local_cluster_give_the_serial_table(serial_table, tmp_
 
 
 def test_resume_after_sigint_reruns_nothing_finished(tmp_path):
-    """A sweep interrupted half-way (SIGINT) keeps its finished points (exit 130); --resume runs
-    only the others: counted by the session that ran each row."""
+    """A sweep interrupted half-way (SIGINT to it and its workers, as Ctrl-C) keeps its finished
+    points (exit 130); --resume runs only the others: counted by the session that ran each row."""
     out = tmp_path / "s"
     cmd = [sys.executable, "-m", "bipedsim", "sweep", "case3", "--grid", "v_gait_d=0.8:1.1:16", "--steps", "30",
            "--workers", "2", "--out", str(out)]
     env = os.environ | {"PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         parts = list((out / "parts").glob("*.parquet")) if (out / "parts").is_dir() else []
         if len(parts) >= 3:
             break
         time.sleep(0.01)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C on a terminal: the sweep and its workers
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     first = __import__("pandas").read_parquet(out / "results.parquet")
     k = len(first)
     assert 3 <= k < 16 and set(first["session"]) == {0}
+    # the runs the Ctrl-C cut short in the workers are not kept: every row is a whole run
+    assert set(first["status"]) <= {"walking", "fell"} and (first["steps"][first["status"] == "walking"] == 30).all()
     assert main(["sweep", "case3", "--grid", "v_gait_d=0.8:1.1:16", "--steps", "30", "--workers", "2", "--out",
                  str(out), "--resume"]) == 0
     final = __import__("pandas").read_parquet(out / "results.parquet")
