@@ -52,6 +52,16 @@ class ModelTables:
         return getattr(importlib.import_module(module), function)
 
 
+@dataclass(frozen=True)
+class Command:
+    """A subcommand a walker adds to `python -m bipedsim` (a study of its own model)."""
+
+    name: str
+    help: str
+    arguments: Callable  # (argparse parser) -> None: its options
+    run: Callable  # (argparse namespace) -> exit code
+
+
 class Walker(Protocol):
     """What a walker provides (module attributes of its package)."""
 
@@ -74,10 +84,22 @@ class Walker(Protocol):
 
     def runtime_libraries(self) -> Sequence[Callable]: ...  # its own C code's builders (`bipedsim build`)
 
+    # a leg's clinical angles (deg) and moments (N m, extensor positive) for bipedsim.human_gait:
+    # hip_flexion, knee_flexion, ankle_dorsiflexion, ankle_moment, knee_moment, hip_moment (None: it has none)
+    def clinical(self, result, side: str) -> dict | None: ...
+
+    DOUBLE_SUPPORT_BAND: tuple[float, float] | None  # its paper's double support, % of the cycle (None: human)
+    WALKER: type  # its bipedsim.hybrid_walker.HybridWalker subclass: the hooks of its declared walking
+    COMMANDS: Sequence[Command]  # its own subcommands of `python -m bipedsim` (() when none)
+    # its stride map for `cycle`: (case, settings, params) -> bipedsim.periodic.StrideProblem (None: not yet)
+    stride_problem: Callable | None
+    BENCH: str | None  # "module:attribute" of its bipedsim.bench.WalkerBench (None: no part of its own)
+
 
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
-           "run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
-CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
+           "run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical",
+           "DOUBLE_SUPPORT_BAND", "WALKER", "COMMANDS", "stride_problem", "BENCH")
+CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical")
 
 
 class WalkerError(TypeError):
@@ -96,10 +118,37 @@ def check_walker(walker: ModuleType) -> ModuleType:
         raise WalkerError(f"walker {name}: {', '.join(not_callable)} must be callable")
     if not isinstance(walker.TABLES, ModelTables):
         raise WalkerError(f"walker {name}: TABLES must be a bipedsim.walkers.ModelTables")
+    if not all(isinstance(c, Command) for c in walker.COMMANDS):
+        raise WalkerError(f"walker {name}: COMMANDS must be bipedsim.walkers.Command's")
+    if walker.stride_problem is not None and not callable(walker.stride_problem):
+        raise WalkerError(f"walker {name}: stride_problem must be callable or None")
     unsourced = sorted(set(walker.CASES) - set(walker.CASE_SOURCES))
     if unsourced:
         raise WalkerError(f"walker {name}: no CASE_SOURCES for {', '.join(unsourced)}")
+    check_walking(name, walker.MODEL, walker.WALKER)
     return walker
+
+
+def check_walking(name: str, model: str, walker_class: type, system=None) -> None:
+    """The model's declared walking (its manifest's `walking`, bipedsim.hybrid_system) is consistent,
+    and walker_class (a HybridWalker) has the hooks it needs; else WalkerError naming what is wrong."""
+    from .hybrid_system import DeclarationError, declared
+    from .hybrid_walker import HybridWalker
+
+    if not (isinstance(walker_class, type) and issubclass(walker_class, HybridWalker)):
+        raise WalkerError(f"walker {name}: WALKER must be a bipedsim.hybrid_walker.HybridWalker subclass, "
+                          f"got {walker_class!r}")
+    try:
+        system = system if system is not None else declared(model)
+    except DeclarationError as exc:
+        raise WalkerError(f"walker {name}: {exc}") from None
+    needs = {"controller": any(not p.family for p in system.phases.values()),
+             "apply_reset": any(r.kind in ("contact", "update") for r in system.resets.values())}
+    missing = [hook for hook, needed in needs.items()
+               if needed and getattr(walker_class, hook) is getattr(HybridWalker, hook)]
+    if missing:
+        raise WalkerError(f"walker {name}: {walker_class.__name__} lacks the hook(s) {', '.join(missing)} its "
+                          f"declared walking needs (see bipedsim/hybrid_walker.py)")
 
 
 def declares_walker(package: Path) -> bool:
