@@ -59,16 +59,13 @@ def _params(args) -> int:
 
 
 def _run(args) -> int:
-    from . import analysis, output
-    from .cases import settings_table, walker_for
+    from . import output
+    from .api import plan
     from .hybrid import INTERRUPTS
-    from .settings import ChangeSchedule, parse_assignments, parse_changes
+    from .settings import parse_assignments, parse_changes
 
     _apply_config(args)
-    walker = walker_for(args.case)
-    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
-    changes = args.file_changes + parse_changes(args.at)
-    ChangeSchedule(changes, walker.SETTINGS, walker.CHANGEABLE)  # checked before any work
+    planned = plan(args.case, args.overrides | parse_assignments(args.set), args.file_changes + parse_changes(args.at))
     json_path = output.check_json_path(args.json) if args.json is not None else None
     extras = _field_extras(args)
     run_dir = output.RunDir.open(args.out) if args.out is not None else None  # locked until the end
@@ -95,13 +92,9 @@ def _run(args) -> int:
 
         INTERRUPTS.progress = heartbeat if not bar.disable else None
         with bar:
-            result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
-                                on_step=on_step, changes=changes)
+            walk = planned.run(args.steps, args.duration, on_step=on_step)
         INTERRUPTS.progress = None
-        from .config import run_record
-
-        result.extra["run"] = run_record(args.case, args.steps, args.duration, changes)
-        summary = analysis.summary(result)
+        result, summary = walk.result, walk.summary
         if not args.quiet:
             print(output.summary_text(summary))
         elif result.status != "walking":
@@ -184,6 +177,17 @@ def _optimize(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .settings import parse_assignments
+    from .sweeps import Sweep, parse_grid, parse_ranges, report, run_sweep
+
+    spec = Sweep.make(args.case, parse_grid(args.grid), parse_ranges(args.range), args.random, args.seed,
+                      parse_assignments(args.set), args.steps, args.duration, args.cycle)
+    table = run_sweep(spec, args.workers, args.dask, args.out, args.resume, args.plot)
+    print(report(table, args.out))
+    return EXIT_INTERRUPTED if table.attrs["interrupted"] else 0
+
+
 def _apply_config(args) -> None:
     """--config FILE: the case, settings, --at changes and run length from the file (--set wins,
     --steps / --duration replace, --at adds)."""
@@ -261,27 +265,14 @@ def _cases(args) -> int:
 
 
 def _build(args) -> int:
-    from concurrent.futures import ThreadPoolExecutor
+    from .libraries import build
 
-    from .backend import compiler, shared_library
-    from .generated import check_current
-
-    if compiler() is None:
+    built = build()
+    if built is None:
         print("bipedsim: no C compiler found; the runtime will use CasADi's serialized functions", file=sys.stderr)
         return 0
-    names = model_names()
-    for name in names:
-        check_current(name)
-    from .steploop import library
-    from .walkers import walkers
-
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # one compiler per core
-        # the engine's inner loop, and the walkers' own C (e.g. a feasible step)
-        loops = [pool.submit(build) for build in (library, *(b for w in walkers().values() for b in w.runtime_libraries()))]
-        for name, lib in zip(names, pool.map(shared_library, names)):
-            print(f"{name}: {lib}")
-        for loop in loops:
-            loop.result()
+    for name, lib in built.items():
+        print(f"{name}: {lib}")
     return 0
 
 
@@ -395,6 +386,34 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, metavar="F.toml", help="the case file to write (`run --config F.toml`)")
     p.add_argument("--json", metavar="FILE", help="write the optimizer's report as JSON")
     p.set_defaults(func=_optimize)
+    p = sub.add_parser("sweep", help="walk a case at every point of a grid or random sample, in parallel, into "
+                       "DIR/results.parquet (resumable) with figures", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="a row a point: its swept settings, the run's summary flattened (status, reason, fall_cause, "
+                              "mean_speed,\n  settled_speed, settled_step_length, settled_cadence, "
+                              "settled_double_support_fraction, ..., wall_time),\n  with --cycle max_multiplier and "
+                              "cycle_status; a failed point is a row with its reason.\n"
+                              "exit codes: 0 every point has a row, 2 bad input (before any point runs), 130 "
+                              "interrupted\n  (the finished points are kept: --resume runs the others). docs/sweeps.md.")
+    p.add_argument("case", help="the case (`python -m bipedsim cases`)")
+    p.add_argument("--grid", action="append", default=[], metavar="NAME=START:STOP:N|NAME=V1,V2,...",
+                   help="a swept setting: N evenly spaced values from START to STOP, or the values listed "
+                        "(repeatable: the grid is their product)")
+    p.add_argument("--random", type=int, metavar="N", help="N random points, uniform in the --range boxes")
+    p.add_argument("--range", action="append", default=[], metavar="NAME=LO:HI", help="a randomly swept setting")
+    p.add_argument("--seed", type=int, default=0, help="the random points' seed (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a setting for every point")
+    p.add_argument("--steps", type=int, help="steps to walk at each point")
+    p.add_argument("--duration", type=float, help="simulated seconds to walk at each point")
+    p.add_argument("--cycle", action="store_true", help="also find each point's periodic gait: max_multiplier")
+    p.add_argument("--workers", type=int, help="worker processes (default: the cores; 1: in this process)")
+    p.add_argument("--dask", metavar="ADDRESS|local", help="run on the dask cluster at ADDRESS, or on a "
+                   "LocalCluster of --workers processes")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep.json, results.parquet, parts/, figures")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in DIR: only points without a row run")
+    p.add_argument("--plot", action="append", metavar="QUANTITY", help="a column to draw (repeatable; default "
+                   "settled_speed, settled_step_length, settled_cadence, cost_of_transport, max_multiplier, "
+                   "those the table has)")
+    p.set_defaults(func=_sweep)
     p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
     p.set_defaults(func=_cases)
     for w in (walkers().values() if missing is None else ()):  # the walkers' own studies
