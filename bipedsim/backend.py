@@ -224,6 +224,7 @@ class CompiledFunction(_Buffers):
         self._iw = (ctypes.c_longlong * max(n_iw, 1))()
         self._w = (ctypes.c_double * max(n_w, 1))()
         self._args = (self._arg, self._res, self._iw, self._w, ctypes.c_int(0))
+        self._binding: CallBinding | None = None
 
     def call(self) -> list[np.ndarray]:
         if self._f(*self._args):
@@ -231,8 +232,11 @@ class CompiledFunction(_Buffers):
         return self.outputs
 
     def binding(self) -> CallBinding:
-        """The function and its buffers for C code to call (the engine's inner loop, the feasible step)."""
-        return CallBinding.of(self._f, self._arg, self._res, self._iw, self._w)
+        """The function and its buffers for C code to call (the engine's inner loop, the feasible step,
+        bipedsim.batch); made once."""
+        if self._binding is None:
+            self._binding = CallBinding.of(self._f, self._arg, self._res, self._iw, self._w)
+        return self._binding
 
 
 class CasadiFunction(_Buffers):

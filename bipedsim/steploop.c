@@ -124,3 +124,23 @@ int bipedsim_advance(const fn_t *S, const fn_t *F, const options_t *o, state_t *
     }
     return DONE;
 }
+
+/* One generated function over n samples, for a run's analysis (bipedsim/batch.py).  in and out
+ * are tables of n_in and n_out rows (index, address, row stride, row size; sizes in doubles):
+ * before sample i each varying input (an arg index) is copied from address + i * stride, the
+ * function is called, and each wanted output (a res index) copied to address + i * stride; the
+ * other inputs hold what the caller set.  Returns 0, or 1 + the sample whose call failed. */
+int bipedsim_map(const fn_t *F, int n_in, const ci *in, int n_out, const ci *out, ci n) {
+    for (ci i = 0; i < n; i++) {
+        for (int k = 0; k < n_in; k++) {
+            const ci *r = in + 4 * k;
+            memcpy(F->arg[r[0]], (const double *)(size_t)r[1] + i * r[2], r[3] * sizeof(double));
+        }
+        if (F->f((const double **)F->arg, F->res, F->iw, F->w, 0)) return (int)(1 + i);
+        for (int j = 0; j < n_out; j++) {
+            const ci *r = out + 4 * j;
+            memcpy((double *)(size_t)r[1] + i * r[2], F->res[r[0]], r[3] * sizeof(double));
+        }
+    }
+    return 0;
+}

@@ -40,7 +40,7 @@ class _State(ctypes.Structure):
 
 def library() -> ctypes.CDLL:
     """The compiled inner loop (built once under build/lib/)."""
-    return c_library(SOURCE, "bipedsim_advance")
+    return c_library(SOURCE, "bipedsim_advance", "bipedsim_map")
 
 
 def fn_struct(cf) -> FnStruct:

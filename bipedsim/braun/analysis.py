@@ -15,20 +15,32 @@ from ..walking import StepRecord, WalkResult
 from .system import ITEM_ROW, ITEMS, ROWS, SIDES, row_mask
 
 
+def mode_runs(phases) -> list[tuple[int, int, str]]:
+    """The samples as runs of one mode: (first, end, mode name)."""
+    phases = np.asarray(phases)
+    if phases.size == 0:
+        return []
+    cuts = [0, *(np.flatnonzero(phases[1:] != phases[:-1]) + 1).tolist(), len(phases)]
+    return [(a, b, str(phases[a])) for a, b in zip(cuts, cuts[1:])]
+
+
 def sample_outputs(walk, phases, x):
-    """u, lambda (real), lambda_d, the active item masks, eq. (7)'s torques and whether the
-    feasible reading's bounds bind, at the samples x (one row each) in their phases."""
+    """u, lambda (real), lambda_d, the active item masks, eq. (7)'s torques, whether the
+    feasible reading's bounds bind and q_dd at the samples x (one row each) in their phases
+    (one compiled call per run of a mode)."""
     N = len(x)
     u, u_eq7 = np.zeros((N, 6)), np.zeros((N, 6))
     lam = np.zeros((N, 10))
     lam_d = np.zeros((N, 10))
+    qdd = np.zeros((N, walk.n))
     active = np.zeros((N, len(ITEMS)), dtype=bool)
     binding = np.zeros(N, dtype=bool)
-    for i, name in enumerate(phases):
-        d = walk.outputs(name, x[i])
-        u[i], lam[i], lam_d[i], u_eq7[i], binding[i] = d["u"], d["lam"], d["lam_d"], d["u_eq7"], d["qp_binding"]
-        active[i] = [k in walk.modes[name].items for k in ITEMS]
-    return u, lam, lam_d, active, u_eq7, binding
+    for a, b, name in mode_runs(phases):
+        d = walk.outputs(name, x[a:b])
+        u[a:b], lam[a:b], lam_d[a:b], u_eq7[a:b], binding[a:b] = d["u"], d["lam"], d["lam_d"], d["u_eq7"], d["qp_binding"]
+        qdd[a:b] = d["qdd"]
+        active[a:b] = [k in walk.modes[name].items for k in ITEMS]
+    return u, lam, lam_d, active, u_eq7, binding, qdd
 
 
 def impact_measures(events) -> dict:
@@ -68,8 +80,7 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     n = walk.n
     model = walk.model
     t, x = res.t, res.x
-    u, lam, lam_d, active, u_eq7, binding = sample_outputs(walk, res.phase, res.x)
-    qdd = np.array([walk.outputs(name, res.x[i])["qdd"] for i, name in enumerate(res.phase)]).reshape(len(t), n)
+    u, lam, lam_d, active, u_eq7, binding, qdd = sample_outputs(walk, res.phase, res.x)
     forces = np.column_stack([lam[:, 4] + lam[:, 6], lam[:, 5] + lam[:, 7], lam[:, 0] + lam[:, 2],
                               lam[:, 1] + lam[:, 3]])
     w = _dt_weights(t)
@@ -98,7 +109,10 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
     steps = step_records(walk, res, lam, active)
     eq7_square = float(((u_eq7**2).sum(axis=1) * w).sum())  # 0 also when no time was simulated (one sample)
     # upper-body angle to the inertial horizontal (the slope of each sample's mode: a slope change)
-    theta = x[:, 2] + np.array([walk.slope_of(walk.modes[name]) for name in res.phase])
+    slope = np.zeros(len(t))
+    for a, b, name in mode_runs(res.phase):
+        slope[a:b] = walk.slope_of(walk.modes[name])
+    theta = x[:, 2] + slope
     extra = {
         "contact_release": walk.settings["contact_release"],
         "pulling_force_share": share,
@@ -149,8 +163,9 @@ def summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_it
         "cost_of_transport", "cost_of_transport_abs", "paper_mean_speed", "speed_error_vs_paper",
         "initial_state_correction", "inconsistent_contact_events")}
     # the compiled functions' inputs of each mode used (the benchmark evaluates them at samples)
+    visited = {name for _, _, name in mode_runs(res.phase)}
     extra["mode_inputs"] = {name: {"p": walk.p_of(mode), "c": walk.control_vector(mode), "m": row_mask(mode.items)}
-                            for name, mode in walk.modes.items() if name in set(res.phase)}
+                            for name, mode in walk.modes.items() if name in visited}
     return WalkResult(
         model="braun7", case=case, status=status, reason=reason, coordinates=model.coordinates,
         inputs=model.inputs, t=t, x=x, phase=res.phase, torques=u, forces=forces, events=res.events,
@@ -269,7 +284,7 @@ class LiveSteps:
             j0 = int(np.searchsorted(t, t0, side="left"))  # every sample at t >= t0, as step_records
             t = t[j0:]
             x = np.array(self.x[j0:])
-            _, lam, _, active, _, _ = sample_outputs(self.walk, self.phase[j0:], x)
+            _, lam, _, active, _, _, _ = sample_outputs(self.walk, self.phase[j0:], x)
             i0 = int(np.searchsorted(t, t0, side="right") - 1)
             self.on_step(one_step(self.walk, self.k, t, x, lam, active, t0, t1, i0, len(t) - 1, leg, strike_leg))
             self.k += 1

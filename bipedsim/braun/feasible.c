@@ -441,3 +441,14 @@ int braun_feasible_outputs(double *w, const double *p, const double *c, const do
     memcpy(X->affine.arg[4], m, sizeof(double) * X->nm);
     return rhs(X, x, spec, xdot, u, lam, n_binding);
 }
+
+/* braun_feasible_outputs in CasADi's calling convention (for bipedsim.batch, one state per call):
+ * arg = p, c, m, spec, x; res = xdot, u, lambda, the number of bounds held (one double);
+ * w = the context. */
+int braun_feasible_sample(const double **arg, double **res, ci *iw, double *w, int mem) {
+    (void)iw; (void)mem;
+    int k = 0;
+    int code = braun_feasible_outputs(w, arg[0], arg[1], arg[2], arg[3], arg[4], res[0], res[1], res[2], &k);
+    res[3][0] = k;
+    return code;
+}

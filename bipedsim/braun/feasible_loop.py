@@ -35,7 +35,7 @@ class _Ctx(ctypes.Structure):
 
 def library() -> ctypes.CDLL:
     """The compiled feasible step (built once under build/lib/)."""
-    return c_library(SOURCE, "braun_feasible_step", "braun_feasible_step_fsal", "braun_feasible_outputs")
+    return c_library(SOURCE, "braun_feasible_step", "braun_feasible_step_fsal", "braun_feasible_sample")
 
 
 class _Step:
@@ -71,6 +71,8 @@ class FeasibleSteps:
         step_in = [nx, 1, 1, *sizes[2:], SPEC_SIZE]
         self.step = _Step(lib.braun_feasible_step, ptr, step_in, [nx, nx, ng, nx])
         self.fsal = _Step(lib.braun_feasible_step_fsal, ptr, [*step_in, nx], [nx, nx, ng, nx])
+        # at one state: (p, c, m, spec, x) -> (x_dot, u, lambda, bounds held); bipedsim.batch maps it over samples
+        self.sample = _Step(lib.braun_feasible_sample, ptr, [*sizes[2:5], SPEC_SIZE, nx], [nx, 6, 10, 1])
         self._ptr = ptr
 
     def spec(self, items, watch) -> np.ndarray:
@@ -103,13 +105,13 @@ class FeasibleSteps:
     def outputs(self, x, p, c, m, spec) -> dict:
         """At a state x: the state derivative, the torques u, the real lambda and whether a bound
         of the QP holds (what the run reports at each sample)."""
-        xdot, u, lam, k = np.zeros(x.size), np.zeros(6), np.zeros(10), ctypes.c_int(0)
-        args = [np.ascontiguousarray(a, dtype=float) for a in (p, c, m, spec, x)]
-        code = library().braun_feasible_outputs(ctypes.cast(self._ptr, DOUBLE_P), *[a.ctypes.data_as(DOUBLE_P) for a in args],
-                                                *[a.ctypes.data_as(DOUBLE_P) for a in (xdot, u, lam)], ctypes.byref(k))
-        if code:
+        f = self.sample
+        for buf, value in zip(f.inputs, (p, c, m, spec, x), strict=True):
+            buf[:] = value
+        if f.binding().call():
             raise RuntimeError("the feasible step's generated functions failed")
-        return {"xdot": xdot, "u": u, "lam": lam, "qp_binding": k.value > 0}
+        xdot, u, lam, k = (o[:, 0].copy() for o in f.outputs)
+        return {"xdot": xdot, "u": u, "lam": lam, "qp_binding": bool(k[0] > 0)}
 
     def rhs(self, x, p, c, m, spec) -> np.ndarray:
         """The state derivative at x."""

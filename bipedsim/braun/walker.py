@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .. import batch
 from ..backend import CompiledFunction
 from ..hybrid import Guard, Phase, Stop, dopri5_step, simulate
 from ..model import load_model
@@ -224,7 +225,7 @@ class BraunWalk:
         self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
         self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loop
         self._feasible_loop: StepLoop | None = None
-        self._outputs: dict = {}  # outputs() by (mode, state)
+        self._outputs: dict = {}  # the feasible reading's outputs by (mode, state)
         self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
         self.stall_time = float(settings["stall_time"])
         self.stall_deadline = self.stall_time  # the "stalled" guard fires at this time
@@ -302,28 +303,49 @@ class BraunWalk:
         return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
 
     def outputs(self, name: str, x: np.ndarray) -> dict:
-        """What a run reports at a state x of the mode `name`: the reading's torques u (and eq.
-        (7)'s, u_eq7), the real lambda, lambda_d and whether the feasible QP holds a bound.
+        """What a run reports at the states x (one per row) of the mode `name`, one row each: the
+        reading's torques u (and eq. (7)'s, u_eq7), the real lambda, lambda_d, q_dd and whether the
+        feasible QP holds a bound; eq. (7)'s in one compiled call over the rows (bipedsim.batch).
 
-        Under the feasible reading the torques come from feasible.c when it is built (the
-        numpy QP is the reference).  Memoized: the live step table and the summary ask for
-        the same samples."""
-        key = (name, x.tobytes())
-        if key in self._outputs:
-            return self._outputs[key]
+        Under the feasible reading the torques come from feasible.c when it is built (the numpy QP,
+        sample by sample, is the reference), memoized by state: the QP's warm start carries from
+        one call to the next, so a state asked again (by the live step table, then the summary)
+        gets the numbers it got first."""
         mode, n = self.modes[name], self.n
         self.system.p = p = self.p_of(mode)
-        c = self.control_vector(mode)
-        fast = self._feasible_steps is not None
-        d = self.system.dynamics(x[:n], x[n:], c, mode.items, mode.watch, feasible=self.system.feasible and not fast)
-        out = {k: d[k] for k in ("u", "u_eq7", "lam", "lam_d", "qdd")} | {"qp_binding": bool(d["qp"].active) if "qp" in d
-                                                                    else False}
-        if fast:
-            steps = self._feasible_steps
-            fo = steps.outputs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch))
-            out |= {k: v for k, v in fo.items() if k != "xdot"} | {"qdd": fo["xdot"][n:]}
-        self._outputs[key] = out
+        c, m = self.control_vector(mode), row_mask(mode.items)
+        x = np.asarray(x, dtype=float).reshape(-1, 2 * n)
+        if self.system.feasible and self._feasible_steps is None:
+            rows = [self.system.dynamics(xi[:n], xi[n:], c, mode.items, mode.watch, feasible=True) for xi in x]
+            out = {k: np.array([d[k] for d in rows]).reshape(len(x), -1) for k in ("u", "u_eq7", "lam", "lam_d", "qdd")}
+            return out | {"qp_binding": np.array([bool(d["qp"].active) for d in rows], dtype=bool)}
+        f = self.system.f["gauss_dynamics"]
+        f.inputs[2][:], f.inputs[3][:], f.inputs[4][:] = p, c, m
+        qdd, u, lam, lam_d = batch.evaluate(f, {0: x[:, :n], 1: x[:, n:]}, (0, 1, 2, 4))
+        out = {"u": u, "u_eq7": u, "lam": lam, "lam_d": lam_d, "qdd": qdd, "qp_binding": np.zeros(len(x), dtype=bool)}
+        if self._feasible_steps is not None:
+            out |= self._feasible_outputs(mode, x, p, c, m)
         return out
+
+    def _feasible_outputs(self, mode: Mode, x: np.ndarray, p, c, m) -> dict:
+        """feasible.c's u, lambda, q_dd and bound flag at the rows x of a mode, each state computed
+        once per run (in order, in one call over the new ones)."""
+        steps, n = self._feasible_steps, self.n
+        keys = [(mode.name, xi.tobytes()) for xi in x]
+        new = list({k: i for i, k in reversed(list(enumerate(keys))) if k not in self._outputs}.values())
+        new.sort()
+        if new:
+            f = steps.sample
+            f.inputs[0][:], f.inputs[1][:], f.inputs[2][:] = p, c, m
+            f.inputs[3][:] = steps.spec(mode.items, mode.watch)
+            xdot, u, lam, held = batch.evaluate(f, {4: x[new]}, range(4))
+            for j, i in enumerate(new):
+                self._outputs[keys[i]] = (u[j], lam[j], xdot[j, n:], held[j, 0] > 0)
+        rows = [self._outputs[k] for k in keys]
+        return {"u": np.array([r[0] for r in rows]).reshape(len(x), -1),
+                "lam": np.array([r[1] for r in rows]).reshape(len(x), -1),
+                "qdd": np.array([r[2] for r in rows]).reshape(len(x), -1),
+                "qp_binding": np.array([r[3] for r in rows], dtype=bool)}
 
     def _feasible_phase(self, name: str, mode: Mode, inputs, guards) -> Phase:
         """A mode under the feasible reading: its steps in C (feasible.c) on the C inner loop, or,

@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .. import handover
+from .. import batch, handover
 from ..contact import energy_loss, hold_points
 from ..hybrid import NON_FINITE, Guard, Phase, Result, Stop, simulate
 from ..backend import CompiledFunction
@@ -126,6 +126,13 @@ class CompiledPhase:
         f.inputs[2][0] = t
         xdot, u, lam, y, dy, cond = (o[:, 0].copy() for o in f.call())
         return {"xdot": xdot, "u": u, "lam": lam, "y": y, "dy": dy, "cond": float(cond[0])}
+
+    def closed_loop_samples(self, x: np.ndarray, t: np.ndarray) -> dict:
+        """closed_loop at every row of x (times t) in one compiled call: the same keys, one row per
+        sample (cond a vector)."""
+        f = self._closed
+        xdot, u, lam, y, dy, cond = batch.evaluate(f, {0: x[:, : self.n], 1: x[:, self.n:], 2: t}, range(6))
+        return {"xdot": xdot, "u": u, "lam": lam, "y": y, "dy": dy, "cond": cond[:, 0]}
 
     def hand_over(self, c: np.ndarray, x, t: float, u_prev: np.ndarray, forces: bool = True) -> np.ndarray:
         """c (plain) with the hand-over entries that make this phase's torques at (x, t) equal u_prev
@@ -363,7 +370,8 @@ class OlensekWalker:
         elif status not in ("walking", "fell", *KEPT_STATUSES):
             status = "error"
         torques, forces, cond = self._loads(res)
-        in_contact = np.array([[p.startswith("ds") or p == f"ss_{side}" for side in SIDES] for p in res.phase])
+        double = (res.phase == "ds_left") | (res.phase == "ds_right")
+        in_contact = np.column_stack([double | (res.phase == f"ss_{side}") for side in SIDES])
         weight = self.model.total_mass() * self.model.params["gravity"]
         xH = res.x[:, self.model.coordinates.index("xH")]
         return WalkResult(
@@ -411,12 +419,13 @@ class OlensekWalker:
         self.accelerations = np.zeros((N, self.model.n))
         for name, c, a, b in self.segments(res):
             self.phases[name].set_controller(c)
-            for i in range(a, b):
-                out = self.phases[name].closed_loop(res.x[i], res.t[i])
-                torques[i], cond[i] = out["u"], out["cond"]
-                self.accelerations[i] = out["xdot"][self.model.n:]
-                if name.startswith("ss"):
-                    forces[i, (0, 1) if name.endswith("left") else (2, 3)] = out["lam"]
-                else:
-                    forces[i] = out["lam"]
+            if a == b:
+                continue
+            out = self.phases[name].closed_loop_samples(res.x[a:b], res.t[a:b])
+            torques[a:b], cond[a:b] = out["u"], out["cond"]
+            self.accelerations[a:b] = out["xdot"][:, self.model.n:]
+            if name.startswith("ss"):
+                forces[a:b, [0, 1] if name.endswith("left") else [2, 3]] = out["lam"]
+            else:
+                forces[a:b] = out["lam"]
         return torques, forces, cond

@@ -183,7 +183,7 @@ class RabbitWalker:
         elif status not in ("walking", "fell", *KEPT_STATUSES):
             status = "error"
         torques, forces, cond, y = self._loads(res)
-        in_contact = np.array([[p == f"ss_{side}" for side in SIDES] for p in res.phase])
+        in_contact = np.column_stack([res.phase == f"ss_{side}" for side in SIDES])
         weight = self.model.total_mass() * self.model.params["gravity"]
         return WalkResult(
             model="rabbit", case=self.case, status=status, reason=reason, coordinates=self.model.coordinates,
@@ -215,9 +215,10 @@ class RabbitWalker:
         for k, (start, name) in enumerate(res.entries):
             ph = self.phases[name]
             ph.set_controller(self.instances[k][1])
-            cols = (0, 1) if name.endswith("left") else (2, 3)
-            for i in range(start, bounds[k + 1]):
-                out = ph.closed_loop(res.x[i], res.t[i])
-                torques[i], cond[i], y[i] = out["u"], out["cond"], out["y"]
-                forces[i, cols] = out["lam"]
+            a, b = start, bounds[k + 1]
+            if a == b:
+                continue
+            out = ph.closed_loop_samples(res.x[a:b], res.t[a:b])
+            torques[a:b], cond[a:b], y[a:b] = out["u"], out["cond"], out["y"]
+            forces[a:b, [0, 1] if name.endswith("left") else [2, 3]] = out["lam"]
         return torques, forces, cond, y
