@@ -51,6 +51,12 @@ class _Step:
     def binding(self) -> FnStruct:
         return self._binding
 
+    def call(self) -> tuple[np.ndarray, ...]:
+        """One call from Python on the input buffers."""
+        if self._binding.call():
+            raise RuntimeError("the feasible step's generated functions failed")
+        return self.outputs
+
 
 class FeasibleSteps:
     def __init__(self, model, watch_omega: float, friction_limit: float):
@@ -108,9 +114,7 @@ class FeasibleSteps:
         f = self.sample
         for buf, value in zip(f.inputs, (p, c, m, spec, x), strict=True):
             buf[:] = value
-        if f.binding().call():
-            raise RuntimeError("the feasible step's generated functions failed")
-        xdot, u, lam, k = (o[:, 0].copy() for o in f.outputs)
+        xdot, u, lam, k = (o[:, 0].copy() for o in f.call())
         return {"xdot": xdot, "u": u, "lam": lam, "qp_binding": bool(k[0] > 0)}
 
     def rhs(self, x, p, c, m, spec) -> np.ndarray:
