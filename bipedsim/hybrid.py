@@ -60,6 +60,7 @@ DOPRI5_B5 = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0)
 DOPRI5_B4 = (5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40)
 # Error weights B5 - B4 (exact, then rounded): y5 - y4 = h * sum_i DOPRI5_E[i] * k_i.
 DOPRI5_E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
+STAGES = len(DOPRI5_C)  # right-hand side evaluations of one step
 
 # Step-size controller for an error estimate of order 4: h_new = h * 0.9 * norm^(-1/5),
 # the factor limited to [0.2, 5] (and to at most 1 right after a rejection).
@@ -216,7 +217,8 @@ class Result:
     post-reset state).  phase: the phase name of each sample.  status: "completed"
     (reached t_end), "max_events", "max_steps", "error" or a Stop's status, explained
     by reason; info is the Stop's info.  stats: n_steps (accepted), n_rejected,
-    n_step_calls (including root-finding), n_guard_evals.  entries: the phase runs in order,
+    n_step_calls (including root-finding), n_guard_evals, n_rhs_evals (stages: seven per step call,
+    six when the compiled loop passes the first, first same as last).  entries: the phase runs in order,
     (index of the first sample, phase name), one per start (the initial phase, then each reset
     that started a phase): the samples of entry k are entries[k][0] to entries[k + 1][0].  A
     reset that stops the run starts no entry, so a walker's own record of the phases it entered
@@ -373,7 +375,7 @@ class _Simulation:
         self._t: list[float] = []
         self._x: list[np.ndarray] = []
         self._segments: list[tuple[int, str]] = []  # (index of first sample, phase name)
-        self.n_steps = self.n_rejected = self.n_step_calls = self.n_guard_evals = 0
+        self.n_steps = self.n_rejected = self.n_step_calls = self.n_guard_evals = self.n_fsal_calls = 0
 
     def run(self, name: str, x: np.ndarray, t: float, h: float) -> Result:
         """Alternate phases and resets until t_end or a Stop."""
@@ -462,6 +464,7 @@ class _Simulation:
             self.n_steps += st.n_steps
             self.n_rejected += st.n_rejected
             self.n_step_calls += st.n_step_calls
+            self.n_fsal_calls += st.n_fsal_calls
             self.n_guard_evals += st.n_guard_evals
             if self.on_sample is None:
                 self._t.extend(ts.tolist())
@@ -609,6 +612,8 @@ class _Simulation:
         starts, names = zip(*self._segments)
         phase = np.repeat(np.array(names), np.diff([*starts, len(self._t)]))
         stats = {"n_steps": self.n_steps, "n_rejected": self.n_rejected,
-                 "n_step_calls": self.n_step_calls, "n_guard_evals": self.n_guard_evals}
+                 "n_step_calls": self.n_step_calls, "n_guard_evals": self.n_guard_evals,
+                 # right-hand side evaluations: every stage of a step, less the first of a step given it
+                 "n_rhs_evals": STAGES * self.n_step_calls - self.n_fsal_calls}
         return Result(np.array(self._t), np.array(self._x), phase, self.events, status, reason,
                       dict(info or {}), stats, list(self._segments))

@@ -40,6 +40,7 @@ typedef struct {  /* in/out */
     double *x_prev, t_prev, *g_prev, h_step;  /* the step that crossed, when code 1 */
     ci n_steps, n_rejected, n_step_calls, n_guard_evals;
     double watch_min;
+    ci n_fsal_calls;                       /* of n_step_calls, those given their first stage */
 } state_t;
 
 enum { DONE = 0, CROSSED = 1, FULL = 2, MAX_STEPS = 3, NONFINITE = -1, TOO_SMALL = -2, GUARD_NONFINITE = -3,
@@ -73,6 +74,7 @@ int bipedsim_advance(const fn_t *S, const fn_t *F, const options_t *o, state_t *
         call->arg[2][0] = h;
         if (call->f((const double **)call->arg, call->res, call->iw, call->w, 0)) return STEP_FAILED;
         st->n_step_calls++;
+        st->n_fsal_calls += have_k;
         const double *xn = call->res[0], *err = call->res[1];
         double sum = 0, xx = 0;
         for (int i = 0; i < nx; i++) {  /* Hairer's scaled RMS norm */

@@ -35,7 +35,7 @@ class _State(ctypes.Structure):
                 ("g", DOUBLE_P), ("ref", DOUBLE_P), ("x_prev", DOUBLE_P), ("t_prev", ctypes.c_double), ("g_prev", DOUBLE_P),
                 ("h_step", ctypes.c_double), ("n_steps", ctypes.c_longlong), ("n_rejected", ctypes.c_longlong),
                 ("n_step_calls", ctypes.c_longlong), ("n_guard_evals", ctypes.c_longlong),
-                ("watch_min", ctypes.c_double)]
+                ("watch_min", ctypes.c_double), ("n_fsal_calls", ctypes.c_longlong)]
 
 
 def library() -> ctypes.CDLL:
@@ -77,7 +77,8 @@ class StepLoop:
         guards' directions.
 
         Returns (code, state, samples_t, samples_x): state has t, h, fac_max, x, g, the
-        crossing step's x_prev, t_prev, g_prev, h_step, and the step counts of this call.
+        crossing step's x_prev, t_prev, g_prev, h_step, and the step counts of this call (n_fsal_calls:
+        the step calls given their first stage, step_fsal's).
         """
         if ref.dtype != np.float64 or not ref.flags.c_contiguous:
             raise ValueError("the arming references must be a contiguous float64 array")
@@ -88,7 +89,7 @@ class StepLoop:
         opts = _Options(self.nx, self.ng, t_end, h_max, h_min, rtol, guard_tol, _ptr(self.atol), _ptr(dirs),
                         _ptr(self.margin), max_steps, self.k1_arg, self.watch)
         st = _State(_ptr(self.x), t, h, fac_max, _ptr(self.g), _ptr(ref), _ptr(self.x_prev), 0.0, _ptr(self.g_prev),
-                    0.0, 0, 0, 0, 0, self.watch_min)
+                    0.0, 0, 0, 0, 0, self.watch_min, 0)
         code = library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts),
                                            ctypes.byref(st), _ptr(self.samples_t), _ptr(self.samples_x), CAPACITY,
                                            ctypes.byref(self.n))

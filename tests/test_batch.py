@@ -46,6 +46,9 @@ RUNS = {  # short runs of every walker, each reading of braun7 (the feasible one
     "rabbit": ({}, {"steps": None, "duration": 1.5}),
     "braun-nominal": ({}, {"steps": None, "duration": 1.5}),
     "braun-nominal/feasible": ({"contact_release": "feasible", "init_from": "cycle"}, {"steps": None, "duration": 1.5}),
+    # the live step table asks first for the states of each finished step
+    "braun-nominal/feasible/live": ({"contact_release": "feasible", "init_from": "cycle"},
+                                    {"steps": None, "duration": 2.5, "live": True}),
 }
 
 
@@ -56,10 +59,14 @@ def test_run_analysis_equals_the_per_sample_one(key, monkeypatch):
     case = key.split("/")[0]
     over, kw = RUNS[key]
     settings, params = settings_table(case).resolve(case, over)
-    fast = walker_for(case).run(case, settings, params, **kw)
+    kw, live = dict(kw), ([], []) if kw.get("live") else None
+    kw.pop("live", None)
+    fast = walker_for(case).run(case, settings, params, **kw, **({"on_step": live[0].append} if live else {}))
     monkeypatch.setattr(batch, "PER_SAMPLE", True)
-    slow = walker_for(case).run(case, settings, params, **kw)
+    slow = walker_for(case).run(case, settings, params, **kw, **({"on_step": live[1].append} if live else {}))
     assert fast.status == slow.status == "walking" and len(fast.t) > 100
+    if live:
+        assert live[0] == live[1] == fast.steps and len(fast.steps) >= 2
     np.testing.assert_array_equal(fast.x, slow.x)
     for name in ("torques", "forces", "accelerations"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)

@@ -498,8 +498,8 @@ class FakeLoop:
         self.calls += 1
         steps = kw["max_steps"] if code == "max_steps" else 1
         self.x = x + h
-        st = SimpleNamespace(n_steps=steps, n_rejected=0, n_step_calls=steps, n_guard_evals=steps, t=t + h, h=h,
-                             fac_max=5.0)
+        st = SimpleNamespace(n_steps=steps, n_rejected=0, n_step_calls=steps, n_guard_evals=steps, n_fsal_calls=0,
+                             t=t + h, h=h, fac_max=5.0)
         return code, st, np.array([t + h]), self.x[None, :].copy()
 
 

@@ -22,6 +22,7 @@ otherwise.  docs/benchmarks.md says how to read the table.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import subprocess
@@ -41,9 +42,10 @@ from . import jacobians
 from .timing import build_harness, c_loop_ns, median_time
 
 OUT = ROOT / "build" / "bench"
-TARGETS = {  # the issue's aims, checked in the table (no test asserts a time)
-    "rhs_c_us": 2.0, "rhs_python_us": 5.0, "speedup_c": 5.0, "speedup_python": 20.0, "accuracy_gain": 1000.0,
-    "realtime_factor": 200.0, "codegen_seconds": 20.0,
+TARGETS = {  # the issues' aims, checked in the table (no test asserts a time)
+    "rhs_c_us": 1.2, "rhs_python_us": 5.0, "speedup_c": 5.0, "speedup_python": 20.0, "accuracy_gain": 1000.0,
+    "realtime_factor": 400.0, "realtime_factor_feasible": 250.0, "run_wall_over_simulation": 1.25,
+    "codegen_seconds": 20.0,
 }
 
 
@@ -119,19 +121,42 @@ def per_call_costs(name: str, exe: Path, quick: bool) -> dict:
     return rows
 
 
-def whole_runs() -> dict:
+WHOLE_RUNS = (  # (row, case, settings, run length, realtime target)
+    ("case3", "case3", {}, {"steps": 60, "duration": None}, "realtime_factor"),
+    ("braun-nominal", "braun-nominal", {}, {"steps": None, "duration": 10.0}, "realtime_factor"),
+    # the braun7 feasible reading (its QP in C, feasible.c) from the walking cycle
+    ("braun-nominal/feasible", "braun-nominal", {"contact_release": "feasible", "init_from": "cycle"},
+     {"steps": None, "duration": 10.0}, "realtime_factor_feasible"),
+    ("rabbit", "rabbit", {}, {"steps": None, "duration": 10.0}, "realtime_factor"),
+)
+
+
+def whole_runs(quick: bool = False) -> dict:
+    """Each run `repeats` times: the median wall time of its simulation (the engine) and of the whole
+    walker run (simulation and analysis: torques, forces, monitors, summary; start-up apart)."""
     from ..cases import settings_table, walker_for
 
+    repeats = 1 if quick else 3
     out = {}
-    # the braun7 feasible reading (its QP in numpy, not on the C loop) from the walking cycle
-    feasible = {"contact_release": "feasible", "init_from": "cycle"}
-    for name, case, over, kw in (("case3", "case3", {}, {"steps": 60, "duration": None}),
-                                 ("braun-nominal", "braun-nominal", {}, {"steps": None, "duration": 10.0}),
-                                 ("braun-nominal/feasible", "braun-nominal", feasible, {"steps": None, "duration": 10.0})):
+    for name, case, over, kw, target in WHOLE_RUNS:
         settings, params = settings_table(case).resolve(case, over)
-        result = walker_for(case).run(case, settings, params, **kw)
-        out[name] = {"status": result.status, "simulated_s": result.simulated_time, "wall_s": result.wall_time,
-                     "setup_s": result.setup_time, "realtime_factor": result.simulated_time / result.wall_time,
+        sim, whole = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            result = walker_for(case).run(case, settings, params, **kw)
+            whole.append(time.perf_counter() - t0 - result.setup_time)
+            sim.append(result.wall_time)
+        wall, run_wall = float(np.median(sim)), float(np.median(whole))
+        stats = result.extra.get("stats") or result.extra.get("engine_stats") or {}
+        T = result.simulated_time
+        out[name] = {"status": result.status, "simulated_s": T, "wall_s": wall, "setup_s": result.setup_time,
+                     "realtime_factor": T / wall, "run_wall_s": run_wall, "run_realtime_factor": T / run_wall,
+                     "run_wall_over_simulation": run_wall / wall, "repeats": repeats, "samples": len(result.t),
+                     "steps": stats.get("n_steps"), "rejected": stats.get("n_rejected"),
+                     "rhs_evals": stats.get("n_rhs_evals"),
+                     "steps_per_simulated_s": stats.get("n_steps", math.nan) / T,
+                     "rhs_evals_per_simulated_s": stats.get("n_rhs_evals", math.nan) / T,
+                     "realtime_target": TARGETS[target],
                      "numeric_jacobian": "not used: the integrator is explicit (DOPRI5), no run uses a Jacobian"}
     return out
 
@@ -226,7 +251,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
             lambdified = section("bias_jacobian_vs_lambdify", lambda: {
                 name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()})
             calls = section("per_call", lambda: {name: per_call_costs(name, exe, quick) for name in model_names()})
-        runs = section("runs", whole_runs)
+        runs = section("runs", lambda: whole_runs(quick))
         poincare = section("poincare", lambda: jacobians.stride_map(quick))
     except _Interrupted as stop:
         from ..output import atomic_write
@@ -252,6 +277,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         "per_call": calls,
         "runs": runs,
         "realtime_factor": {case: r["realtime_factor"] for case, r in runs.items()},
+        "run_wall_over_simulation": {case: r["run_wall_over_simulation"] for case, r in runs.items()},
         "poincare": poincare,
         "poincare_sensitivity_s": poincare["sensitivity_s"],
         "poincare_fd_s": poincare["fd_s"],
@@ -290,6 +316,26 @@ def _versions() -> dict:
 
 def _mark(ok: bool) -> str:
     return "ok " if ok else "MISS"
+
+
+def render_runs(runs: dict) -> list[str]:
+    """Section 3's lines."""
+    T = TARGETS
+    L = []
+    L.append("3. whole runs: the simulation alone and the whole walker run (simulation and analysis), wall-time "
+             "medians; start-up apart")
+    L.append(f"{'run':<23} {'status':<8} {'sim. s':>6} {'sim wall':>8} {'x real':>6} {'':<12} {'run wall':>8} "
+             f"{'x real':>6} {'':<12} {'run/sim':>7} {'':<10} {'steps/s':>7} {'RHS/s':>7}")
+    for case, row in runs.items():
+        goal, ratio = row["realtime_target"], row["run_wall_over_simulation"]
+        L.append(f"{case:<23} {row['status']:<8} {row['simulated_s']:>6.2f} {row['wall_s']:>8.3f} "
+                 f"{row['realtime_factor']:>6.0f} {_mark(row['realtime_factor'] >= goal)} >= {goal:<4.0f} "
+                 f"{row['run_wall_s']:>8.3f} {row['run_realtime_factor']:>6.0f} "
+                 f"{_mark(row['run_realtime_factor'] >= goal)} >= {goal:<4.0f} {ratio:>7.2f} "
+                 f"{_mark(ratio <= T['run_wall_over_simulation'])} <= {T['run_wall_over_simulation']:<4} "
+                 f"{row['steps_per_simulated_s']:>7.0f} {row['rhs_evals_per_simulated_s']:>7.0f}")
+    L.append("")
+    return L
 
 
 def render(r: dict) -> str:
@@ -342,12 +388,7 @@ def render(r: dict) -> str:
                      f"{row['python_api_us']:>6.1f} {row['casadi_external_numpy_us']:>9.1f} {row['casadi_vm_us']:>7.1f}"
                      + ("" if row["c_matches_python"] else "  C/PYTHON MISMATCH"))
     L.append("")
-    L.append("3. whole runs (simulation alone)")
-    for case, row in r["runs"].items():
-        L.append(f"{case:<22} {row['status']:<8} {row['simulated_s']:7.2f} s simulated in {row['wall_s']:.3f} s: "
-                 f"{row['realtime_factor']:.0f}x real time ({_mark(row['realtime_factor'] >= T['realtime_factor'])} "
-                 f">= {T['realtime_factor']:.0f}x); start-up {row['setup_s']:.3f} s")
-    L.append("")
+    L += render_runs(r["runs"])
     c = r["codegen"]
     L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling (in parallel) "
              f"{c['compile_wall_s']:.1f} s = "

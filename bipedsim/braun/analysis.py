@@ -24,10 +24,10 @@ def mode_runs(phases) -> list[tuple[int, int, str]]:
     return [(a, b, str(phases[a])) for a, b in zip(cuts, cuts[1:])]
 
 
-def sample_outputs(walk, phases, x):
+def sample_outputs(walk, phases, x, remember: bool = False):
     """u, lambda (real), lambda_d, the active item masks, eq. (7)'s torques, whether the
     feasible reading's bounds bind and q_dd at the samples x (one row each) in their phases
-    (one compiled call per run of a mode)."""
+    (one compiled call per run of a mode; remember: see BraunWalk.outputs)."""
     N = len(x)
     u, u_eq7 = np.zeros((N, 6)), np.zeros((N, 6))
     lam = np.zeros((N, 10))
@@ -36,7 +36,7 @@ def sample_outputs(walk, phases, x):
     active = np.zeros((N, len(ITEMS)), dtype=bool)
     binding = np.zeros(N, dtype=bool)
     for a, b, name in mode_runs(phases):
-        d = walk.outputs(name, x[a:b])
+        d = walk.outputs(name, x[a:b], remember)
         u[a:b], lam[a:b], lam_d[a:b], u_eq7[a:b], binding[a:b] = d["u"], d["lam"], d["lam_d"], d["u_eq7"], d["qp_binding"]
         qdd[a:b] = d["qdd"]
         active[a:b] = [k in walk.modes[name].items for k in ITEMS]
@@ -284,7 +284,7 @@ class LiveSteps:
             j0 = int(np.searchsorted(t, t0, side="left"))  # every sample at t >= t0, as step_records
             t = t[j0:]
             x = np.array(self.x[j0:])
-            _, lam, _, active, _, _, _ = sample_outputs(self.walk, self.phase[j0:], x)
+            _, lam, _, active, _, _, _ = sample_outputs(self.walk, self.phase[j0:], x, remember=True)
             i0 = int(np.searchsorted(t, t0, side="right") - 1)
             self.on_step(one_step(self.walk, self.k, t, x, lam, active, t0, t1, i0, len(t) - 1, leg, strike_leg))
             self.k += 1

@@ -225,7 +225,7 @@ class BraunWalk:
         self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
         self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loop
         self._feasible_loop: StepLoop | None = None
-        self._outputs: dict = {}  # the feasible reading's outputs by (mode, state)
+        self._outputs: dict = {}  # the feasible reading's outputs by (mode, state) the live step table asked for
         self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
         self.stall_time = float(settings["stall_time"])
         self.stall_deadline = self.stall_time  # the "stalled" guard fires at this time
@@ -302,15 +302,15 @@ class BraunWalk:
 
         return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
 
-    def outputs(self, name: str, x: np.ndarray) -> dict:
+    def outputs(self, name: str, x: np.ndarray, remember: bool = False) -> dict:
         """What a run reports at the states x (one per row) of the mode `name`, one row each: the
         reading's torques u (and eq. (7)'s, u_eq7), the real lambda, lambda_d, q_dd and whether the
         feasible QP holds a bound; eq. (7)'s in one compiled call over the rows (bipedsim.batch).
 
         Under the feasible reading the torques come from feasible.c when it is built (the numpy QP,
-        sample by sample, is the reference), memoized by state: the QP's warm start carries from
-        one call to the next, so a state asked again (by the live step table, then the summary)
-        gets the numbers it got first."""
+        sample by sample, is the reference).  The QP's warm start carries from one call to the
+        next: remember=True (the live step table) keeps these states' numbers, and a state asked
+        again (by the summary) gets the numbers it got first."""
         mode, n = self.modes[name], self.n
         self.system.p = p = self.p_of(mode)
         c, m = self.control_vector(mode), row_mask(mode.items)
@@ -324,20 +324,22 @@ class BraunWalk:
         qdd, u, lam, lam_d = batch.evaluate(f, {0: x[:, :n], 1: x[:, n:]}, (0, 1, 2, 4))
         out = {"u": u, "u_eq7": u, "lam": lam, "lam_d": lam_d, "qdd": qdd, "qp_binding": np.zeros(len(x), dtype=bool)}
         if self._feasible_steps is not None:
-            out |= self._feasible_outputs(mode, x, p, c, m)
+            out |= self._feasible_outputs(mode, x, p, c, m, remember)
         return out
 
-    def _feasible_outputs(self, mode: Mode, x: np.ndarray, p, c, m) -> dict:
-        """feasible.c's u, lambda, q_dd and bound flag at the rows x of a mode, each state computed
-        once per run (in order, in one call over the new ones)."""
+    def _feasible_outputs(self, mode: Mode, x: np.ndarray, p, c, m, remember: bool) -> dict:
+        """feasible.c's u, lambda, q_dd and bound flag at the rows x of a mode, in one call over
+        the states not asked before (in order); remember: keep them for a later call."""
         steps, n = self._feasible_steps, self.n
-        keys = [(mode.name, xi.tobytes()) for xi in x]
-        new = list({k: i for i, k in reversed(list(enumerate(keys))) if k not in self._outputs}.values())
-        new.sort()
+        f = steps.sample
+        f.inputs[0][:], f.inputs[1][:], f.inputs[2][:] = p, c, m
+        f.inputs[3][:] = steps.spec(mode.items, mode.watch)
+        if not (remember or self._outputs):  # no state asked before
+            xdot, u, lam, held = batch.evaluate(f, {4: x}, range(4))
+            return {"u": u, "lam": lam, "qdd": xdot[:, n:], "qp_binding": held[:, 0] > 0}
+        keys = [(mode, xi.tobytes()) for xi in x]
+        new = sorted({k: i for i, k in reversed(list(enumerate(keys))) if k not in self._outputs}.values())
         if new:
-            f = steps.sample
-            f.inputs[0][:], f.inputs[1][:], f.inputs[2][:] = p, c, m
-            f.inputs[3][:] = steps.spec(mode.items, mode.watch)
             xdot, u, lam, held = batch.evaluate(f, {4: x[new]}, range(4))
             for j, i in enumerate(new):
                 self._outputs[keys[i]] = (u[j], lam[j], xdot[j, n:], held[j, 0] > 0)
