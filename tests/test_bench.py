@@ -210,3 +210,42 @@ def test_compiled_derivatives_library_matches_its_serialized_functions():
                 np.testing.assert_array_equal(np.isfinite(a), finite)
                 assert np.max(np.abs(a[finite] - b[finite]), initial=0) <= 1e-12 * max(1.0, np.max(np.abs(b[finite]),
                                                                                          initial=0)), fname
+
+
+# --- the integrator comparison (bipedsim/bench/integrators.py) ---------------------------------
+
+def _pendulum(t, x):
+    return np.array([x[1], -np.sin(x[0]) - 0.1 * x[1] + 0.3 * np.cos(1.3 * t)])
+
+
+def test_comparison_dopri5_is_the_engines():
+    """The comparison's DOPRI5 takes the engine's steps: the same step count and end state as
+    bipedsim.hybrid.simulate with the same tolerances, h0 and h_max."""
+    from bipedsim.bench.integrators import integrate
+    from bipedsim.hybrid import Phase, dopri5_step, simulate
+
+    x0 = np.array([1.0, 0.0])
+    res = simulate({"p": Phase("p", dopri5_step(_pendulum), lambda x, t: np.empty(0), ())}, None, "p", x0, 0.0, 5.0,
+                   rtol=1e-8, atol=1e-10, h0=1e-3, h_max=0.2)
+    got = integrate(_pendulum, x0, 0.0, 5.0, 1e-8, 1e-10, 0.2, "dopri5")
+    assert got["steps"] == res.stats["n_steps"] and got["rejected"] == res.stats["n_rejected"]
+    assert got["rhs_evals"] == 1 + 6 * (res.stats["n_steps"] + res.stats["n_rejected"])
+    np.testing.assert_allclose(got["x"], res.x[-1], rtol=0, atol=1e-15)
+
+
+def test_dop853_meets_its_tolerance_with_fewer_evaluations():
+    """DOP853's global error follows its tolerance (a 50-digit-free reference: scipy's DOP853 at
+    rtol 1e-13) and at the same error it needs fewer right-hand sides than DOPRI5 on a smooth
+    problem without h_max."""
+    from scipy.integrate import solve_ivp
+
+    from bipedsim.bench.integrators import compare, global_error, integrate
+
+    x0 = np.array([1.0, 0.0])
+    ref = solve_ivp(_pendulum, (0.0, 10.0), x0, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+    errors = [global_error(integrate(_pendulum, x0, 0.0, 10.0, tol, tol * 1e-2, np.inf, "dop853")["x"], ref)
+              for tol in (1e-6, 1e-8, 1e-10)]
+    assert errors[0] < 1e-5 and errors[1] < 1e-7 and errors[2] < 1e-9 and errors[2] < errors[0] / 100
+    r = compare(_pendulum, x0, 0.0, 10.0, 1e-8, 1e-10, np.inf, quick=True)
+    assert r["dop853"]["error"] <= r["dopri5"]["error"] and r["rhs_evals_ratio"] < 0.8
+    assert r["reference_error"] < 1e-11

@@ -7,12 +7,15 @@
 2. Per-call costs of the main compiled functions, in a C loop (harness.c) and from
    Python (ctypes, the checked API, casadi.external, CasADi's virtual machine).
 3. Whole runs: case3 for 60 steps, braun-nominal for 10 s (and under its feasible reading, from the
-   walking cycle; simulation alone).
+   walking cycle), rabbit for 10 s: the simulation alone and the whole run (with its analysis).
 4. Codegen: derivation, SX/CSE, writing and compilation per model, C size, and the
    derivation time of a generic planar chain of 3..15 links with its fitted exponent.
 5. The stride (Poincare) map of the settled case3 gait: its Jacobian and multipliers from
    compiled variational sensitivities along one stride against central differences of
    whole-stride simulations (jacobians.stride_map).
+6. Integrators: steps, right-hand side evaluations and global error of DOPRI5 at the runs'
+   tolerance against DOP853 at the tolerance giving the same error (integrators.py).
+Then the performance issue's table: each figure against its target, ok or MISS.
 
 Timings are medians over batches after a warm-up; compare them as ratios within one
 run (the machine drifts).  Figures and the JSON go to build/bench/ unless --json says
@@ -38,7 +41,7 @@ from ..backend import CFLAGS, DERIVATIVES, compiler, generated_source, library_p
 from ..generated import ROOT, model_entry, model_names
 from ..hybrid import interrupt_requested
 from ..walking import EXIT_INTERRUPTED
-from . import jacobians
+from . import integrators, jacobians
 from .timing import build_harness, c_loop_ns, median_time
 
 OUT = ROOT / "build" / "bench"
@@ -253,6 +256,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
             calls = section("per_call", lambda: {name: per_call_costs(name, exe, quick) for name in model_names()})
         runs = section("runs", lambda: whole_runs(quick))
         poincare = section("poincare", lambda: jacobians.stride_map(quick))
+        integrator = section("integrators", lambda: integrators.comparison(quick))
     except _Interrupted as stop:
         from ..output import atomic_write
 
@@ -283,6 +287,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         "poincare_fd_s": poincare["fd_s"],
         "poincare_max_error": poincare["max_error"],
         "poincare_multipliers": poincare["multipliers"],
+        "integrators": integrator,
     }
     for key in ("rhs_c_us", "rhs_python_us", "jacobian_c_us", "jacobian_python_us", "jacobian_max_error"):
         result[key] = _by(closed, key)
@@ -290,6 +295,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
                      ("jacobian_fd_central_python_us", "jacobian_fd_python_us"),
                      ("jacobian_fd_central_max_error", "jacobian_fd_max_error")):
         result[dst] = _by(closed, src)
+    result["targets"] = target_rows(result)
     result["figures"] = [str(p) for p in figures(result, OUT)]
     print(render(result))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -316,6 +322,55 @@ def _versions() -> dict:
 
 def _mark(ok: bool) -> str:
     return "ok " if ok else "MISS"
+
+
+def target_rows(r: dict) -> list[dict]:
+    """The performance issue's table: each figure of this run against its target."""
+    T = TARGETS
+    rows = []
+
+    def row(figure: str, value: float, target: float, at_least: bool, text: str):
+        rows.append({"figure": figure, "value": value, "target": target, "at_least": at_least,
+                     "ok": bool(value >= target if at_least else value <= target), "text": text})
+
+    for case, run in r["runs"].items():
+        goal = run["realtime_target"]
+        row(f"{case}: simulation, x real time", run["realtime_factor"], goal, True, f"{run['realtime_factor']:.0f}x")
+        row(f"{case}: whole run, x real time", run["run_realtime_factor"], goal, True,
+            f"{run['run_realtime_factor']:.0f}x")
+        row(f"{case}: whole run / simulation", run["run_wall_over_simulation"], T["run_wall_over_simulation"], False,
+            f"{run['run_wall_over_simulation']:.2f}")
+    closed = r["closed_loop"]
+    for model, phases in closed.items():
+        worst = max(phases, key=lambda k: phases[k]["rhs_c_us"])
+        row(f"{model} closed-loop RHS in C (slowest phase, {worst}), µs", phases[worst]["rhs_c_us"], T["rhs_c_us"],
+            False, f"{phases[worst]['rhs_c_us']:.2f}")
+    for where, key, goal in (("C", "c", T["speedup_c"]), ("Python", "python", T["speedup_python"])):
+        speed = {f"{m} {p}": row_[f"jacobian_fd_central_{key}_us"] / row_[f"jacobian_{key}_us"]
+                 for m, ph in closed.items() for p, row_ in ph.items()}
+        worst = min(speed, key=speed.get)
+        row(f"Jacobian: compiled vs central differences, {where} (every phase; slowest {worst})", speed[worst], goal,
+            True, f"{min(speed.values()):.1f}-{max(speed.values()):.1f}x")
+    n = len(r["codegen"]["models"])
+    row(f"make codegen + compile, {n} models, s", r["codegen_seconds"], T["codegen_seconds"], False,
+        f"{r['codegen_seconds']:.1f}")
+    return rows
+
+
+def render_integrators(rows: dict) -> list[str]:
+    """Section 6's lines."""
+    L = ["6. integrators on smooth stretches (one phase, controller held): DOPRI5 at the run's tolerance against "
+         "DOP853 at the loosest swept tolerance with no larger global error",
+         f"{'stretch':<34} {'h_max':>6} {'pair':<7} {'rtol':>8} {'steps':>6} {'RHS':>6} {'error':>9}  DOP853/DOPRI5 RHS"]
+    for name, row in rows.items():
+        for label, r in (("", row), ("", row["without_h_max"])):
+            d5, d8 = r["dopri5"], r["dop853"]
+            h = f"{r['h_max']:g}" if math.isfinite(r["h_max"]) else "none"
+            L.append(f"{name:<34} {h:>6} {'DOPRI5':<7} {d5['rtol']:>8.1e} {d5['steps']:>6} {d5['rhs_evals']:>6} "
+                     f"{d5['error']:>9.1e}")
+            L.append(f"{'':<34} {'':>6} {'DOP853':<7} {d8['rtol']:>8.1e} {d8['steps']:>6} {d8['rhs_evals']:>6} "
+                     f"{d8['error']:>9.1e}  {r['rhs_evals_ratio']:.2f}")
+    return L
 
 
 def render_runs(runs: dict) -> list[str]:
@@ -417,5 +472,12 @@ def render(r: dict) -> str:
                  f"multipliers {p['multiplier_error_fd_eps_1e-4']:.1e}")
     lead = ", ".join(f"{complex(*v):.4f}".strip("()") for v in p["multipliers"]["sensitivity"][:3])
     L.append(f"{'':<44} leading multipliers: {lead}")
+    L.append("")
+    L += render_integrators(r["integrators"])
+    L.append("")
+    L.append("Targets (the performance issue's table, this run)")
+    for t in r["targets"]:
+        L.append(f"  {t['figure']:<78} {t['text']:>10}  {_mark(t['ok'])} {'>=' if t['at_least'] else '<='} "
+                 f"{t['target']:g}")
     return "\n".join(L)
 
