@@ -21,6 +21,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 from functools import cache
 from pathlib import Path
 
@@ -76,26 +77,41 @@ def _file_key(library: str, kind: str) -> str:
 
 
 def generated_source(name: str, library: str = MAIN) -> Path:
-    """generated/<name>.c (or <name>_derivatives.c)."""
-    return generated_dir() / model_entry(name)["files"][_file_key(library, "c_source")]["path"]
+    """generated/<name>.c (or <name>_derivatives.c): the library's first C file."""
+    return generated_sources(name, library)[0]
+
+
+def generated_sources(name: str, library: str = MAIN) -> list[Path]:
+    """The library's C files in order: <name>.c, then its further pieces <name>_part<k>.c."""
+    files, key = model_entry(name)["files"], _file_key(library, "c_source")
+    kinds = sorted((k for k in files if k == key or (k.startswith(key + "_") and k[len(key) + 1:].isdigit())),
+                   key=lambda k: int(k[len(key) + 1:] or 1))
+    return [generated_dir() / files[k]["path"] for k in kinds]
 
 
 def shared_library(name: str, cc: str | None = None, library: str = MAIN) -> Path:
-    """Compile generated/<name>.c (or <name>_derivatives.c) once; return the library's path."""
-    return compile_source(generated_source(name, library), cc)
+    """Compile generated/<name>.c (or <name>_derivatives.c) and its pieces once; return the library's path."""
+    return compile_sources(generated_sources(name, library), cc)
 
 
-def _library_name(src: Path, cc: str | None) -> str:
+def _key(parts: list[bytes], cc: str) -> str:
+    return hashlib.sha256(b"".join(parts) + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()[:16]
+
+
+def _library_name(src: Path | list[Path], cc: str | None) -> str:
     cc = cc or compiler()
     if cc is None:
         raise BuildError("no C compiler found (set CC)")
-    key = hashlib.sha256(src.read_bytes() + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()
-    return f"{src.stem}-{key[:16]}.so"
+    srcs = [src] if isinstance(src, Path) else list(src)
+    if len(srcs) == 1:  # one C file: keyed by its text
+        return f"{srcs[0].stem}-{_key([srcs[0].read_bytes()], cc)}.so"
+    return f"{srcs[0].stem}-{_key([hashlib.sha256(p.read_bytes()).digest() for p in srcs], cc)}.so"
 
 
-def library_path(src: Path, cc: str | None = None) -> Path:
-    """Where compile_source puts (or has put) the library of one C file: keyed by source,
-    flags and compiler; the first build directory holding a verified copy, else the first."""
+def library_path(src: Path | list[Path], cc: str | None = None) -> Path:
+    """Where compile_source puts (or has put) the library of one C file (or of a library's pieces):
+    keyed by source, flags and compiler; the first build directory holding a verified copy, else
+    the first."""
     name = _library_name(src, cc)
     for d in build_dirs():
         if verified(d / "lib" / name):
@@ -119,8 +135,17 @@ def verified(lib: Path) -> bool:
 def compile_source(src: Path, cc: str | None = None) -> Path:
     """The verified library of one C file: an existing one whose size and hash match its record,
     else compiled (again) into the first writable build directory."""
+    return compile_sources([src], cc)
+
+
+def compile_sources(srcs: list[Path], cc: str | None = None) -> Path:
+    """The verified library of C files (a library's pieces): an existing one whose size and hash
+    match its record, else built into the first writable build directory, each piece compiled
+    to an object (in parallel, at most one compiler per core over every build of the process;
+    a piece's object is reused while its text, the flags and the compiler are the same) and the
+    objects linked."""
     cc = cc or compiler()
-    name = _library_name(src, cc)
+    name = _library_name(srcs, cc)
     dirs = build_dirs()
     for d in dirs:
         if verified(d / "lib" / name):
@@ -128,32 +153,83 @@ def compile_source(src: Path, cc: str | None = None) -> Path:
     problems = []
     for d in dirs:
         try:
-            return _compile(src, cc, d / "lib" / name)
+            if len(srcs) == 1:
+                return _compile(srcs[0], cc, d / "lib" / name)
+            return _build_pieces(srcs, cc, d, name)
         except OSError as exc:  # not writable (a read-only checkout): the next place
             problems.append(f"{d}: {exc.strerror or exc}")
-    raise BuildError(f"cannot compile {src.name}: no writable build directory ({'; '.join(problems)}); "
+    raise BuildError(f"cannot compile {srcs[0].name}: no writable build directory ({'; '.join(problems)}); "
                      "set BIPEDSIM_BUILD_DIR")
 
 
-def _compile(src: Path, cc: str, lib: Path) -> Path:
-    from .output import atomic_path, atomic_write, progress
+_COMPILERS = threading.BoundedSemaphore(os.cpu_count() or 1)  # compiler processes running at once
 
-    cmd = [cc, *CFLAGS, "-o", "", str(src), "-lm"]
+
+def _run(cmd: list[str], what: str) -> None:
+    """Run one compiler command (waiting for a free core); a failure raises BuildError with its output."""
+    from .output import progress
+
+    with _COMPILERS, progress(desc=f"bipedsim: compiling {Path(what).name} (once)", bar_format="{desc} {elapsed}") as bar:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        while True:
+            try:
+                _, err = proc.communicate(timeout=0.25)
+                break
+            except subprocess.TimeoutExpired:
+                bar.refresh()
+    if proc.returncode != 0:
+        raise BuildError(f"compiling {what} failed ({' '.join(cmd)}):\n{err}")
+
+
+def _record_of(built: Path, src: str, cc: str) -> dict:
+    return {"size": built.stat().st_size, "sha256": hashlib.sha256(built.read_bytes()).hexdigest(), "source": src,
+            "compiler": _compiler_id(cc)}
+
+
+def _write_record(out: Path, record: dict) -> None:
+    from .output import atomic_write
+
+    atomic_write(_record(out), lambda f: f.write(json.dumps(record, indent=1) + "\n"))
+
+
+def _object(src: Path, cc: str, d: Path) -> Path:
+    """The verified object of one piece under d/obj (compiled when missing)."""
+    from .output import atomic_path
+
+    obj = d / "obj" / f"{src.stem}-{_key([src.read_bytes()], cc)}.o"
+    if verified(obj):
+        return obj
+    flags = [f for f in CFLAGS if f != "-shared"]
+    with atomic_path(obj, 0o666) as tmp:
+        _run([cc, *flags, "-c", "-o", str(tmp), str(src)], str(src))
+        record = _record_of(tmp, str(src), cc)
+    _write_record(obj, record)
+    return obj
+
+
+def _compile(src: Path, cc: str, lib: Path) -> Path:
+    """One C file compiled into the library lib."""
+    from .output import atomic_path
+
     with atomic_path(lib, 0o777) as tmp:  # atomic: a concurrent build never sees half a library
-        cmd[len(CFLAGS) + 2] = str(tmp)
-        with progress(desc=f"bipedsim: compiling {src.name} (once)", bar_format="{desc} {elapsed}") as bar:
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            while True:
-                try:
-                    _, err = proc.communicate(timeout=0.25)
-                    break
-                except subprocess.TimeoutExpired:
-                    bar.refresh()
-        if proc.returncode != 0:
-            raise BuildError(f"compiling {src} failed ({' '.join(cmd)}):\n{err}")
-        record = {"size": tmp.stat().st_size, "sha256": hashlib.sha256(tmp.read_bytes()).hexdigest(),
-                  "source": str(src), "compiler": _compiler_id(cc)}
-    atomic_write(_record(lib), lambda f: f.write(json.dumps(record, indent=1) + "\n"))
+        _run([cc, *CFLAGS, "-o", str(tmp), str(src), "-lm"], str(src))
+        record = _record_of(tmp, str(src), cc)
+    _write_record(lib, record)
+    return lib
+
+
+def _build_pieces(srcs: list[Path], cc: str, d: Path, name: str) -> Path:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .output import atomic_path
+
+    with ThreadPoolExecutor(max_workers=len(srcs)) as pool:  # the semaphore keeps one compiler per core
+        objects = list(pool.map(lambda s: _object(s, cc, d), srcs))
+    lib = d / "lib" / name
+    with atomic_path(lib, 0o777) as tmp:  # atomic: a concurrent build never sees half a library
+        _run([cc, *CFLAGS, "-o", str(tmp), *map(str, objects), "-lm"], f"{srcs[0]} and its pieces (linking)")
+        record = _record_of(tmp, " ".join(str(s) for s in srcs), cc)
+    _write_record(lib, record)
     return lib
 
 

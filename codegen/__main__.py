@@ -1,6 +1,7 @@
 """`python -m codegen [--out DIR] [--timings FILE] [MODEL ...]`: regenerate the compiled models.
 
-Writes <model>.c, <model>.casadi and manifest.json into generated/.  The output is
+Writes <model>.c (and its further pieces <model>_part<k>.c: compiled in parallel, and each
+again only when it changes), <model>.casadi and manifest.json into generated/.  The output is
 byte-identical for unchanged inputs (sympy's set iteration depends on the string hash
 seed, so the generator re-runs itself with PYTHONHASHSEED=0).  Timings go to --timings
 (build/codegen_timings.json by default), which is not part of the generated tree.
@@ -79,10 +80,12 @@ def main(argv=None) -> int:
         entry["codegen_hash"] = hashlib.sha256(json.dumps(sources, sort_keys=True).encode()).hexdigest()
         entry["versions"] = {"sympy": sympy.__version__, "casadi": casadi.__version__}
         manifest["models"][name] = entry
-        timings[name] = {"derivation_s": t1 - t0, "export_s": t2 - t1, "write_s": t3 - t2,
-                         "c_bytes": entry["files"]["c_source"]["bytes"]}
+        pieces = [f for kind, f in entry["files"].items() if kind.split("_")[0] == "c"]  # the runtime library's C
+        c_bytes = sum(f["bytes"] for f in pieces)
+        timings[name] = {"derivation_s": t1 - t0, "export_s": t2 - t1, "write_s": t3 - t2, "c_bytes": c_bytes,
+                         "c_pieces": len(pieces)}
         print(f"{name}: derivation {t1 - t0:.2f} s, SX and CSE {t2 - t1:.2f} s, C and serialization "
-              f"{t3 - t2:.2f} s, {entry['files']['c_source']['bytes'] / 1e3:.0f} kB of C")
+              f"{t3 - t2:.2f} s, {c_bytes / 1e3:.0f} kB of C in {len(pieces)} files")
     write_manifest(args.out, manifest)
     args.timings.parent.mkdir(parents=True, exist_ok=True)
     args.timings.write_text(json.dumps(timings, indent=1))

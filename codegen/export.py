@@ -272,23 +272,81 @@ def library_stem(name: str, library: str) -> str:
     return name if library == MAIN else f"{name}_{library}"
 
 
+PIECES = 4  # the most C files of one library: compiled in parallel, each rebuilt only when it changes
+
+
+def compile_units(functions: list[cs.Function], pieces: int = PIECES) -> list[list[cs.Function]]:
+    """The library's functions in at most `pieces` groups, each written to its own C file.
+
+    Functions calling a common function (a step and the closed loop it calls) share a group,
+    so that the callee's code is written and compiled once; the groups are packed by their size
+    (instructions, each callee counted once), largest first onto the smallest piece, and keep
+    the library's order inside: the same functions give the same files."""
+    index = {f.name(): k for k, f in enumerate(functions)}
+    parent = list(range(len(functions)))
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    callees = {f.name(): {g.name(): g for g in (f.find_functions() if f.class_name() == "MXFunction" else [])}
+               for f in functions}
+    owner: dict[str, int] = {}
+    for k, f in enumerate(functions):
+        for g in [f.name(), *callees[f.name()]]:
+            if g in owner:
+                parent[root(owner[g])] = root(k)
+            else:
+                owner[g] = k
+    groups: dict[int, list[int]] = {}
+    for k in range(len(functions)):
+        groups.setdefault(root(k), []).append(k)
+
+    def size(members):
+        seen = {functions[k].name(): functions[k] for k in members}
+        for k in members:
+            seen |= {n: g for n, g in callees[functions[k].name()].items() if n not in index}
+        return sum(g.n_instructions() for g in seen.values())
+
+    units = sorted(groups.values(), key=lambda m: (-size(m), m[0]))
+    bins: list[tuple[int, list[int]]] = [(0, []) for _ in range(min(pieces, len(units)))]
+    for members in units:
+        j = min(range(len(bins)), key=lambda i: (bins[i][0], i))
+        bins[j] = (bins[j][0] + size(members), bins[j][1] + members)
+    return sorted(([functions[k] for k in sorted(m)] for _, m in bins if m), key=lambda fs: index[fs[0].name()])
+
+
+def piece_name(stem: str, k: int) -> str:
+    """The C file of piece k (from 1) of a library: <stem>.c, then <stem>_part<k>.c."""
+    return f"{stem}.c" if k == 1 else f"{stem}_part{k}.c"
+
+
 def write_model(exported: Exported, name: str, out: Path) -> dict:
-    """Write <name>.c and <name>.casadi (and <name>_derivatives.*) into out; return the manifest entry."""
+    """Write <name>.c (and its further pieces <name>_part<k>.c) and <name>.casadi (and the same of
+    <name>_derivatives) into out; return the manifest entry (one file record per piece: c_source,
+    then c_source_<k>)."""
     entry = dict(exported.metadata)
     entry["files"] = {}
     for library, functions in exported.functions.items():
         stem = library_stem(name, library)
-        cg = cs.CodeGenerator(f"{stem}.c", {"with_header": False, "verbose": False})
-        for f in functions:
-            cg.add(f)
-        cg.generate(str(out) + "/")
+        prefix = "" if library == MAIN else f"{library}_"
+        for old in [*out.glob(f"{stem}_part*.c")]:  # a piece the library no longer has
+            old.unlink()
+        for k, unit in enumerate(compile_units(functions), start=1):
+            cg = cs.CodeGenerator(piece_name(stem, k), {"with_header": False, "verbose": False})
+            for f in unit:
+                cg.add(f)
+            cg.generate(str(out) + "/")
+            path = out / piece_name(stem, k)
+            entry["files"][prefix + ("c_source" if k == 1 else f"c_source_{k}")] = {
+                "path": path.name, "sha256": sha256(path), "bytes": path.stat().st_size}
         serializer = cs.StringSerializer()
         serializer.pack(functions)
-        (out / f"{stem}.casadi").write_text(serializer.encode())
-        prefix = "" if library == MAIN else f"{library}_"
-        for kind, ext in (("c_source", ".c"), ("serialized", ".casadi")):
-            path = out / f"{stem}{ext}"
-            entry["files"][prefix + kind] = {"path": path.name, "sha256": sha256(path), "bytes": path.stat().st_size}
+        path = out / f"{stem}.casadi"
+        path.write_text(serializer.encode())
+        entry["files"][prefix + "serialized"] = {"path": path.name, "sha256": sha256(path), "bytes": path.stat().st_size}
     return entry
 
 

@@ -162,3 +162,52 @@ def test_a_model_added_in_new_files_is_found_generated_alone_and_loaded(tmp_path
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == str(sorted(after))
+
+
+def test_compile_units_keep_callees_with_their_callers():
+    """Each library's C is split into at most PIECES files: every function once, a function and
+    the functions it calls (a step and its closed loop) in the same file, the pieces of similar
+    size and the same for the same functions."""
+    import casadi
+
+    from codegen.export import PIECES, compile_units
+
+    for stem in ("braun7", "olensek8"):
+        fs = casadi.StringDeserializer((generated.generated_dir() / f"{stem}.casadi").read_text()).unpack()
+        units = compile_units(fs)
+        assert 2 <= len(units) <= PIECES
+        where = {f.name(): k for k, unit in enumerate(units) for f in unit}
+        assert sorted(where) == sorted(f.name() for f in fs)
+        calls = 0
+        for f in fs:
+            for g in (f.find_functions() if f.class_name() == "MXFunction" else []):
+                if g.name() in where:
+                    assert where[g.name()] == where[f.name()], (f.name(), g.name())
+                    calls += 1
+        assert calls >= 3
+        sizes = [sum(f.n_instructions() for f in unit) for unit in units]
+        assert max(sizes) < 0.5 * sum(sizes)
+        assert [[f.name() for f in u] for u in compile_units(fs)] == [[f.name() for f in u] for u in units]
+
+
+def test_a_library_of_pieces_rebuilds_only_the_piece_that_changed(tmp_path, monkeypatch):
+    import ctypes
+
+    from bipedsim.backend import compile_sources
+
+    monkeypatch.setenv("BIPEDSIM_BUILD_DIR", str(tmp_path / "build"))
+    a, b = tmp_path / "lib.c", tmp_path / "lib_part2.c"
+    a.write_text("int piece_a(void) { return 1; }\n")
+    b.write_text("int piece_b(void) { return 2; }\n")
+    lib = compile_sources([a, b])
+    assert (ctypes.CDLL(str(lib)).piece_a(), ctypes.CDLL(str(lib)).piece_b()) == (1, 2)
+    objects = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "build" / "obj").glob("*.o")}
+    assert len(objects) == 2 and compile_sources([a, b]) == lib  # built once
+    b.write_text("int piece_b(void) { return 3; }\n")
+    again = compile_sources([a, b])
+    after = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "build" / "obj").glob("*.o")}
+    assert again != lib and len(after) == 3
+    assert [k for k in after if k in objects and after[k] == objects[k]] == list(objects)  # both old objects kept
+    kept = [k for k in after if k.startswith("lib-")]
+    assert len(kept) == 1  # piece a: one object, reused
+    assert ctypes.CDLL(str(again)).piece_b() == 3

@@ -62,26 +62,39 @@ def codegen_costs(tmp: Path, chain_max: int) -> dict:
     codegen_wall = time.perf_counter() - t0
     per_model = json.loads((tmp / "timings.json").read_text())
 
-    def compile_one(name):
+    manifest = json.loads((out / "manifest.json").read_text())["models"]
+    pieces = {name: [out / f["path"] for kind, f in sorted(manifest[name]["files"].items(), key=lambda kv: kv[0])
+                     if kind.split("_")[0] == "c"] for name in per_model}
+    flags = [f for f in CFLAGS if f != "-shared"]
+
+    def compile_piece(src):
         t0 = time.perf_counter()
-        subprocess.run([compiler(), *CFLAGS, "-o", str(tmp / f"{name}.so"), str(out / f"{name}.c"), "-lm"],
-                       check=True)
+        subprocess.run([compiler(), *flags, "-c", "-o", str(src.with_suffix(".o")), str(src)], check=True)
         return time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # as `make build` does
-        seconds = dict(zip(per_model, pool.map(compile_one, per_model)))
+    every = [src for name in per_model for src in pieces[name]]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # every piece of every model, as `make build`
+        seconds = dict(zip(every, pool.map(compile_piece, every)))
+        links = {name: pool.submit(subprocess.run, [compiler(), *CFLAGS, "-o", str(tmp / f"{name}.so"),
+                                                    *[str(p.with_suffix(".o")) for p in pieces[name]], "-lm"],
+                                   check=True) for name in per_model}
+        for job in links.values():
+            job.result()
     compile_wall = time.perf_counter() - t0
     for name, entry in per_model.items():
-        entry["compile_s"] = seconds[name]
+        entry["compile_s"] = sum(seconds[p] for p in pieces[name])  # its pieces one after another
+        entry["compile_pieces_s"] = [seconds[p] for p in pieces[name]]
         deriv = out / f"{name}_derivatives.c"
-        entry["derivatives_c_bytes"] = deriv.stat().st_size if deriv.exists() else 0
+        entry["derivatives_c_bytes"] = sum(p.stat().st_size for p in out.glob(f"{name}_derivatives*.c")) \
+            if deriv.exists() else 0
     chain = json.loads(subprocess.run([sys.executable, "-m", "codegen.chain", "3", str(chain_max)], cwd=ROOT,
                                       check=True, capture_output=True, text=True, env=env).stdout)
     n = np.array([int(k) for k in chain])
     t = np.array([v["derivation_s"] + v["sx_s"] for v in chain.values()])
     exponent = float(np.polyfit(np.log(n), np.log(t), 1)[0])
     return {"codegen_wall_s": codegen_wall, "compile_wall_s": compile_wall, "models": per_model,
+            "compile_cpu_s": sum(seconds.values()), "largest_piece_s": max(seconds.values()),
             "chain": chain, "chain_exponent": exponent}
 
 
@@ -445,17 +458,19 @@ def render(r: dict) -> str:
     L.append("")
     L += render_runs(r["runs"])
     c = r["codegen"]
-    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling (in parallel) "
+    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling (every piece in parallel; "
+             f"{c['compile_cpu_s']:.1f} s of compiler time, the largest piece {c['largest_piece_s']:.1f} s) "
              f"{c['compile_wall_s']:.1f} s = "
              f"{r['codegen_seconds']:.1f} s ({_mark(r['codegen_seconds'] <= T['codegen_seconds'])} <= "
              f"{T['codegen_seconds']:.0f} s); benchmark derivatives library: "
              + (f"{r['derivatives_library_build_s']:.1f} s" if r["derivatives_library_build_s"] is not None
                 else "already built (build/lib), not timed"))
     L.append(f"{'model':<10} {'derive s':>9} {'SX+CSE s':>9} {'write s':>8} {'compile s':>10} {'C kB':>7} "
-             f"{'deriv. C kB':>12}")
+             f"{'deriv. C kB':>12}  pieces (compile s)")
     for name, m in c["models"].items():
         L.append(f"{name:<10} {m['derivation_s']:>9.2f} {m['export_s']:>9.2f} {m['write_s']:>8.2f} "
-                 f"{m['compile_s']:>10.2f} {m['c_bytes'] / 1e3:>7.0f} {m['derivatives_c_bytes'] / 1e3:>12.0f}")
+                 f"{m['compile_s']:>10.2f} {m['c_bytes'] / 1e3:>7.0f} {m['derivatives_c_bytes'] / 1e3:>12.0f}  "
+                 + " ".join(f"{v:.1f}" for v in m.get("compile_pieces_s", [])))
     L.append(f"planar chain 3..{max(int(k) for k in c['chain'])} links: derivation time ~ n^{c['chain_exponent']:.2f}")
     L.append("")
     p = r["poincare"]
