@@ -1,7 +1,8 @@
 """`python -m codegen [--out DIR] [--timings FILE] [MODEL ...]`: regenerate the compiled models.
 
 Writes <model>.c (and its further pieces <model>_part<k>.c: compiled in parallel, and each
-again only when it changes), <model>.casadi and manifest.json into generated/.  The output is
+again only when it changes), <model>.casadi and manifest.json into generated/, the models in
+parallel processes (one per core).  The output is
 byte-identical for unchanged inputs (sympy's set iteration depends on the string hash
 seed, so the generator re-runs itself with PYTHONHASHSEED=0).  Timings go to --timings
 (build/codegen_timings.json by default), which is not part of the generated tree.
@@ -12,9 +13,11 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import multiprocessing
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import casadi
@@ -42,6 +45,21 @@ def extensions(spec) -> list:
     return [spec.control.export] if spec.control is not None else []
 
 
+def _generate(name: str, out: Path) -> tuple[dict, dict]:
+    """One model's files written into out: its manifest entry (files and metadata) and timings."""
+    spec = discover()[name]
+    t0 = time.perf_counter()
+    derivation = derive(spec.model.MODEL)
+    t1 = time.perf_counter()
+    exported = build_functions(derivation, extensions(spec))
+    t2 = time.perf_counter()
+    entry = write_model(exported, name, out)
+    t3 = time.perf_counter()
+    pieces = [f for kind, f in entry["files"].items() if kind.split("_")[0] == "c"]  # the runtime library's C
+    return entry, {"derivation_s": t1 - t0, "export_s": t2 - t1, "write_s": t3 - t2,
+                   "c_bytes": sum(f["bytes"] for f in pieces), "c_pieces": len(pieces)}
+
+
 def main(argv=None) -> int:
     if os.environ.get("PYTHONHASHSEED") != "0":
         raise RuntimeError("codegen needs PYTHONHASHSEED=0 (sympy's set order follows the hash seed); "
@@ -65,14 +83,13 @@ def main(argv=None) -> int:
     manifest.update({"format": FORMAT, "spec_dir": str(SPEC_DIR.relative_to(ROOT))})
     manifest.setdefault("models", {})
     timings = {}
-    for name in args.models or sorted(models):
-        t0 = time.perf_counter()
-        derivation = derive(models[name].model.MODEL)
-        t1 = time.perf_counter()
-        exported = build_functions(derivation, extensions(models[name]))
-        t2 = time.perf_counter()
-        entry = write_model(exported, name, args.out)
-        t3 = time.perf_counter()
+    names = args.models or sorted(models)
+    # one process per model (each is independent and deterministic under PYTHONHASHSEED=0), one per core
+    with ProcessPoolExecutor(max_workers=min(len(names), os.cpu_count() or 1),
+                             mp_context=multiprocessing.get_context("fork")) as pool:
+        done = dict(zip(names, pool.map(_generate, names, [args.out] * len(names))))
+    for name in names:
+        entry, timings[name] = done[name]
         entry["spec_files"] = specs[name]
         # what this model was generated from, so that regenerating one model never makes
         # another one look current
@@ -80,12 +97,9 @@ def main(argv=None) -> int:
         entry["codegen_hash"] = hashlib.sha256(json.dumps(sources, sort_keys=True).encode()).hexdigest()
         entry["versions"] = {"sympy": sympy.__version__, "casadi": casadi.__version__}
         manifest["models"][name] = entry
-        pieces = [f for kind, f in entry["files"].items() if kind.split("_")[0] == "c"]  # the runtime library's C
-        c_bytes = sum(f["bytes"] for f in pieces)
-        timings[name] = {"derivation_s": t1 - t0, "export_s": t2 - t1, "write_s": t3 - t2, "c_bytes": c_bytes,
-                         "c_pieces": len(pieces)}
-        print(f"{name}: derivation {t1 - t0:.2f} s, SX and CSE {t2 - t1:.2f} s, C and serialization "
-              f"{t3 - t2:.2f} s, {c_bytes / 1e3:.0f} kB of C in {len(pieces)} files")
+        t = timings[name]
+        print(f"{name}: derivation {t['derivation_s']:.2f} s, SX and CSE {t['export_s']:.2f} s, C and serialization "
+              f"{t['write_s']:.2f} s, {t['c_bytes'] / 1e3:.0f} kB of C in {t['c_pieces']} files")
     write_manifest(args.out, manifest)
     args.timings.parent.mkdir(parents=True, exist_ok=True)
     args.timings.write_text(json.dumps(timings, indent=1))
