@@ -52,14 +52,25 @@ TARGETS = {  # the issues' aims, checked in the table (no test asserts a time)
 }
 
 
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished child processes: what a job costs
+    whatever else loads the machine."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def codegen_costs(tmp: Path, chain_max: int) -> dict:
     """A fresh `python -m codegen` into tmp, compiled; and the chain's scaling."""
     out = tmp / "generated"
     env = dict(os.environ, PYTHONHASHSEED="0")
+    cpu0 = _children_cpu()
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "codegen", "--out", str(out), "--timings", str(tmp / "timings.json")],
                    cwd=ROOT, check=True, capture_output=True, env=env)
     codegen_wall = time.perf_counter() - t0
+    codegen_cpu, cpu0 = _children_cpu() - cpu0, _children_cpu()
     per_model = json.loads((tmp / "timings.json").read_text())
 
     manifest = json.loads((out / "manifest.json").read_text())["models"]
@@ -82,6 +93,7 @@ def codegen_costs(tmp: Path, chain_max: int) -> dict:
         for job in links.values():
             job.result()
     compile_wall = time.perf_counter() - t0
+    compile_cpu = _children_cpu() - cpu0
     for name, entry in per_model.items():
         entry["compile_s"] = sum(seconds[p] for p in pieces[name])  # its pieces one after another
         entry["compile_pieces_s"] = [seconds[p] for p in pieces[name]]
@@ -94,7 +106,7 @@ def codegen_costs(tmp: Path, chain_max: int) -> dict:
     t = np.array([v["derivation_s"] + v["sx_s"] for v in chain.values()])
     exponent = float(np.polyfit(np.log(n), np.log(t), 1)[0])
     return {"codegen_wall_s": codegen_wall, "compile_wall_s": compile_wall, "models": per_model,
-            "compile_cpu_s": sum(seconds.values()), "largest_piece_s": max(seconds.values()),
+            "codegen_cpu_s": codegen_cpu, "compile_cpu_s": compile_cpu, "largest_piece_s": max(seconds.values()),
             "chain": chain, "chain_exponent": exponent}
 
 
@@ -458,8 +470,8 @@ def render(r: dict) -> str:
     L.append("")
     L += render_runs(r["runs"])
     c = r["codegen"]
-    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling (every piece in parallel; "
-             f"{c['compile_cpu_s']:.1f} s of compiler time, the largest piece {c['largest_piece_s']:.1f} s) "
+    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s (CPU {c['codegen_cpu_s']:.1f} s) + compiling "
+             f"(every piece in parallel; CPU {c['compile_cpu_s']:.1f} s, the largest piece {c['largest_piece_s']:.1f} s) "
              f"{c['compile_wall_s']:.1f} s = "
              f"{r['codegen_seconds']:.1f} s ({_mark(r['codegen_seconds'] <= T['codegen_seconds'])} <= "
              f"{T['codegen_seconds']:.0f} s); benchmark derivatives library: "
