@@ -15,6 +15,8 @@
    whole-stride simulations (jacobians.stride_map).
 6. Integrators: steps, right-hand side evaluations and global error of DOPRI5 at the runs'
    tolerance against DOP853 at the tolerance giving the same error (integrators.py).
+7. What braun7's row masks cost: its closed loop specialized to the most visited modes' masks
+   against the masked one (masks.py).
 Then the performance issue's table: each figure against its target, ok or MISS.
 
 Timings are medians over batches after a warm-up; compare them as ratios within one
@@ -41,7 +43,7 @@ from ..backend import CFLAGS, DERIVATIVES, compiler, generated_source, library_p
 from ..generated import ROOT, model_entry, model_names
 from ..hybrid import interrupt_requested
 from ..walking import EXIT_INTERRUPTED
-from . import integrators, jacobians
+from . import integrators, jacobians, masks
 from .timing import build_harness, c_loop_ns, median_time
 
 OUT = ROOT / "build" / "bench"
@@ -279,6 +281,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
             lambdified = section("bias_jacobian_vs_lambdify", lambda: {
                 name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()})
             calls = section("per_call", lambda: {name: per_call_costs(name, exe, quick) for name in model_names()})
+            mask_rows = section("braun7_masks", lambda: masks.mask_costs(tmp, quick))
         runs = section("runs", lambda: whole_runs(quick))
         poincare = section("poincare", lambda: jacobians.stride_map(quick))
         integrator = section("integrators", lambda: integrators.comparison(quick))
@@ -313,6 +316,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         "poincare_max_error": poincare["max_error"],
         "poincare_multipliers": poincare["multipliers"],
         "integrators": integrator,
+        "braun7_masks": mask_rows,
     }
     for key in ("rhs_c_us", "rhs_python_us", "jacobian_c_us", "jacobian_python_us", "jacobian_max_error"):
         result[key] = _by(closed, key)
@@ -501,6 +505,14 @@ def render(r: dict) -> str:
     L.append(f"{'':<44} leading multipliers: {lead}")
     L.append("")
     L += render_integrators(r["integrators"])
+    L.append("")
+    L.append("7. braun7's row masks: its closed loop specialized to a visited mode's mask against the masked one (C)")
+    L.append(f"{'mask':<12} {'time share':>10} {'instructions':>18} {'µs masked':>10} {'specialized':>12} {'x':>5} "
+             f"{'max diff':>9}")
+    for m, row in r["braun7_masks"].items():
+        L.append(f"{m:<12} {row['time_share']:>10.0%} {row['masked_instructions']:>8} -> "
+                 f"{row['specialized_instructions']:<7} {row['masked_us']:>10.2f} {row['specialized_us']:>12.2f} "
+                 f"{row['masked_us'] / row['specialized_us']:>5.1f} {row['max_difference']:>9.1e}")
     L.append("")
     L.append("Targets (the performance issue's table, this run)")
     for t in r["targets"]:
