@@ -249,3 +249,29 @@ def test_dop853_meets_its_tolerance_with_fewer_evaluations():
     r = compare(_pendulum, x0, 0.0, 10.0, 1e-8, 1e-10, np.inf, quick=True)
     assert r["dop853"]["error"] <= r["dopri5"]["error"] and r["rhs_evals_ratio"] < 0.8
     assert r["reference_error"] < 1e-11
+
+
+def test_target_rows_mark_each_figure_against_its_target():
+    """The issue's table: every run's three figures, each model's slowest right-hand side, the
+    Jacobian speed-ups over every phase (the slowest named) and codegen, each ok or MISS."""
+    from bipedsim.bench import TARGETS, render_runs, target_rows
+
+    run = {"status": "walking", "simulated_s": 10.0, "wall_s": 0.02, "setup_s": 0.1, "realtime_factor": 500.0,
+           "run_wall_s": 0.03, "run_realtime_factor": 333.3, "run_wall_over_simulation": 1.5, "realtime_target": 400.0,
+           "steps_per_simulated_s": 250.0, "rhs_evals_per_simulated_s": 1600.0}
+    phase = {"rhs_c_us": 1.0, "jacobian_c_us": 10.0, "jacobian_python_us": 12.0, "jacobian_fd_central_c_us": 60.0,
+             "jacobian_fd_central_python_us": 300.0}
+    slow = dict(phase, jacobian_c_us=20.0, jacobian_python_us=20.0, rhs_c_us=2.0)
+    r = {"runs": {"a": run}, "closed_loop": {"m": {"p1": phase, "p2": slow}}, "codegen": {"models": {"x": {}}},
+         "codegen_seconds": 19.0}
+    rows = {t["figure"]: t for t in target_rows(r)}
+    assert rows["a: simulation, x real time"]["ok"] and not rows["a: whole run, x real time"]["ok"]
+    assert not rows["a: whole run / simulation"]["ok"] and TARGETS["run_wall_over_simulation"] == 1.25
+    rhs = next(t for k, t in rows.items() if k.startswith("m closed-loop RHS"))
+    assert "p2" in rhs["figure"] and rhs["value"] == 2.0 and not rhs["ok"]
+    c = next(t for k, t in rows.items() if k.startswith("Jacobian") and ", C " in k)
+    assert "m p2" in c["figure"] and c["value"] == 3.0 and not c["ok"]  # 60 / 20, the slowest phase
+    py = next(t for k, t in rows.items() if k.startswith("Jacobian") and "Python" in k)
+    assert py["value"] == 15.0 and not py["ok"]
+    assert rows["make codegen + compile, 1 models, s"]["ok"]
+    assert "MISS" in render_runs(r["runs"])[2]
