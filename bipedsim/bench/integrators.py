@@ -1,8 +1,8 @@
 """Fewer steps for the same accuracy? DOPRI5 at the runs' tolerance against DOP853.
 
-On smooth stretches of the benchmark's runs (one phase of settled case3 and one mode of
-braun-nominal, integrated from its start to just before its end event with its controller
-vector held: the compiled closed-loop right-hand side, no event), both pairs run under the
+On smooth stretches of the walkers' runs (each walker's WalkerBench names its own: a phase or
+mode integrated from its start to just before its end event with its controller vector held,
+the compiled closed-loop right-hand side, no event), both pairs run under the
 engine's step-size control (bipedsim/hybrid.py: Hairer's scaled RMS norm, safety 0.9, the
 factor limited to [0.2, 5], no growth after a rejection, the run's h_max), differing only in
 the pair and the exponent of its error estimate (1/5 for DOPRI5's order-4 estimate, 1/8 for
@@ -111,47 +111,26 @@ def compare(f, x0, t0, t1, rtol, atol, h_max, quick: bool = False) -> dict:
 
 
 def stretches(quick: bool = False) -> dict:
-    """The smooth stretches: case3's single and double support of a settled step, braun-nominal's
-    longest mode after 5 s; each from its start to 99 % of its duration."""
-    from ..cases import settings_table, walker_for
+    """Every walker's smooth stretches (its WalkerBench's stretches), labelled by the walker."""
+    from . import walker_benches
 
-    out = {}
-    settings, params = settings_table("case3").resolve("case3", {})
-    from ..olensek.walker import OlensekWalker
+    return {label: stretch for b in walker_benches().values() if b.stretches
+            for label, stretch in b.stretches(quick).items()}
 
-    walker = OlensekWalker("case3", settings, params)
-    res = walker.run(steps=30)
-    model = walker.model
-    segments = walker.segments(res)
-    for kind in ("ss", "ds"):
-        name, c, a, b = [s for s in segments if s[0].startswith(kind) and s[3] > s[2] + 1][-2]
-        fn = model.workspace().functions[f"{name}_closed_loop"]
-        fn.inputs[3][:], fn.inputs[4][:] = model.p, c
 
-        def rhs(t, x, fn=fn, n=model.n):
+def closed_loop_rhs(fn, n: int | None = None):
+    """x' = f(t, x) of a generated closed loop whose other inputs (parameters, controller vector,
+    mask) are set: its inputs (q, q_dot, t) when n is given, (x, t) otherwise."""
+    if n is None:
+        def rhs(t, x):
+            fn.inputs[0][:] = x
+            fn.inputs[1][0] = t
+            return fn.call()[0][:, 0].copy()
+    else:
+        def rhs(t, x):
             fn.inputs[0][:], fn.inputs[1][:], fn.inputs[2][0] = x[:n], x[n:], t
             return fn.call()[0][:, 0].copy()
-
-        t0, t1 = res.t[a], res.t[b - 1]
-        out[f"case3 {name}"] = (rhs, res.x[a], t0, t0 + 0.99 * (t1 - t0), settings["rtol"], settings["atol"], 0.01)
-    settings, params = settings_table("braun-nominal").resolve("braun-nominal", {})
-    r = walker_for("braun-nominal").run("braun-nominal", settings, params, steps=None, duration=8.0)
-    bounds = [a for a, _ in r.entries] + [len(r.t)]
-    runs = [(bounds[k + 1] - a, a, bounds[k + 1], name) for k, (a, name) in enumerate(r.entries) if r.t[a] > 5.0]
-    _, a, b, name = max(runs)
-    inputs = r.extra["mode_inputs"][name]
-    fn = __import__("bipedsim").load_model("braun7", **r.params).workspace().functions["gauss_closed_loop"]
-    fn.inputs[2][:], fn.inputs[3][:], fn.inputs[4][:] = inputs["p"], inputs["c"], inputs["m"]
-
-    def rhs_b(t, x):
-        fn.inputs[0][:] = x
-        fn.inputs[1][0] = t
-        return fn.call()[0][:, 0].copy()
-
-    t0, t1 = r.t[a], r.t[b - 1]
-    out["braun-nominal " + name] = (rhs_b, r.x[a], t0, t0 + 0.99 * (t1 - t0), float(settings["rtol"]),
-                                    float(settings["atol"]), float(settings["h_max"]))
-    return out
+    return rhs
 
 
 def comparison(quick: bool = False) -> dict:

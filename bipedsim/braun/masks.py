@@ -7,7 +7,7 @@ SX Function is called with a visited mode's mask as a constant (CasADi folds the
 and the solves shrink to the active rows), generated and compiled beside the masked one,
 and both are timed in C (bipedsim.batch) on the run's samples; the time share is that of the
 modes with the mask in braun-nominal (10 s).  The specialized functions give the masked ones'
-numbers (the largest difference is reported).
+numbers (the largest difference is reported).  A section of braun7's WalkerBench (bench.py).
 """
 
 from __future__ import annotations
@@ -81,3 +81,15 @@ def mask_costs(tmp: Path, quick: bool = False, n_masks: int = 3) -> dict:
             "specialized_us": float(np.median(times["specialized"]) * 1e6),
             "max_difference": float(np.max(np.abs(out - ref)))}
     return rows
+
+
+def render(rows: dict) -> list[str]:
+    """The section's lines (its heading first)."""
+    L = ["braun7's row masks: its closed loop specialized to a visited mode's mask against the masked one (C)",
+         f"{'mask':<12} {'time share':>10} {'instructions':>18} {'µs masked':>10} {'specialized':>12} {'x':>5} "
+         f"{'max diff':>9}"]
+    for m, row in rows.items():
+        L.append(f"{m:<12} {row['time_share']:>10.0%} {row['masked_instructions']:>8} -> "
+                 f"{row['specialized_instructions']:<7} {row['masked_us']:>10.2f} {row['specialized_us']:>12.2f} "
+                 f"{row['masked_us'] / row['specialized_us']:>5.1f} {row['max_difference']:>9.1e}")
+    return L
