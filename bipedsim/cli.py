@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import warnings
+from pathlib import Path
 
 from .generated import StaleModelError, model_names
 from .hybrid import interrupt_requested, interruptible
 
-from .walking import EXIT_BAD_INPUT, EXIT_INTERRUPTED
+from .walking import EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERRUPTED
 
 
 def _status_line(summary: dict) -> str:
@@ -38,18 +40,21 @@ def _params(args) -> int:
     from .cases import all_cases, settings_table, walker_for
     from .model import load_model
 
-    if args.name in model_names():
+    is_model, is_case = args.name in model_names(), args.name in all_cases()
+    if not (is_model or is_case):
+        raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
+                         f"models: {', '.join(model_names())}")
+    if is_case:  # a case may share its model's name (rabbit): then both tables, the case's first
+        print(f"settings of {args.name} (change any with --set NAME=VALUE):")
+        # settings whose value is `auto` follow others: show what they take
+        print(settings_table(args.name).listing(args.name, walker_for(args.name).derived_settings))
+    if is_model:
         model = load_model(args.name)
+        if is_case:
+            print(f"\nparameters of the model {args.name} (change any with --set NAME=VALUE):")
         print(f"{'name':<18} {'default':<12} {'unit':<8} description")
         for k, info in model.parameter_info.items():
             print(f"{k:<18} {info.default:<12.6g} {info.unit:<8} {info.description} ({info.domain})")
-        return 0
-    if args.name not in all_cases():
-        raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
-                         f"models: {', '.join(model_names())}")
-    print(f"settings of {args.name} (change any with --set NAME=VALUE):")
-    # settings whose value is `auto` follow others: show what they take
-    print(settings_table(args.name).listing(args.name, walker_for(args.name).derived_settings))
     return 0
 
 
@@ -124,7 +129,9 @@ def _cycle(args) -> int:
     from .periodic import find_cycle
     from .settings import parse_assignments
 
-    settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
+    args.steps = args.duration = None
+    _apply_config(args)
+    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
     json_path = output.check_json_path(args.json) if args.json is not None else None
     result = find_cycle(args.case, settings, model_params)  # a setting a stride map refuses: ValueError, before work
     print(result.text())
@@ -135,6 +142,46 @@ def _cycle(args) -> int:
     if result.status == "interrupted" or interrupt_requested():
         return EXIT_INTERRUPTED
     return 0 if result.status == "converged" else 3
+
+
+def _optimize(args) -> int:
+    from . import output
+    from .cases import settings_table, walker_for
+    from .settings import check_number, parse_assignments
+    from .walkers import optimizer_of
+
+    args.steps = args.duration = None
+    _apply_config(args)
+    walker = optimizer_of(walker_for(args.case))
+    speed = check_number("--speed", args.speed, "positive", "m/s", "the gait's mean forward speed")
+    assigned = args.overrides | parse_assignments(args.set)
+    options = {k: check_number(f"optimizer option {k}", v, "nonnegative", *walker.OPTIMIZE_OPTIONS[k][1:3])
+               for k, v in assigned.items() if k in walker.OPTIMIZE_OPTIONS}
+    try:
+        settings, model_params = settings_table(args.case).resolve(
+            args.case, {k: v for k, v in assigned.items() if k not in options})
+    except ValueError as exc:
+        if str(exc).startswith("unknown setting"):
+            raise ValueError(f"{exc}; the optimizer's options: {', '.join(walker.OPTIMIZE_OPTIONS)}") from None
+        raise
+    if not args.out.endswith(".toml") or Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out!r}: the case file is a TOML file: give a file name ending in .toml")
+    out = Path(args.out)
+    json_path = output.check_json_path(args.json) if args.json is not None else None
+    try:
+        report = walker.optimize_case(args.case, settings, model_params, speed=speed, out=out,
+                                      options=options, vary=args.vary)
+    except RuntimeError as exc:  # the optimizer did not converge, or its start does not walk
+        print(f"bipedsim: optimize {args.case}: {exc}", file=sys.stderr)
+        return EXIT_FELL  # 3: the run (here the optimization) did not succeed
+    print("\n".join(f"{k}: {format(v, '.6g') if isinstance(v, float) else v}" for k, v in report.items()))
+    if json_path is not None:
+        output.write_json(json_path, report)
+    if report.get("check_status", "walking") != "walking":  # written (its header says so), but it does not walk
+        print(f"bipedsim: optimize {args.case}: the optimized gait does not walk under the runtime "
+              f"({report['check_status']}): {out} is written for inspection", file=sys.stderr)
+        return EXIT_FELL
+    return 0
 
 
 def _apply_config(args) -> None:
@@ -275,10 +322,11 @@ def main(argv=None) -> int:
         from .walkers import walkers
 
         cases = "\n".join(f"  {w.MODEL}: {', '.join(w.CASES)}" for w in walkers().values())
+        optimizers = ", ".join(w.MODEL for w in walkers().values() if w.optimize_case is not None)
         walker_help = "\n".join(w.RUN_HELP for w in walkers().values()) + "\n"
         missing = None
     except StaleModelError as exc:
-        missing, walker_help = exc, ""
+        missing, walker_help, optimizers = exc, "", "unavailable"
         cases = f"  (unavailable: {exc})"
 
     p = sub.add_parser(
@@ -329,11 +377,24 @@ def main(argv=None) -> int:
     p = sub.add_parser("cycle", help="the periodic gait: a fixed point of the stride map (Newton), its period "
                        f"and Floquet multipliers ({with_cycle}; exit 0 converged, 2 bad input, 3 not converged or "
                        "fell, 130 interrupted)")
-    p.add_argument("case", help="the case (`python -m bipedsim cases`)")
+    p.add_argument("case", nargs="?", help="the case (`python -m bipedsim cases`); optional with --config")
+    _config_arguments(p)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a setting (repeatable)")
     p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "
                    "max_multiplier, residual, status as JSON")
     p.set_defaults(func=_cycle)
+    p = sub.add_parser("optimize", help="controller constants of a gait at a given speed, as a case file "
+                       f"(walkers with an optimizer: {optimizers}; docs/modelling.md, Gait optimization)")
+    p.add_argument("case", nargs="?", help="the case to start from; optional with --config")
+    _config_arguments(p)
+    p.add_argument("--speed", type=float, required=True, help="the gait's mean forward speed, m/s")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting of the case, or an option of the optimizer (repeatable; docs/modelling.md)")
+    p.add_argument("--vary", nargs="+", action="extend", default=[], metavar="NAME",
+                   help="the settings to optimize (for walkers whose optimizer searches over settings)")
+    p.add_argument("--out", required=True, metavar="F.toml", help="the case file to write (`run --config F.toml`)")
+    p.add_argument("--json", metavar="FILE", help="write the optimizer's report as JSON")
+    p.set_defaults(func=_optimize)
     p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
     p.set_defaults(func=_cases)
     for w in (walkers().values() if missing is None else ()):  # the walkers' own studies
@@ -369,3 +430,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:  # the second Ctrl-C: abort at once
         print("bipedsim: aborted (second interrupt); nothing more was written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of our output went away (`params case3 | head`): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor one at exit's flush
+        return 128 + signal.SIGPIPE

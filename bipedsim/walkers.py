@@ -2,8 +2,8 @@
 
 A walker package is a subpackage `bipedsim/<package>/` whose `__init__.py` assigns `MODEL` (the
 generated model it walks); the package module itself is the walker and must provide every
-member of `Walker` below.  It is checked when it is registered: one missing is refused with a
-message naming what is missing.  Nothing here names a model: adding a walker is adding a package
+member of `Walker` below.  It is checked when it is registered: one missing is refused with a message naming
+what is missing.  Nothing here names a model: adding a walker is adding a package
 (docs/adding-a-model.md).
 """
 
@@ -94,11 +94,15 @@ class Walker(Protocol):
     # its stride map for `cycle`: (case, settings, params) -> bipedsim.periodic.StrideProblem (None: not yet)
     stride_problem: Callable | None
     BENCH: str | None  # "module:attribute" of its bipedsim.bench.WalkerBench (None: no part of its own)
+    # `python -m bipedsim optimize CASE --speed V ...` (bipedsim/optimize.py): (case, settings, model_params, *,
+    # speed, out, options, vary) -> a report dict, having written the case file `out` (None: no optimizer)
+    optimize_case: Callable | None
+    OPTIMIZE_OPTIONS: Mapping[str, tuple]  # its optimizer's own --set names: (default, unit, description)
 
 
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
            "run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical",
-           "DOUBLE_SUPPORT_BAND", "WALKER", "COMMANDS", "stride_problem", "BENCH")
+           "DOUBLE_SUPPORT_BAND", "WALKER", "COMMANDS", "stride_problem", "BENCH", "OPTIMIZE_OPTIONS", "optimize_case")
 CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical")
 
 
@@ -116,6 +120,8 @@ def check_walker(walker: ModuleType) -> ModuleType:
     not_callable = [m for m in CALLABLE if not callable(getattr(walker, m))]
     if not_callable:
         raise WalkerError(f"walker {name}: {', '.join(not_callable)} must be callable")
+    if walker.optimize_case is not None and not callable(walker.optimize_case):
+        raise WalkerError(f"walker {name}: optimize_case must be callable or None")
     if not isinstance(walker.TABLES, ModelTables):
         raise WalkerError(f"walker {name}: TABLES must be a bipedsim.walkers.ModelTables")
     if not all(isinstance(c, Command) for c in walker.COMMANDS):
@@ -171,6 +177,14 @@ def walkers() -> dict[str, ModuleType]:
             raise WalkerError(f"two walkers for model {walker.MODEL}: {found[walker.MODEL].__name__}, {walker.__name__}")
         found[walker.MODEL] = walker
     return found
+
+
+def optimizer_of(walker: ModuleType) -> ModuleType:
+    """`walker` if it has an optimizer (optimize_case), else a ValueError saying which walkers have one."""
+    if walker.optimize_case is not None:
+        return walker
+    have = [w.MODEL for w in walkers().values() if w.optimize_case is not None]
+    raise ValueError(f"the {walker.MODEL} walker has no optimizer; walkers with one: {', '.join(have) or 'none'}")
 
 
 def walker_of_model(model: str) -> ModuleType:

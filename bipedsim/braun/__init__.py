@@ -69,6 +69,7 @@ def _readings(args) -> int:
 
 COMMANDS = (Command("readings", "every contact-release reading on every gait, side by side", _readings_arguments,
                     _readings),)
+optimize_case, OPTIMIZE_OPTIONS = None, {}  # no optimizer yet (`optimize`)
 
 
 def runtime_libraries() -> tuple:
@@ -79,5 +80,6 @@ def runtime_libraries() -> tuple:
 
 
 __all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "CONTACT_RELEASE_DEFAULT",
-           "DOUBLE_SUPPORT_BAND", "MODEL", "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical",
-           "derived_settings", "figures", "run", "runtime_libraries", "stride_problem", "summary_extras"]
+           "DOUBLE_SUPPORT_BAND", "MODEL", "OPTIMIZE_OPTIONS", "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER",
+           "clinical", "derived_settings", "figures", "optimize_case", "run", "runtime_libraries", "stride_problem",
+           "summary_extras"]

@@ -14,6 +14,7 @@ from . import fidelity
 from .cases import CASES, CHANGEABLE, SETTINGS
 from .cases import start as derived_settings
 from .model_tables import TABLES
+from .optimize import OPTIONS as OPTIMIZE_OPTIONS, optimize_case
 from .walker import OlensekWalker
 from .clinical import clinical
 
@@ -84,6 +85,6 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None, dur
     return result
 
 
-__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "DOUBLE_SUPPORT_BAND", "MODEL", "RUN_HELP",
-           "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures", "run", "runtime_libraries",
-           "stride_problem", "summary_extras"]
+__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "DOUBLE_SUPPORT_BAND", "MODEL",
+           "OPTIMIZE_OPTIONS", "RUN_HELP", "SETTINGS", "TABLES", "WALKER", "clinical", "derived_settings", "figures",
+           "optimize_case", "run", "runtime_libraries", "stride_problem", "summary_extras"]
