@@ -3,7 +3,8 @@
 Generated per phase: `<phase>_step` (one DOPRI5 step of the closed loop, with its guards),
 `<phase>_step_fsal`, `<phase>_guards`, `<phase>_closed_loop` (state derivative, torques, contact
 forces, outputs, conditioning), `<phase>_monitors` and `<phase>_entry` (the hand-over).  A run
-writes its controller vector into its own workspace's buffers (Model.workspace()).
+writes its controller vector into its own workspace's buffers (Model.workspace()); its analysis
+evaluates the closed loop over all of a phase run's samples in one call (closed_loop_samples).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import math
 
 import numpy as np
 
-from . import handover
+from . import batch, handover
 from .backend import CompiledFunction
 from .hybrid import Guard, Phase
 from .steploop import StepLoop
@@ -94,6 +95,12 @@ class CompiledPhase:
         f.inputs[2][0] = t
         xdot, u, lam, y, dy, cond = (o[:, 0].copy() for o in f.call())
         return {"xdot": xdot, "u": u, "lam": lam, "y": y, "dy": dy, "cond": float(cond[0])}
+
+    def closed_loop_samples(self, x: np.ndarray, t: np.ndarray) -> dict:
+        """closed_loop at every row of x (times t) in one compiled call (bipedsim.batch): the same
+        keys, one row per sample (cond a vector), bitwise the per-sample calls' numbers."""
+        xdot, u, lam, y, dy, cond = batch.evaluate(self._closed, {0: x[:, : self.n], 1: x[:, self.n:], 2: t}, range(6))
+        return {"xdot": xdot, "u": u, "lam": lam, "y": y, "dy": dy, "cond": cond[:, 0]}
 
     def hand_over(self, c: np.ndarray, x, t: float, u_prev: np.ndarray, forces: bool = True) -> np.ndarray:
         """c (plain) with the hand-over entries that make this phase's torques at (x, t) equal u_prev

@@ -310,7 +310,8 @@ class HybridWalker:
 
     def loads(self, res) -> Loads:
         """Torques, ground reactions, accelerations, decoupling conditioning and outputs at every
-        sample, from each phase's closed loop under the controller vector it ran with."""
+        sample, from each phase's closed loop under the controller vector it ran with (one
+        closed_loop_samples call per phase run)."""
         N, n = len(res.t), self.model.n
         torques, cond, acc = np.zeros((N, self.model.m)), np.ones(N), np.zeros((N, n))
         width = max((len(p.outputs) for p in self.phases.values()), default=0)
@@ -324,13 +325,14 @@ class HybridWalker:
             ph.set_controller(c)
             rows = [(contact[p], "xz".index(axis)) for p, axis in held[name]]
             in_contact[a:b] = [any(leg_of(p) == side for p, _ in held[name]) for side in SIDES]
-            for i in range(a, b):
-                out = ph.closed_loop(res.x[i], res.t[i])
-                torques[i], cond[i] = out["u"], out["cond"]
-                acc[i] = out["xdot"][n:]
-                y[i, :out["y"].size] = out["y"]
-                for (f, axis), value in zip(rows, out["lam"]):
-                    f[i, axis] = value
+            if a == b:
+                continue
+            out = ph.closed_loop_samples(res.x[a:b], res.t[a:b])  # one compiled call over the phase run
+            torques[a:b], cond[a:b] = out["u"], out["cond"]
+            acc[a:b] = out["xdot"][:, n:]
+            y[a:b, :out["y"].shape[1]] = out["y"]
+            for (f, axis), value in zip(rows, out["lam"].T):
+                f[a:b, axis] = value
         forces = np.zeros((N, 4))
         for p, f in contact.items():
             forces[:, 2 * SIDES.index(leg_of(p)): 2 * SIDES.index(leg_of(p)) + 2] += f

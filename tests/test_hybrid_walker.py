@@ -212,6 +212,11 @@ class WheelPhase:
         return {"xdot": np.concatenate([qd, sol[:3]]), "u": np.zeros(0), "lam": sol[3:], "y": np.zeros(0),
                 "dy": np.zeros(0), "cond": 1.0}
 
+    def closed_loop_samples(self, x, t):
+        rows = [self.closed_loop(xi, ti) for xi, ti in zip(x, t)]
+        return {k: np.array([r[k] for r in rows]).reshape(len(rows), -1) if k != "cond" else
+                np.array([r[k] for r in rows]) for k in rows[0]}
+
     def guards(self, x, t):
         q = x[:3]
         lam = self.closed_loop(x, t)["lam"]

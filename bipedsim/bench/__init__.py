@@ -6,13 +6,19 @@
    extended-precision reference (precision.py), finite-difference errors over steps.
 2. Per-call costs of the main compiled functions, in a C loop (harness.c) and from
    Python (ctypes, the checked API, casadi.external, CasADi's virtual machine).
-3. Whole runs: each walker's (simulation alone).
+3. Whole runs: each walker's, the simulation alone and the whole run (with its analysis).
 4. Codegen: derivation, SX/CSE, writing and compilation per model, C size, and the
    derivation time of a generic planar chain of 3..15 links with its fitted exponent.
 5. A walker's stride (Poincare) map: its Jacobian and multipliers from compiled variational
    sensitivities along one stride against central differences of whole-stride simulations.
-What a walker adds (its states, runs, stride map) is its WalkerBench, `BENCH` of its walker
-package ("module:attribute", e.g. bipedsim/olensek/bench.py): nothing here names a model.
+6. Integrators: steps, right-hand side evaluations and global error of DOPRI5 at the runs'
+   tolerance against DOP853 at the tolerance giving the same error, on the walkers' smooth
+   stretches (integrators.py).
+7. A walker's own measurements (its WalkerBench's sections).
+Then the performance issue's table: each figure against its target, ok or MISS.
+What a walker adds (its states, runs, stretches, stride map, sections) is its WalkerBench,
+`BENCH` of its walker package ("module:attribute", e.g. bipedsim/olensek/bench.py): nothing
+here names a model.
 
 Timings are medians over batches after a warm-up; compare them as ratios within one
 run (the machine drifts).  Figures and the JSON go to build/bench/ unless --json says
@@ -22,6 +28,7 @@ otherwise.  docs/benchmarks.md says how to read the table.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import subprocess
@@ -39,7 +46,7 @@ from ..backend import CFLAGS, DERIVATIVES, compiler, generated_source, library_p
 from ..generated import ROOT, model_entry, model_names
 from ..hybrid import interrupt_requested
 from ..walking import EXIT_INTERRUPTED
-from . import jacobians
+from . import integrators, jacobians
 from .timing import build_harness, c_loop_ns, median_time
 
 OUT = ROOT / "build" / "bench"
@@ -50,10 +57,15 @@ class WalkerBench:
     """A walker's part of the benchmark (its walker package's BENCH names it, "module:attribute").
 
     states: what its closed-loop Jacobians are evaluated at (for the table's heading)
-    runs: (label, case, settings, run length) of its whole runs
+    runs: (label, case, settings, run length, target) of its whole runs; target: the TARGETS key
+          of its real-time factor
     closed_loop(model, exe, quick) -> {phase or mode: jacobians.jacobian_row(...)}
     lie_derivatives(model, quick) -> {phase: row} of its controlled phases (jacobians.lie_derivatives)
     stride_map(quick) -> its stride map's Jacobian, compiled sensitivities against differences
+    stretches(quick) -> {label: (rhs(t, x), x0, t0, t1, rtol, atol, h_max)}: smooth stretches of its
+          runs for the integrator comparison (integrators.py)
+    sections: (key, measure(tmp, quick) -> rows, render(rows) -> lines) of its own measurements;
+          the JSON keeps rows under key, the first line rendered is the section's heading
     """
 
     states: str = ""
@@ -62,6 +74,8 @@ class WalkerBench:
     lie_derivatives: Callable | None = None
     stride_map: Callable | None = None
     stride_states: str = ""
+    stretches: Callable | None = None
+    sections: tuple = ()
 
 
 def walker_benches() -> dict[str, WalkerBench]:
@@ -76,42 +90,75 @@ def walker_benches() -> dict[str, WalkerBench]:
             module, attribute = w.BENCH.split(":")
             out[model] = getattr(importlib.import_module(module), attribute)
     return out
-TARGETS = {  # the issue's aims, checked in the table (no test asserts a time)
-    "rhs_c_us": 2.0, "rhs_python_us": 5.0, "speedup_c": 5.0, "speedup_python": 20.0, "accuracy_gain": 1000.0,
-    "realtime_factor": 200.0, "codegen_seconds": 20.0,
+
+
+def walker_sections() -> dict[str, Callable]:
+    """The walkers' own sections in order: JSON key -> render(rows) -> lines."""
+    return {key: render for b in walker_benches().values() for key, _, render in b.sections}
+
+
+TARGETS = {  # the issues' aims, checked in the table (no test asserts a time)
+    "rhs_c_us": 1.2, "rhs_python_us": 5.0, "speedup_c": 5.0, "speedup_python": 20.0, "accuracy_gain": 1000.0,
+    "realtime_factor": 400.0, "realtime_factor_feasible": 250.0, "run_wall_over_simulation": 1.25,
+    "codegen_seconds": 20.0,
 }
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished child processes: what a job costs
+    whatever else loads the machine."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def codegen_costs(tmp: Path, chain_max: int) -> dict:
     """A fresh `python -m codegen` into tmp, compiled; and the chain's scaling."""
     out = tmp / "generated"
     env = dict(os.environ, PYTHONHASHSEED="0")
+    cpu0 = _children_cpu()
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "codegen", "--out", str(out), "--timings", str(tmp / "timings.json")],
                    cwd=ROOT, check=True, capture_output=True, env=env)
     codegen_wall = time.perf_counter() - t0
+    codegen_cpu, cpu0 = _children_cpu() - cpu0, _children_cpu()
     per_model = json.loads((tmp / "timings.json").read_text())
 
-    def compile_one(name):
+    manifest = json.loads((out / "manifest.json").read_text())["models"]
+    pieces = {name: [out / f["path"] for kind, f in sorted(manifest[name]["files"].items(), key=lambda kv: kv[0])
+                     if kind.split("_")[0] == "c"] for name in per_model}
+    flags = [f for f in CFLAGS if f != "-shared"]
+
+    def compile_piece(src):
         t0 = time.perf_counter()
-        subprocess.run([compiler(), *CFLAGS, "-o", str(tmp / f"{name}.so"), str(out / f"{name}.c"), "-lm"],
-                       check=True)
+        subprocess.run([compiler(), *flags, "-c", "-o", str(src.with_suffix(".o")), str(src)], check=True)
         return time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # as `make build` does
-        seconds = dict(zip(per_model, pool.map(compile_one, per_model)))
+    every = [src for name in per_model for src in pieces[name]]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # every piece of every model, as `make build`
+        seconds = dict(zip(every, pool.map(compile_piece, every)))
+        links = {name: pool.submit(subprocess.run, [compiler(), *CFLAGS, "-o", str(tmp / f"{name}.so"),
+                                                    *[str(p.with_suffix(".o")) for p in pieces[name]], "-lm"],
+                                   check=True) for name in per_model}
+        for job in links.values():
+            job.result()
     compile_wall = time.perf_counter() - t0
+    compile_cpu = _children_cpu() - cpu0
     for name, entry in per_model.items():
-        entry["compile_s"] = seconds[name]
+        entry["compile_s"] = sum(seconds[p] for p in pieces[name])  # its pieces one after another
+        entry["compile_pieces_s"] = [seconds[p] for p in pieces[name]]
         deriv = out / f"{name}_derivatives.c"
-        entry["derivatives_c_bytes"] = deriv.stat().st_size if deriv.exists() else 0
+        entry["derivatives_c_bytes"] = sum(p.stat().st_size for p in out.glob(f"{name}_derivatives*.c")) \
+            if deriv.exists() else 0
     chain = json.loads(subprocess.run([sys.executable, "-m", "codegen.chain", "3", str(chain_max)], cwd=ROOT,
                                       check=True, capture_output=True, text=True, env=env).stdout)
     n = np.array([int(k) for k in chain])
     t = np.array([v["derivation_s"] + v["sx_s"] for v in chain.values()])
     exponent = float(np.polyfit(np.log(n), np.log(t), 1)[0])
     return {"codegen_wall_s": codegen_wall, "compile_wall_s": compile_wall, "models": per_model,
+            "codegen_cpu_s": codegen_cpu, "compile_cpu_s": compile_cpu, "largest_piece_s": max(seconds.values()),
             "chain": chain, "chain_exponent": exponent}
 
 
@@ -154,15 +201,32 @@ def per_call_costs(name: str, exe: Path, quick: bool) -> dict:
     return rows
 
 
-def whole_runs() -> dict:
+def whole_runs(quick: bool = False) -> dict:
+    """Each walker's runs (its WalkerBench's), each `repeats` times: the median wall time of its simulation (the engine) and of the whole
+    walker run (simulation and analysis: torques, forces, monitors, summary; start-up apart)."""
     from ..cases import settings_table, walker_for
 
+    repeats = 1 if quick else 3
     out = {}
-    for name, case, over, kw in (run for bench in walker_benches().values() for run in bench.runs):
+    for name, case, over, kw, target in (run for bench in walker_benches().values() for run in bench.runs):
         settings, params = settings_table(case).resolve(case, over)
-        result = walker_for(case).run(case, settings, params, **kw)
-        out[name] = {"status": result.status, "simulated_s": result.simulated_time, "wall_s": result.wall_time,
-                     "setup_s": result.setup_time, "realtime_factor": result.simulated_time / result.wall_time,
+        sim, whole = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            result = walker_for(case).run(case, settings, params, **kw)
+            whole.append(time.perf_counter() - t0 - result.setup_time)
+            sim.append(result.wall_time)
+        wall, run_wall = float(np.median(sim)), float(np.median(whole))
+        stats = result.extra.get("stats") or result.extra.get("engine_stats") or {}
+        T = result.simulated_time
+        out[name] = {"status": result.status, "simulated_s": T, "wall_s": wall, "setup_s": result.setup_time,
+                     "realtime_factor": T / wall, "run_wall_s": run_wall, "run_realtime_factor": T / run_wall,
+                     "run_wall_over_simulation": run_wall / wall, "repeats": repeats, "samples": len(result.t),
+                     "steps": stats.get("n_steps"), "rejected": stats.get("n_rejected"),
+                     "rhs_evals": stats.get("n_rhs_evals"),
+                     "steps_per_simulated_s": stats.get("n_steps", math.nan) / T,
+                     "rhs_evals_per_simulated_s": stats.get("n_rhs_evals", math.nan) / T,
+                     "realtime_target": TARGETS[target],
                      "numeric_jacobian": "not used: the integrator is explicit (DOPRI5), no run uses a Jacobian"}
     return out
 
@@ -258,10 +322,13 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
             lambdified = section("bias_jacobian_vs_lambdify", lambda: {
                 name: jacobians.lambdify_comparison(load_model(name), exe, quick) for name in model_names()})
             calls = section("per_call", lambda: {name: per_call_costs(name, exe, quick) for name in model_names()})
-        runs = section("runs", whole_runs)
+            sections = {key: section(key, lambda measure=measure: measure(tmp, quick))
+                        for b in benches.values() for key, measure, _ in b.sections}
+        runs = section("runs", lambda: whole_runs(quick))
         # the first walker's stride map with compiled sensitivities (the JSON's `poincare`)
         stride = next((b for b in benches.values() if b.stride_map), None)
         poincare = section("poincare", lambda: stride.stride_map(quick) | {"states": stride.stride_states})
+        integrator = section("integrators", lambda: integrators.comparison(quick))
     except _Interrupted as stop:
         from ..output import atomic_write
 
@@ -286,18 +353,21 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
         "per_call": calls,
         "runs": runs,
         "realtime_factor": {case: r["realtime_factor"] for case, r in runs.items()},
+        "run_wall_over_simulation": {case: r["run_wall_over_simulation"] for case, r in runs.items()},
         "poincare": poincare,
         "poincare_sensitivity_s": poincare["sensitivity_s"],
         "poincare_fd_s": poincare["fd_s"],
         "poincare_max_error": poincare["max_error"],
         "poincare_multipliers": poincare["multipliers"],
-    }
+        "integrators": integrator,
+    } | sections
     for key in ("rhs_c_us", "rhs_python_us", "jacobian_c_us", "jacobian_python_us", "jacobian_max_error"):
         result[key] = _by(closed, key)
     for src, dst in (("jacobian_fd_central_c_us", "jacobian_fd_c_us"),
                      ("jacobian_fd_central_python_us", "jacobian_fd_python_us"),
                      ("jacobian_fd_central_max_error", "jacobian_fd_max_error")):
         result[dst] = _by(closed, src)
+    result["targets"] = target_rows(result)
     result["figures"] = [str(p) for p in figures(result, OUT)]
     print(render(result))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -324,6 +394,75 @@ def _versions() -> dict:
 
 def _mark(ok: bool) -> str:
     return "ok " if ok else "MISS"
+
+
+def target_rows(r: dict) -> list[dict]:
+    """The performance issue's table: each figure of this run against its target."""
+    T = TARGETS
+    rows = []
+
+    def row(figure: str, value: float, target: float, at_least: bool, text: str):
+        rows.append({"figure": figure, "value": value, "target": target, "at_least": at_least,
+                     "ok": bool(value >= target if at_least else value <= target), "text": text})
+
+    for case, run in r["runs"].items():
+        goal = run["realtime_target"]
+        row(f"{case}: simulation, x real time", run["realtime_factor"], goal, True, f"{run['realtime_factor']:.0f}x")
+        row(f"{case}: whole run, x real time", run["run_realtime_factor"], goal, True,
+            f"{run['run_realtime_factor']:.0f}x")
+        row(f"{case}: whole run / simulation", run["run_wall_over_simulation"], T["run_wall_over_simulation"], False,
+            f"{run['run_wall_over_simulation']:.2f}")
+    closed = r["closed_loop"]
+    for model, phases in closed.items():
+        worst = max(phases, key=lambda k: phases[k]["rhs_c_us"])
+        row(f"{model} closed-loop RHS in C (slowest phase, {worst}), µs", phases[worst]["rhs_c_us"], T["rhs_c_us"],
+            False, f"{phases[worst]['rhs_c_us']:.2f}")
+    for where, key, goal in (("C", "c", T["speedup_c"]), ("Python", "python", T["speedup_python"])):
+        speed = {f"{m} {p}": row_[f"jacobian_fd_central_{key}_us"] / row_[f"jacobian_{key}_us"]
+                 for m, ph in closed.items() for p, row_ in ph.items()}
+        worst = min(speed, key=speed.get)
+        row(f"Jacobian: compiled vs central differences, {where} (every phase; slowest {worst})", speed[worst], goal,
+            True, f"{min(speed.values()):.1f}-{max(speed.values()):.1f}x")
+    n = len(r["codegen"]["models"])
+    row(f"make codegen + compile, {n} models, s", r["codegen_seconds"], T["codegen_seconds"], False,
+        f"{r['codegen_seconds']:.1f}")
+    return rows
+
+
+def render_integrators(rows: dict) -> list[str]:
+    """Section 6's lines."""
+    L = ["6. integrators on smooth stretches (one phase, controller held): DOPRI5 at the run's tolerance against "
+         "DOP853 at the loosest swept tolerance with no larger global error",
+         f"{'stretch':<34} {'h_max':>6} {'pair':<7} {'rtol':>8} {'steps':>6} {'RHS':>6} {'error':>9}  DOP853/DOPRI5 RHS"]
+    for name, row in rows.items():
+        for label, r in (("", row), ("", row["without_h_max"])):
+            d5, d8 = r["dopri5"], r["dop853"]
+            h = f"{r['h_max']:g}" if math.isfinite(r["h_max"]) else "none"
+            L.append(f"{name:<34} {h:>6} {'DOPRI5':<7} {d5['rtol']:>8.1e} {d5['steps']:>6} {d5['rhs_evals']:>6} "
+                     f"{d5['error']:>9.1e}")
+            L.append(f"{'':<34} {'':>6} {'DOP853':<7} {d8['rtol']:>8.1e} {d8['steps']:>6} {d8['rhs_evals']:>6} "
+                     f"{d8['error']:>9.1e}  {r['rhs_evals_ratio']:.2f}")
+    return L
+
+
+def render_runs(runs: dict) -> list[str]:
+    """Section 3's lines."""
+    T = TARGETS
+    L = []
+    L.append("3. whole runs: the simulation alone and the whole walker run (simulation and analysis), wall-time "
+             "medians; start-up apart")
+    L.append(f"{'run':<23} {'status':<8} {'sim. s':>6} {'sim wall':>8} {'x real':>6} {'':<12} {'run wall':>8} "
+             f"{'x real':>6} {'':<12} {'run/sim':>7} {'':<10} {'steps/s':>7} {'RHS/s':>7}")
+    for case, row in runs.items():
+        goal, ratio = row["realtime_target"], row["run_wall_over_simulation"]
+        L.append(f"{case:<23} {row['status']:<8} {row['simulated_s']:>6.2f} {row['wall_s']:>8.3f} "
+                 f"{row['realtime_factor']:>6.0f} {_mark(row['realtime_factor'] >= goal)} >= {goal:<4.0f} "
+                 f"{row['run_wall_s']:>8.3f} {row['run_realtime_factor']:>6.0f} "
+                 f"{_mark(row['run_realtime_factor'] >= goal)} >= {goal:<4.0f} {ratio:>7.2f} "
+                 f"{_mark(ratio <= T['run_wall_over_simulation'])} <= {T['run_wall_over_simulation']:<4} "
+                 f"{row['steps_per_simulated_s']:>7.0f} {row['rhs_evals_per_simulated_s']:>7.0f}")
+    L.append("")
+    return L
 
 
 def render(r: dict) -> str:
@@ -377,24 +516,21 @@ def render(r: dict) -> str:
                      f"{row['python_api_us']:>6.1f} {row['casadi_external_numpy_us']:>9.1f} {row['casadi_vm_us']:>7.1f}"
                      + ("" if row["c_matches_python"] else "  C/PYTHON MISMATCH"))
     L.append("")
-    L.append("3. whole runs (simulation alone)")
-    for case, row in r["runs"].items():
-        L.append(f"{case:<22} {row['status']:<8} {row['simulated_s']:7.2f} s simulated in {row['wall_s']:.3f} s: "
-                 f"{row['realtime_factor']:.0f}x real time ({_mark(row['realtime_factor'] >= T['realtime_factor'])} "
-                 f">= {T['realtime_factor']:.0f}x); start-up {row['setup_s']:.3f} s")
-    L.append("")
+    L += render_runs(r["runs"])
     c = r["codegen"]
-    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s + compiling (in parallel) "
+    L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s (CPU {c['codegen_cpu_s']:.1f} s) + compiling "
+             f"(every piece in parallel; CPU {c['compile_cpu_s']:.1f} s, the largest piece {c['largest_piece_s']:.1f} s) "
              f"{c['compile_wall_s']:.1f} s = "
              f"{r['codegen_seconds']:.1f} s ({_mark(r['codegen_seconds'] <= T['codegen_seconds'])} <= "
              f"{T['codegen_seconds']:.0f} s); benchmark derivatives library: "
              + (f"{r['derivatives_library_build_s']:.1f} s" if r["derivatives_library_build_s"] is not None
                 else "already built (build/lib), not timed"))
     L.append(f"{'model':<10} {'derive s':>9} {'SX+CSE s':>9} {'write s':>8} {'compile s':>10} {'C kB':>7} "
-             f"{'deriv. C kB':>12}")
+             f"{'deriv. C kB':>12}  pieces (compile s)")
     for name, m in c["models"].items():
         L.append(f"{name:<10} {m['derivation_s']:>9.2f} {m['export_s']:>9.2f} {m['write_s']:>8.2f} "
-                 f"{m['compile_s']:>10.2f} {m['c_bytes'] / 1e3:>7.0f} {m['derivatives_c_bytes'] / 1e3:>12.0f}")
+                 f"{m['compile_s']:>10.2f} {m['c_bytes'] / 1e3:>7.0f} {m['derivatives_c_bytes'] / 1e3:>12.0f}  "
+                 + " ".join(f"{v:.1f}" for v in m.get("compile_pieces_s", [])))
     L.append(f"planar chain 3..{max(int(k) for k in c['chain'])} links: derivation time ~ n^{c['chain_exponent']:.2f}")
     L.append("")
     p = r["poincare"]
@@ -415,5 +551,17 @@ def render(r: dict) -> str:
     if "cycle_s" in p:  # `cycle` of the same case: the walk to the fixed point, Newton, the multipliers
         L.append(f"{'cycle ' + p['cycle_case'] + ' (target < 2 s)':<44} {p['cycle_s']:>8.3f} "
                  f"{p['cycle_max_multiplier']:>12.6f}  ({p['cycle_status']}, residual {p['cycle_residual']:.1e})")
+    L.append("")
+    L += render_integrators(r["integrators"])
+    for k, (key, render_rows) in enumerate(walker_sections().items()):
+        if key in r:
+            L.append("")
+            lines = render_rows(r[key])
+            L += [f"{7 + k}. {lines[0]}", *lines[1:]]
+    L.append("")
+    L.append("Targets (the performance issue's table, this run)")
+    for t in r["targets"]:
+        L.append(f"  {t['figure']:<78} {t['text']:>10}  {_mark(t['ok'])} {'>=' if t['at_least'] else '<='} "
+                 f"{t['target']:g}")
     return "\n".join(L)
 

@@ -4,7 +4,7 @@ The closed-loop Jacobian and the decoupling matrix of ss_left and ds_left at a s
 state (the right phases mirror them), the whole run case3 for 60 steps, and the stride
 (Poincare) map's Jacobian at the settled case3 gait: compiled variational sensitivities along
 one stride (sensitivity.py) against central differences of whole-stride simulations
-(poincare.py).
+(poincare.py); for the integrator comparison, a settled step's single and double support.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from functools import cache
 import numpy as np
 
 from ..bench import WalkerBench
+from ..bench.integrators import closed_loop_rhs
 from ..bench.jacobians import jacobian_row, lie_derivatives as lie_rows, multiplier_error, rel_err, _leading
 
 PHASES = ("ss_left", "ds_left")
@@ -92,7 +93,29 @@ def stride_map(quick: bool) -> dict:
     return out
 
 
+def stretches(quick: bool = False) -> dict:
+    """The integrator comparison's smooth stretches: single and double support of a settled case3
+    step (the last but one of each after 30 steps), each from its start to 99 % of its duration."""
+    from ..cases import settings_table
+    from .walker import OlensekWalker
+
+    settings, params = settings_table("case3").resolve("case3", {})
+    walker = OlensekWalker("case3", settings, params)
+    res = walker.run(steps=30)
+    model = walker.model
+    segments = walker.segments(res)
+    out = {}
+    for kind in ("ss", "ds"):
+        name, c, a, b = [s for s in segments if s[0].startswith(kind) and s[3] > s[2] + 1][-2]
+        fn = model.workspace().functions[f"{name}_closed_loop"]
+        fn.inputs[3][:], fn.inputs[4][:] = model.p, c
+        t0, t1 = res.t[a], res.t[b - 1]
+        out[f"case3 {name}"] = (closed_loop_rhs(fn, model.n), res.x[a], t0, t0 + 0.99 * (t1 - t0), settings["rtol"],
+                                settings["atol"], walker.H_MAX)
+    return out
+
+
 BENCH = WalkerBench(
-    states="settled case3", runs=(("case3", "case3", {}, {"steps": 60, "duration": None}),),
+    states="settled case3", runs=(("case3", "case3", {}, {"steps": 60, "duration": None}, "realtime_factor"),),
     closed_loop=closed_loop, lie_derivatives=lie_derivatives, stride_map=stride_map,
-    stride_states="the settled case3 gait")
+    stride_states="the settled case3 gait", stretches=stretches)

@@ -10,7 +10,7 @@ from .model_tables import TABLES
 from .optimize import OPTIONS as OPTIMIZE_OPTIONS, optimize_case
 from .walker import RabbitWalker
 
-BENCH = None  # no part of its own in `bipedsim bench` yet (bipedsim.bench.WalkerBench)
+BENCH = "bipedsim.rabbit.bench:BENCH"  # its part of `bipedsim bench` (bipedsim.bench.WalkerBench)
 MODEL = "rabbit"
 WALKER = RabbitWalker  # the hooks of its declared walking (codegen/models/*_control.py)
 DOUBLE_SUPPORT_BAND = None
