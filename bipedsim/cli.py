@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import warnings
+from pathlib import Path
 
 from .generated import StaleModelError, model_names
 from .hybrid import interrupt_requested, interruptible
 
-from .walking import EXIT_BAD_INPUT, EXIT_INTERRUPTED
+from .walking import EXIT_BAD_INPUT, EXIT_FELL, EXIT_INTERRUPTED
 
 
 def _status_line(summary: dict) -> str:
@@ -38,32 +40,32 @@ def _params(args) -> int:
     from .cases import all_cases, settings_table, walker_for
     from .model import load_model
 
-    if args.name in model_names():
+    is_model, is_case = args.name in model_names(), args.name in all_cases()
+    if not (is_model or is_case):
+        raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
+                         f"models: {', '.join(model_names())}")
+    if is_case:  # a case may share its model's name (rabbit): then both tables, the case's first
+        print(f"settings of {args.name} (change any with --set NAME=VALUE):")
+        # settings whose value is `auto` follow others: show what they take
+        print(settings_table(args.name).listing(args.name, walker_for(args.name).derived_settings))
+    if is_model:
         model = load_model(args.name)
+        if is_case:
+            print(f"\nparameters of the model {args.name} (change any with --set NAME=VALUE):")
         print(f"{'name':<18} {'default':<12} {'unit':<8} description")
         for k, info in model.parameter_info.items():
             print(f"{k:<18} {info.default:<12.6g} {info.unit:<8} {info.description} ({info.domain})")
-        return 0
-    if args.name not in all_cases():
-        raise ValueError(f"unknown case or model {args.name!r}; cases: {', '.join(all_cases())}; "
-                         f"models: {', '.join(model_names())}")
-    print(f"settings of {args.name} (change any with --set NAME=VALUE):")
-    # settings whose value is `auto` follow others: show what they take
-    print(settings_table(args.name).listing(args.name, walker_for(args.name).derived_settings))
     return 0
 
 
 def _run(args) -> int:
-    from . import analysis, output
-    from .cases import settings_table, walker_for
+    from . import output
+    from .api import plan
     from .hybrid import INTERRUPTS
-    from .settings import ChangeSchedule, parse_assignments, parse_changes
+    from .settings import parse_assignments, parse_changes
 
     _apply_config(args)
-    walker = walker_for(args.case)
-    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
-    changes = args.file_changes + parse_changes(args.at)
-    ChangeSchedule(changes, walker.SETTINGS, walker.CHANGEABLE)  # checked before any work
+    planned = plan(args.case, args.overrides | parse_assignments(args.set), args.file_changes + parse_changes(args.at))
     json_path = output.check_json_path(args.json) if args.json is not None else None
     extras = _field_extras(args)
     run_dir = output.RunDir.open(args.out) if args.out is not None else None  # locked until the end
@@ -90,13 +92,9 @@ def _run(args) -> int:
 
         INTERRUPTS.progress = heartbeat if not bar.disable else None
         with bar:
-            result = walker.run(args.case, settings, model_params, steps=args.steps, duration=args.duration,
-                                on_step=on_step, changes=changes)
+            walk = planned.run(args.steps, args.duration, on_step=on_step)
         INTERRUPTS.progress = None
-        from .config import run_record
-
-        result.extra["run"] = run_record(args.case, args.steps, args.duration, changes)
-        summary = analysis.summary(result)
+        result, summary = walk.result, walk.summary
         if not args.quiet:
             print(output.summary_text(summary))
         elif result.status != "walking":
@@ -124,13 +122,70 @@ def _cycle(args) -> int:
     from .periodic import find_cycle
     from .settings import parse_assignments
 
-    settings, model_params = settings_table(args.case).resolve(args.case, parse_assignments(args.set))
+    args.steps = args.duration = None
+    _apply_config(args)
+    settings, model_params = settings_table(args.case).resolve(args.case, args.overrides | parse_assignments(args.set))
     json_path = output.check_json_path(args.json) if args.json is not None else None
-    result = find_cycle(args.case, settings, model_params)
+    result = find_cycle(args.case, settings, model_params)  # a setting a stride map refuses: ValueError, before work
     print(result.text())
-    if json_path is not None:
+    if result.status != "converged":
+        print(f"bipedsim: {args.case}: cycle {result.status} ({result.reason})", file=sys.stderr)
+    if json_path is not None:  # whatever the status: an interrupted search keeps its best point
         output.write_json(json_path, result.to_json() | {"settings": settings, "params": model_params})
+    if result.status == "interrupted" or interrupt_requested():
+        return EXIT_INTERRUPTED
     return 0 if result.status == "converged" else 3
+
+
+def _optimize(args) -> int:
+    from . import output
+    from .cases import settings_table, walker_for
+    from .settings import check_number, parse_assignments
+    from .walkers import optimizer_of
+
+    args.steps = args.duration = None
+    _apply_config(args)
+    walker = optimizer_of(walker_for(args.case))
+    speed = check_number("--speed", args.speed, "positive", "m/s", "the gait's mean forward speed")
+    assigned = args.overrides | parse_assignments(args.set)
+    options = {k: check_number(f"optimizer option {k}", v, "nonnegative", *walker.OPTIMIZE_OPTIONS[k][1:3])
+               for k, v in assigned.items() if k in walker.OPTIMIZE_OPTIONS}
+    try:
+        settings, model_params = settings_table(args.case).resolve(
+            args.case, {k: v for k, v in assigned.items() if k not in options})
+    except ValueError as exc:
+        if str(exc).startswith("unknown setting"):
+            raise ValueError(f"{exc}; the optimizer's options: {', '.join(walker.OPTIMIZE_OPTIONS)}") from None
+        raise
+    if not args.out.endswith(".toml") or Path(args.out).is_dir():
+        raise ValueError(f"--out {args.out!r}: the case file is a TOML file: give a file name ending in .toml")
+    out = Path(args.out)
+    json_path = output.check_json_path(args.json) if args.json is not None else None
+    try:
+        report = walker.optimize_case(args.case, settings, model_params, speed=speed, out=out,
+                                      options=options, vary=args.vary)
+    except RuntimeError as exc:  # the optimizer did not converge, or its start does not walk
+        print(f"bipedsim: optimize {args.case}: {exc}", file=sys.stderr)
+        return EXIT_FELL  # 3: the run (here the optimization) did not succeed
+    print("\n".join(f"{k}: {format(v, '.6g') if isinstance(v, float) else v}" for k, v in report.items()))
+    if json_path is not None:
+        output.write_json(json_path, report)
+    if report.get("check_status", "walking") != "walking":  # written (its header says so), but it does not walk
+        print(f"bipedsim: optimize {args.case}: the optimized gait does not walk under the runtime "
+              f"({report['check_status']}): {out} is written for inspection", file=sys.stderr)
+        return EXIT_FELL
+    return 0
+
+
+def _sweep(args) -> int:
+    from .settings import parse_assignments
+    from .sweeps import Sweep, parse_grid, parse_ranges, report, run_sweep
+
+    spec = Sweep.make(args.case, parse_grid(args.grid), parse_ranges(args.range), args.random, args.seed,
+                      parse_assignments(args.set), args.steps, args.duration, args.cycle)
+    table = run_sweep(spec, args.workers, args.dask, args.out, args.resume, args.plot)
+    print(report(table, args.out))
+    return EXIT_INTERRUPTED if table.attrs["interrupted"] else 0
 
 
 def _apply_config(args) -> None:
@@ -209,63 +264,15 @@ def _cases(args) -> int:
     return 0
 
 
-def _trends(args) -> int:
-    from .olensek import trends
-    from .output import check_json_path, progress
-
-    json_path = check_json_path(args.json) if args.json is not None else None
-    with progress(total=7, desc="trends", unit=" cases") as bar:
-        measures = trends.measure(steps=args.steps, on_run=lambda case: bar.update(1))
-    print(trends.report(measures))
-    if json_path is not None:
-        from .output import write_json
-
-        write_json(json_path, {"measures": measures, "complete": not interrupt_requested(), "claims": [
-            {"claim": t, "order": o, "holds": ok, "values": v} for t, o, ok, v in trends.check(measures)]})
-    return EXIT_INTERRUPTED if interrupt_requested() else 0
-
-
-def _readings(args) -> int:
-    from .braun import readings
-    from .settings import parse_assignments
-
-    from .output import check_json_path, progress
-
-    json_path = check_json_path(args.json) if args.json is not None else None
-    overrides = parse_assignments(args.set)
-    with progress(total=len(readings.CASES) * len(readings.READINGS), desc="readings", unit=" runs") as bar:
-        rows = readings.measure(duration=args.duration, overrides=overrides,
-                                on_run=lambda row: bar.update(1))
-    print(readings.report(rows, args.duration))
-    if json_path is not None:
-        from .output import write_json
-
-        write_json(json_path, {"duration_s": args.duration, "complete": not interrupt_requested(), "runs": rows})
-    return EXIT_INTERRUPTED if interrupt_requested() else 0
-
-
 def _build(args) -> int:
-    from concurrent.futures import ThreadPoolExecutor
+    from .libraries import build
 
-    from .backend import compiler, shared_library
-    from .generated import check_current
-
-    if compiler() is None:
+    built = build()
+    if built is None:
         print("bipedsim: no C compiler found; the runtime will use CasADi's serialized functions", file=sys.stderr)
         return 0
-    names = model_names()
-    for name in names:
-        check_current(name)
-    from .steploop import library
-    from .walkers import walkers
-
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # one compiler per core
-        # the engine's inner loop, and the walkers' own C (e.g. a feasible step)
-        loops = [pool.submit(build) for build in (library, *(b for w in walkers().values() for b in w.runtime_libraries()))]
-        for name, lib in zip(names, pool.map(shared_library, names)):
-            print(f"{name}: {lib}")
-        for loop in loops:
-            loop.result()
+    for name, lib in built.items():
+        print(f"{name}: {lib}")
     return 0
 
 
@@ -306,10 +313,11 @@ def main(argv=None) -> int:
         from .walkers import walkers
 
         cases = "\n".join(f"  {w.MODEL}: {', '.join(w.CASES)}" for w in walkers().values())
+        optimizers = ", ".join(w.MODEL for w in walkers().values() if w.optimize_case is not None)
         walker_help = "\n".join(w.RUN_HELP for w in walkers().values()) + "\n"
         missing = None
     except StaleModelError as exc:
-        missing, walker_help = exc, ""
+        missing, walker_help, optimizers = exc, "", "unavailable"
         cases = f"  (unavailable: {exc})"
 
     p = sub.add_parser(
@@ -355,25 +363,64 @@ def main(argv=None) -> int:
     p.add_argument("--speed", type=float, default=1.0, help="a factor of real time (default 1)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per second of the file (default 25)")
     p.set_defaults(func=_animate)
+    with_cycle = ", ".join(w.MODEL for w in walkers().values() if w.stride_problem is not None) \
+        if missing is None else "unavailable"
     p = sub.add_parser("cycle", help="the periodic gait: a fixed point of the stride map (Newton), its period "
-                       "and Floquet multipliers (olensek8, rabbit)")
-    p.add_argument("case", help="the case (`python -m bipedsim cases`)")
+                       f"and Floquet multipliers ({with_cycle}; exit 0 converged, 2 bad input, 3 not converged or "
+                       "fell, 130 interrupted)")
+    p.add_argument("case", nargs="?", help="the case (`python -m bipedsim cases`); optional with --config")
+    _config_arguments(p)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="change a setting (repeatable)")
     p.add_argument("--json", metavar="FILE", help="write fixed_point, period_steps, period_time, multipliers, "
                    "max_multiplier, residual, status as JSON")
     p.set_defaults(func=_cycle)
+    p = sub.add_parser("optimize", help="controller constants of a gait at a given speed, as a case file "
+                       f"(walkers with an optimizer: {optimizers}; docs/modelling.md, Gait optimization)")
+    p.add_argument("case", nargs="?", help="the case to start from; optional with --config")
+    _config_arguments(p)
+    p.add_argument("--speed", type=float, required=True, help="the gait's mean forward speed, m/s")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting of the case, or an option of the optimizer (repeatable; docs/modelling.md)")
+    p.add_argument("--vary", nargs="+", action="extend", default=[], metavar="NAME",
+                   help="the settings to optimize (for walkers whose optimizer searches over settings)")
+    p.add_argument("--out", required=True, metavar="F.toml", help="the case file to write (`run --config F.toml`)")
+    p.add_argument("--json", metavar="FILE", help="write the optimizer's report as JSON")
+    p.set_defaults(func=_optimize)
+    p = sub.add_parser("sweep", help="walk a case at every point of a grid or random sample, in parallel, into "
+                       "DIR/results.parquet (resumable) with figures", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="a row a point: its swept settings, the run's summary flattened (status, reason, fall_cause, "
+                              "mean_speed,\n  settled_speed, settled_step_length, settled_cadence, "
+                              "settled_double_support_fraction, ..., wall_time),\n  with --cycle max_multiplier and "
+                              "cycle_status; a failed point is a row with its reason.\n"
+                              "exit codes: 0 every point has a row, 2 bad input (before any point runs), 130 "
+                              "interrupted\n  (the finished points are kept: --resume runs the others). docs/sweeps.md.")
+    p.add_argument("case", help="the case (`python -m bipedsim cases`)")
+    p.add_argument("--grid", action="append", default=[], metavar="NAME=START:STOP:N|NAME=V1,V2,...",
+                   help="a swept setting: N evenly spaced values from START to STOP, or the values listed "
+                        "(repeatable: the grid is their product)")
+    p.add_argument("--random", type=int, metavar="N", help="N random points, uniform in the --range boxes")
+    p.add_argument("--range", action="append", default=[], metavar="NAME=LO:HI", help="a randomly swept setting")
+    p.add_argument("--seed", type=int, default=0, help="the random points' seed (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a setting for every point")
+    p.add_argument("--steps", type=int, help="steps to walk at each point")
+    p.add_argument("--duration", type=float, help="simulated seconds to walk at each point")
+    p.add_argument("--cycle", action="store_true", help="also find each point's periodic gait: max_multiplier")
+    p.add_argument("--workers", type=int, help="worker processes (default: the cores; 1: in this process)")
+    p.add_argument("--dask", metavar="ADDRESS|local", help="run on the dask cluster at ADDRESS, or on a "
+                   "LocalCluster of --workers processes")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep.json, results.parquet, parts/, figures")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in DIR: only points without a row run")
+    p.add_argument("--plot", action="append", metavar="QUANTITY", help="a column to draw (repeatable; default "
+                   "settled_speed, settled_step_length, settled_cadence, cost_of_transport, max_multiplier, "
+                   "those the table has)")
+    p.set_defaults(func=_sweep)
     p = sub.add_parser("cases", help="every case and gait with its source (paper, table, figure)")
     p.set_defaults(func=_cases)
-    p = sub.add_parser("trends", help="olensek8: the paper's trends across case1..case7 on settled cycles")
-    p.add_argument("--steps", type=int, default=60)
-    p.add_argument("--json", metavar="FILE")
-    p.set_defaults(func=_trends)
-    p = sub.add_parser("readings", help="braun7: every contact-release reading on every gait, side by side")
-    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a setting for every run (repeatable), e.g. friction_limit=0.6")
-    p.add_argument("--json", metavar="FILE")
-    p.set_defaults(func=_readings)
+    for w in (walkers().values() if missing is None else ()):  # the walkers' own studies
+        for command in w.COMMANDS:
+            p = sub.add_parser(command.name, help=f"{w.MODEL}: {command.help}")
+            command.arguments(p)
+            p.set_defaults(func=command.run)
     p = sub.add_parser("params", help="list the settings of a case, or the parameters of a model")
     p.add_argument("name", help="a case or a model (`summary` lists the models)")
     p.set_defaults(func=_params)
@@ -384,6 +431,10 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--json", metavar="FILE", help="write every figure to FILE")
     p.set_defaults(func=_bench)
+    words = sys.argv[1:] if argv is None else list(argv)
+    if missing is not None and words and not words[0].startswith("-") and words[0] not in sub.choices:
+        print(f"bipedsim: {missing}", file=sys.stderr)  # perhaps a walker's own command: its walkers are unavailable
+        return EXIT_BAD_INPUT
     args = ap.parse_args(argv)
     warnings.formatwarning = lambda message, *_args, **_kw: f"bipedsim: warning: {message}\n"
     if missing is not None:
@@ -398,3 +449,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:  # the second Ctrl-C: abort at once
         print("bipedsim: aborted (second interrupt); nothing more was written", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of our output went away (`params case3 | head`): no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nor one at exit's flush
+        return 128 + signal.SIGPIPE

@@ -18,6 +18,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import warnings
 from collections.abc import Callable, Sequence
 from contextlib import contextmanager
@@ -80,9 +81,23 @@ def _clean(obj):
     return obj
 
 
+_UMASK_LOCK = threading.Lock()
+
+
 def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
+    """The process's umask, read without changing it where the system tells it (Linux's
+    /proc/self/status): setting it to read it back would, for that instant, give files that other
+    threads create the wrong permissions.  Elsewhere set and restored under a lock."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    with _UMASK_LOCK:
+        mask = os.umask(0)
+        os.umask(mask)
     return mask
 
 
@@ -191,6 +206,18 @@ def write_run(result: WalkResult, summary: dict, out: Path) -> list[Path]:
     return [out / k for k in RUN_FILES]
 
 
+def lock_directory(path: Path, what: str) -> int:
+    """An exclusive lock on directory `path`, held until os.close(fd) (or the process ends); a
+    ValueError if another bipedsim process holds it."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise ValueError(f"{what} is in use by another bipedsim run: wait for it or give another directory") from None
+    return fd
+
+
 class RunDir:
     """An --out directory for one run: checked and locked before the run, replaced after it."""
 
@@ -213,13 +240,7 @@ class RunDir:
             raise ValueError(f"--out {arg!r} is a non-empty directory that is not a bipedsim run directory "
                              f"(it holds {', '.join(entries[:3])}{', ...' if len(entries) > 3 else ''}): "
                              "give a new or empty directory, or a previous run's")
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise ValueError(f"--out {arg!r} is in use by another bipedsim run: wait for it or give another "
-                             "directory") from None
+        fd = lock_directory(path, f"--out {arg!r}")
         for e in os.listdir(path):  # what a killed run left behind
             if e.startswith(".staging-"):
                 shutil.rmtree(path / e, ignore_errors=True)

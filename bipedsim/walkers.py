@@ -2,8 +2,8 @@
 
 A walker package is a subpackage `bipedsim/<package>/` whose `__init__.py` assigns `MODEL` (the
 generated model it walks); the package module itself is the walker and must provide every
-member of `Walker` below.  It is checked when it is registered: one missing is refused with a
-message naming what is missing.  Nothing here names a model: adding a walker is adding a package
+member of `Walker` below.  It is checked when it is registered: one missing is refused with a message naming
+what is missing.  Nothing here names a model: adding a walker is adding a package
 (docs/adding-a-model.md).
 """
 
@@ -52,6 +52,16 @@ class ModelTables:
         return getattr(importlib.import_module(module), function)
 
 
+@dataclass(frozen=True)
+class Command:
+    """A subcommand a walker adds to `python -m bipedsim` (a study of its own model)."""
+
+    name: str
+    help: str
+    arguments: Callable  # (argparse parser) -> None: its options
+    run: Callable  # (argparse namespace) -> exit code
+
+
 class Walker(Protocol):
     """What a walker provides (module attributes of its package)."""
 
@@ -74,10 +84,26 @@ class Walker(Protocol):
 
     def runtime_libraries(self) -> Sequence[Callable]: ...  # its own C code's builders (`bipedsim build`)
 
+    # a leg's clinical angles (deg) and moments (N m, extensor positive) for bipedsim.human_gait:
+    # hip_flexion, knee_flexion, ankle_dorsiflexion, ankle_moment, knee_moment, hip_moment (None: it has none)
+    def clinical(self, result, side: str) -> dict | None: ...
+
+    DOUBLE_SUPPORT_BAND: tuple[float, float] | None  # its paper's double support, % of the cycle (None: human)
+    WALKER: type  # its bipedsim.hybrid_walker.HybridWalker subclass: the hooks of its declared walking
+    COMMANDS: Sequence[Command]  # its own subcommands of `python -m bipedsim` (() when none)
+    # its stride map for `cycle`: (case, settings, params) -> bipedsim.periodic.StrideProblem (None: not yet)
+    stride_problem: Callable | None
+    BENCH: str | None  # "module:attribute" of its bipedsim.bench.WalkerBench (None: no part of its own)
+    # `python -m bipedsim optimize CASE --speed V ...` (bipedsim/optimize.py): (case, settings, model_params, *,
+    # speed, out, options, vary) -> a report dict, having written the case file `out` (None: no optimizer)
+    optimize_case: Callable | None
+    OPTIMIZE_OPTIONS: Mapping[str, tuple]  # its optimizer's own --set names: (default, unit, description)
+
 
 MEMBERS = ("MODEL", "CASES", "CASE_SOURCES", "SETTINGS", "CHANGEABLE", "RUN_HELP", "TABLES",
-           "run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
-CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries")
+           "run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical",
+           "DOUBLE_SUPPORT_BAND", "WALKER", "COMMANDS", "stride_problem", "BENCH", "OPTIMIZE_OPTIONS", "optimize_case")
+CALLABLE = ("run", "figures", "summary_extras", "derived_settings", "runtime_libraries", "clinical")
 
 
 class WalkerError(TypeError):
@@ -94,12 +120,41 @@ def check_walker(walker: ModuleType) -> ModuleType:
     not_callable = [m for m in CALLABLE if not callable(getattr(walker, m))]
     if not_callable:
         raise WalkerError(f"walker {name}: {', '.join(not_callable)} must be callable")
+    if walker.optimize_case is not None and not callable(walker.optimize_case):
+        raise WalkerError(f"walker {name}: optimize_case must be callable or None")
     if not isinstance(walker.TABLES, ModelTables):
         raise WalkerError(f"walker {name}: TABLES must be a bipedsim.walkers.ModelTables")
+    if not all(isinstance(c, Command) for c in walker.COMMANDS):
+        raise WalkerError(f"walker {name}: COMMANDS must be bipedsim.walkers.Command's")
+    if walker.stride_problem is not None and not callable(walker.stride_problem):
+        raise WalkerError(f"walker {name}: stride_problem must be callable or None")
     unsourced = sorted(set(walker.CASES) - set(walker.CASE_SOURCES))
     if unsourced:
         raise WalkerError(f"walker {name}: no CASE_SOURCES for {', '.join(unsourced)}")
+    check_walking(name, walker.MODEL, walker.WALKER)
     return walker
+
+
+def check_walking(name: str, model: str, walker_class: type, system=None) -> None:
+    """The model's declared walking (its manifest's `walking`, bipedsim.hybrid_system) is consistent,
+    and walker_class (a HybridWalker) has the hooks it needs; else WalkerError naming what is wrong."""
+    from .hybrid_system import DeclarationError, declared
+    from .hybrid_walker import HybridWalker
+
+    if not (isinstance(walker_class, type) and issubclass(walker_class, HybridWalker)):
+        raise WalkerError(f"walker {name}: WALKER must be a bipedsim.hybrid_walker.HybridWalker subclass, "
+                          f"got {walker_class!r}")
+    try:
+        system = system if system is not None else declared(model)
+    except DeclarationError as exc:
+        raise WalkerError(f"walker {name}: {exc}") from None
+    needs = {"controller": any(not p.family for p in system.phases.values()),
+             "apply_reset": any(r.kind in ("contact", "update") for r in system.resets.values())}
+    missing = [hook for hook, needed in needs.items()
+               if needed and getattr(walker_class, hook) is getattr(HybridWalker, hook)]
+    if missing:
+        raise WalkerError(f"walker {name}: {walker_class.__name__} lacks the hook(s) {', '.join(missing)} its "
+                          f"declared walking needs (see bipedsim/hybrid_walker.py)")
 
 
 def declares_walker(package: Path) -> bool:
@@ -122,6 +177,14 @@ def walkers() -> dict[str, ModuleType]:
             raise WalkerError(f"two walkers for model {walker.MODEL}: {found[walker.MODEL].__name__}, {walker.__name__}")
         found[walker.MODEL] = walker
     return found
+
+
+def optimizer_of(walker: ModuleType) -> ModuleType:
+    """`walker` if it has an optimizer (optimize_case), else a ValueError saying which walkers have one."""
+    if walker.optimize_case is not None:
+        return walker
+    have = [w.MODEL for w in walkers().values() if w.optimize_case is not None]
+    raise ValueError(f"the {walker.MODEL} walker has no optimizer; walkers with one: {', '.join(have) or 'none'}")
 
 
 def walker_of_model(model: str) -> ModuleType:

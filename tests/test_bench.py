@@ -39,7 +39,7 @@ def test_median_time_counts_calls():
 
 @pytest.fixture(scope="module")
 def phase_states():
-    from bipedsim.bench.jacobians import settled_states
+    from bipedsim.olensek.bench import settled_states
 
     return settled_states(walk_steps=6)
 
@@ -117,7 +117,8 @@ def test_c_finite_differences_match_python(tmp_path, phase_states):
 
 def test_braun_closed_loop_jacobians_agree():
     from bipedsim.backend import DERIVATIVES, load_functions
-    from bipedsim.bench.jacobians import _fd_python, braun_modes, rel_err
+    from bipedsim.bench.jacobians import _fd_python, rel_err
+    from bipedsim.braun.bench import braun_modes
     from bipedsim.bench.precision import reference_jacobian
 
     model = bipedsim.load_model("braun7")
@@ -210,3 +211,68 @@ def test_compiled_derivatives_library_matches_its_serialized_functions():
                 np.testing.assert_array_equal(np.isfinite(a), finite)
                 assert np.max(np.abs(a[finite] - b[finite]), initial=0) <= 1e-12 * max(1.0, np.max(np.abs(b[finite]),
                                                                                          initial=0)), fname
+
+
+# --- the integrator comparison (bipedsim/bench/integrators.py) ---------------------------------
+
+def _pendulum(t, x):
+    return np.array([x[1], -np.sin(x[0]) - 0.1 * x[1] + 0.3 * np.cos(1.3 * t)])
+
+
+def test_comparison_dopri5_is_the_engines():
+    """The comparison's DOPRI5 takes the engine's steps: the same step count and end state as
+    bipedsim.hybrid.simulate with the same tolerances, h0 and h_max."""
+    from bipedsim.bench.integrators import integrate
+    from bipedsim.hybrid import Phase, dopri5_step, simulate
+
+    x0 = np.array([1.0, 0.0])
+    res = simulate({"p": Phase("p", dopri5_step(_pendulum), lambda x, t: np.empty(0), ())}, None, "p", x0, 0.0, 5.0,
+                   rtol=1e-8, atol=1e-10, h0=1e-3, h_max=0.2)
+    got = integrate(_pendulum, x0, 0.0, 5.0, 1e-8, 1e-10, 0.2, "dopri5")
+    assert got["steps"] == res.stats["n_steps"] and got["rejected"] == res.stats["n_rejected"]
+    assert got["rhs_evals"] == 1 + 6 * (res.stats["n_steps"] + res.stats["n_rejected"])
+    np.testing.assert_allclose(got["x"], res.x[-1], rtol=0, atol=1e-15)
+
+
+def test_dop853_meets_its_tolerance_with_fewer_evaluations():
+    """DOP853's global error follows its tolerance (a 50-digit-free reference: scipy's DOP853 at
+    rtol 1e-13) and at the same error it needs fewer right-hand sides than DOPRI5 on a smooth
+    problem without h_max."""
+    from scipy.integrate import solve_ivp
+
+    from bipedsim.bench.integrators import compare, global_error, integrate
+
+    x0 = np.array([1.0, 0.0])
+    ref = solve_ivp(_pendulum, (0.0, 10.0), x0, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+    errors = [global_error(integrate(_pendulum, x0, 0.0, 10.0, tol, tol * 1e-2, np.inf, "dop853")["x"], ref)
+              for tol in (1e-6, 1e-8, 1e-10)]
+    assert errors[0] < 1e-5 and errors[1] < 1e-7 and errors[2] < 1e-9 and errors[2] < errors[0] / 100
+    r = compare(_pendulum, x0, 0.0, 10.0, 1e-8, 1e-10, np.inf, quick=True)
+    assert r["dop853"]["error"] <= r["dopri5"]["error"] and r["rhs_evals_ratio"] < 0.8
+    assert r["reference_error"] < 1e-11
+
+
+def test_target_rows_mark_each_figure_against_its_target():
+    """The issue's table: every run's three figures, each model's slowest right-hand side, the
+    Jacobian speed-ups over every phase (the slowest named) and codegen, each ok or MISS."""
+    from bipedsim.bench import TARGETS, render_runs, target_rows
+
+    run = {"status": "walking", "simulated_s": 10.0, "wall_s": 0.02, "setup_s": 0.1, "realtime_factor": 500.0,
+           "run_wall_s": 0.03, "run_realtime_factor": 333.3, "run_wall_over_simulation": 1.5, "realtime_target": 400.0,
+           "steps_per_simulated_s": 250.0, "rhs_evals_per_simulated_s": 1600.0}
+    phase = {"rhs_c_us": 1.0, "jacobian_c_us": 10.0, "jacobian_python_us": 12.0, "jacobian_fd_central_c_us": 60.0,
+             "jacobian_fd_central_python_us": 300.0}
+    slow = dict(phase, jacobian_c_us=20.0, jacobian_python_us=20.0, rhs_c_us=2.0)
+    r = {"runs": {"a": run}, "closed_loop": {"m": {"p1": phase, "p2": slow}}, "codegen": {"models": {"x": {}}},
+         "codegen_seconds": 19.0}
+    rows = {t["figure"]: t for t in target_rows(r)}
+    assert rows["a: simulation, x real time"]["ok"] and not rows["a: whole run, x real time"]["ok"]
+    assert not rows["a: whole run / simulation"]["ok"] and TARGETS["run_wall_over_simulation"] == 1.25
+    rhs = next(t for k, t in rows.items() if k.startswith("m closed-loop RHS"))
+    assert "p2" in rhs["figure"] and rhs["value"] == 2.0 and not rhs["ok"]
+    c = next(t for k, t in rows.items() if k.startswith("Jacobian") and ", C " in k)
+    assert "m p2" in c["figure"] and c["value"] == 3.0 and not c["ok"]  # 60 / 20, the slowest phase
+    py = next(t for k, t in rows.items() if k.startswith("Jacobian") and "Python" in k)
+    assert py["value"] == 15.0 and not py["ok"]
+    assert rows["make codegen + compile, 1 models, s"]["ok"]
+    assert "MISS" in render_runs(r["runs"])[2]

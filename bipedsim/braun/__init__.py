@@ -9,12 +9,26 @@ The default contact-release reading is CONTACT_RELEASE_DEFAULT ("desired": the o
 reproduces the paper's gaits; docs/modelling.md).
 """
 
+from ..walkers import Command
 from ..walking import recorded_summary_extras as summary_extras
 from .cases import CASES, CHANGEABLE, DEFAULT_RELEASE as CONTACT_RELEASE_DEFAULT, PAPER_SPEED, RELEASE_READINGS, SETTINGS
+from .analysis import clinical
 from .model_tables import TABLES
-from .walker import run
+from .walker import BraunWalk, run
+
+BENCH = "bipedsim.braun.bench:BENCH"  # its part of `bipedsim bench` (bipedsim.bench.WalkerBench)
+
+
+def stride_problem(case: str, settings: dict, model_params: dict):
+    """The stride map of `cycle` (bipedsim/braun/stride.py: a left heel strike's section)."""
+    from .stride import stride_problem as problem
+
+    return problem(case, settings, model_params)
+
 
 MODEL = "braun7"
+WALKER = BraunWalk  # the hooks of its declared walking (codegen/models/braun7_control.py): modes, contact logic
+DOUBLE_SUPPORT_BAND = None  # compared with human walking's
 CASE_SOURCES = {"braun-nominal": "Braun & Goldfarb (2009), Table II, Fig. 4 (nominal gait, 0.88 m/s)",
                 "braun-fast": "Braun & Goldfarb (2009), Table II, Fig. 5 (fast gait, 0.96 m/s)",
                 "braun-slow": "Braun & Goldfarb (2009), Table II, Fig. 6 (slow gait, 0.6 m/s)"}
@@ -40,6 +54,24 @@ def figures(result, out):
     return braun.figures(result, out)
 
 
+def _readings_arguments(p) -> None:
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting for every run (repeatable), e.g. friction_limit=0.6")
+    p.add_argument("--json", metavar="FILE")
+
+
+def _readings(args) -> int:
+    from .readings import command
+
+    return command(args)
+
+
+COMMANDS = (Command("readings", "every contact-release reading on every gait, side by side", _readings_arguments,
+                    _readings),)
+optimize_case, OPTIMIZE_OPTIONS = None, {}  # no optimizer yet (`optimize`)
+
+
 def runtime_libraries() -> tuple:
     """The feasible reading's C step (feasible.c)."""
     from .feasible_loop import library
@@ -47,5 +79,7 @@ def runtime_libraries() -> tuple:
     return (library,)
 
 
-__all__ = ["CASES", "CASE_SOURCES", "CHANGEABLE", "CONTACT_RELEASE_DEFAULT", "MODEL", "PAPER_SPEED", "RUN_HELP",
-           "SETTINGS", "TABLES", "derived_settings", "figures", "run", "runtime_libraries", "summary_extras"]
+__all__ = ["BENCH", "CASES", "CASE_SOURCES", "CHANGEABLE", "COMMANDS", "CONTACT_RELEASE_DEFAULT",
+           "DOUBLE_SUPPORT_BAND", "MODEL", "OPTIMIZE_OPTIONS", "PAPER_SPEED", "RUN_HELP", "SETTINGS", "TABLES", "WALKER",
+           "clinical", "derived_settings", "figures", "optimize_case", "run", "runtime_libraries", "stride_problem",
+           "summary_extras"]

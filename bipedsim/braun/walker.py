@@ -23,21 +23,20 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .. import batch
 from ..backend import CompiledFunction
-from ..hybrid import Guard, Phase, Stop, dopri5_step, simulate
+from ..hybrid import Guard, Phase, Stop, dopri5_step
+from ..hybrid_system import Reset
+from ..hybrid_walker import HybridWalker
 from ..model import load_model
 from ..settings import ChangeSchedule
 from ..steploop import StepLoop
-from ..walking import KEPT_STATUSES, StepRecord, WalkResult, check_run_length, integrator_limit
+from ..walking import StepRecord, WalkResult, check_run_length, integrator_limit
 from .cases import CHANGEABLE, PAPER_SPEED, SETTINGS
 from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
 
 GUARD_SPECS = tuple(Guard(name, +1 if name.startswith("push") else -1) for name in GUARD_NAMES)
 STALL_DEADLINE = GUARD_OPTIONS.index("stall_deadline")
-FALLS = {"upper_body_low": "the upper body's mass centre fell below y_fall",
-         "right_knee_ground": "the right knee hit the ground", "left_knee_ground": "the left knee hit the ground",
-         "hip_ground": "the hip hit the ground", "upper_body_top_ground": "the upper body hit the ground",
-         "stalled": "stopped walking: no heel strike for stall_time (standing deadlock)"}
 COORDS = ("x", "y", "theta", "theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
 SEGMENT_MASSES = ("upper_body_mass", "thigh_mass", "shank_mass", "foot_mass")
 SEGMENT_INERTIAS = ("upper_body_inertia", "thigh_inertia", "shank_inertia", "foot_inertia")
@@ -196,15 +195,15 @@ class ModeLoop:
         return getattr(self.loop, name)
 
 
-class BraunWalk:
-    """One run: the model, its system, its modes and the reset map."""
+class BraunWalk(HybridWalker):
+    """One run: the model, its system, its modes and their contact logic and state machine (the
+    hooks of the generic walker: its declared walking is one phase family, the modes)."""
 
-    def __init__(self, settings: dict, model_params: dict, in_c: bool = True):
+    def __init__(self, settings: dict, model_params: dict, in_c: bool = True, case: str = ""):
         self.settings = settings
         self.in_c = in_c  # False: every step in Python (the reference for the C paths)
         self.params = model_parameters(settings, model_params)
-        self.model = load_model("braun7", **self.params)
-        self.workspace = self.model.workspace()  # this run's buffers
+        super().__init__(case, settings, load_model("braun7", **self.params))  # its workspace: this run's buffers
         self.controller_params = controller_parameters(settings, self.params)
         self.system = BraunSystem(self.model, settings,
                                   [self.controller_params[k] for k in self.model.parameter_info])
@@ -224,7 +223,7 @@ class BraunWalk:
         self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
         self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loop
         self._feasible_loop: StepLoop | None = None
-        self._outputs: dict = {}  # outputs() by (mode, state)
+        self._outputs: dict = {}  # the feasible reading's outputs by (mode, state) the live step table asked for
         self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
         self.stall_time = float(settings["stall_time"])
         self.stall_deadline = self.stall_time  # the "stalled" guard fires at this time
@@ -301,29 +300,52 @@ class BraunWalk:
 
         return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
 
-    def outputs(self, name: str, x: np.ndarray) -> dict:
-        """What a run reports at a state x of the mode `name`: the reading's torques u (and eq.
-        (7)'s, u_eq7), the real lambda, lambda_d and whether the feasible QP holds a bound.
+    def outputs(self, name: str, x: np.ndarray, remember: bool = False) -> dict:
+        """What a run reports at the states x (one per row) of the mode `name`, one row each: the
+        reading's torques u (and eq. (7)'s, u_eq7), the real lambda, lambda_d, q_dd and whether the
+        feasible QP holds a bound; eq. (7)'s in one compiled call over the rows (bipedsim.batch).
 
-        Under the feasible reading the torques come from feasible.c when it is built (the
-        numpy QP is the reference).  Memoized: the live step table and the summary ask for
-        the same samples."""
-        key = (name, x.tobytes())
-        if key in self._outputs:
-            return self._outputs[key]
+        Under the feasible reading the torques come from feasible.c when it is built (the numpy QP,
+        sample by sample, is the reference).  The QP's warm start carries from one call to the
+        next: remember=True (the live step table) keeps these states' numbers, and a state asked
+        again (by the summary) gets the numbers it got first."""
         mode, n = self.modes[name], self.n
         self.system.p = p = self.p_of(mode)
-        c = self.control_vector(mode)
-        fast = self._feasible_steps is not None
-        d = self.system.dynamics(x[:n], x[n:], c, mode.items, mode.watch, feasible=self.system.feasible and not fast)
-        out = {k: d[k] for k in ("u", "u_eq7", "lam", "lam_d", "qdd")} | {"qp_binding": bool(d["qp"].active) if "qp" in d
-                                                                    else False}
-        if fast:
-            steps = self._feasible_steps
-            fo = steps.outputs(x, p, c, row_mask(mode.items), steps.spec(mode.items, mode.watch))
-            out |= {k: v for k, v in fo.items() if k != "xdot"} | {"qdd": fo["xdot"][n:]}
-        self._outputs[key] = out
+        c, m = self.control_vector(mode), row_mask(mode.items)
+        x = np.asarray(x, dtype=float).reshape(-1, 2 * n)
+        if self.system.feasible and self._feasible_steps is None:
+            rows = [self.system.dynamics(xi[:n], xi[n:], c, mode.items, mode.watch, feasible=True) for xi in x]
+            out = {k: np.array([d[k] for d in rows]).reshape(len(x), -1) for k in ("u", "u_eq7", "lam", "lam_d", "qdd")}
+            return out | {"qp_binding": np.array([bool(d["qp"].active) for d in rows], dtype=bool)}
+        f = self.system.f["gauss_dynamics"]
+        f.inputs[2][:], f.inputs[3][:], f.inputs[4][:] = p, c, m
+        qdd, u, lam, lam_d = batch.evaluate(f, {0: x[:, :n], 1: x[:, n:]}, (0, 1, 2, 4))
+        out = {"u": u, "u_eq7": u, "lam": lam, "lam_d": lam_d, "qdd": qdd, "qp_binding": np.zeros(len(x), dtype=bool)}
+        if self._feasible_steps is not None:
+            out |= self._feasible_outputs(mode, x, p, c, m, remember)
         return out
+
+    def _feasible_outputs(self, mode: Mode, x: np.ndarray, p, c, m, remember: bool) -> dict:
+        """feasible.c's u, lambda, q_dd and bound flag at the rows x of a mode, in one call over
+        the states not asked before (in order); remember: keep them for a later call."""
+        steps, n = self._feasible_steps, self.n
+        f = steps.sample
+        f.inputs[0][:], f.inputs[1][:], f.inputs[2][:] = p, c, m
+        f.inputs[3][:] = steps.spec(mode.items, mode.watch)
+        if not (remember or self._outputs):  # no state asked before
+            xdot, u, lam, held = batch.evaluate(f, {4: x}, range(4))
+            return {"u": u, "lam": lam, "qdd": xdot[:, n:], "qp_binding": held[:, 0] > 0}
+        keys = [(mode, xi.tobytes()) for xi in x]
+        new = sorted({k: i for i, k in reversed(list(enumerate(keys))) if k not in self._outputs}.values())
+        if new:
+            xdot, u, lam, held = batch.evaluate(f, {4: x[new]}, range(4))
+            for j, i in enumerate(new):
+                self._outputs[keys[i]] = (u[j], lam[j], xdot[j, n:], held[j, 0] > 0)
+        rows = [self._outputs[k] for k in keys]
+        return {"u": np.array([r[0] for r in rows]).reshape(len(x), -1),
+                "lam": np.array([r[1] for r in rows]).reshape(len(x), -1),
+                "qdd": np.array([r[2] for r in rows]).reshape(len(x), -1),
+                "qp_binding": np.array([r[3] for r in rows], dtype=bool)}
 
     def _feasible_phase(self, name: str, mode: Mode, inputs, guards) -> Phase:
         """A mode under the feasible reading: its steps in C (feasible.c) on the C inner loop, or,
@@ -390,15 +412,21 @@ class BraunWalk:
                                  "violation": float(viol)})
         return new
 
-    def reset(self, guard: str, phase: str, t: float, x: np.ndarray):
+    def declared_phase(self, phase: str) -> str:
+        return "mode"  # every engine phase is a mode of the declared family
+
+    def step_number(self) -> int:
+        return len(self.heel_strikes) + 1  # step 1 runs from t = 0 to the first heel strike
+
+    def apply_reset(self, reset: Reset, guard: str, phase: str, t: float, x: np.ndarray):
+        """The declared `push` (the push's stage) and `contact` resets: an inactive item's impact or an
+        active one's release, then the consistent set and the legs' states (settle, Fig. 3)."""
         mode = self.modes[phase]
         self.system.p = self.p_of(mode)
         n = self.n
         q, qd = x[:n], x[n:].copy()
         info: dict = {}
-        if guard in FALLS:
-            raise Stop("fell", f"fell at t={t:.3f} s ({self.step_count()} steps): {FALLS[guard]}")
-        if guard in ("push_on", "push_off"):
+        if reset.name == "push":
             mode = Mode(mode.items, mode.states, 1 if guard == "push_on" else 2, mode.slope, stage=mode.stage)
             items = mode.items
         elif guard in mode.items:  # release
@@ -436,7 +464,7 @@ class BraunWalk:
 
 def run(case: str, settings: dict, model_params: dict, *, steps: int | None = None, duration: float | None = None,
         on_step: Callable[[StepRecord], None] | None = None, start: dict | None = None,
-        in_c: bool = True, changes=()) -> WalkResult:
+        in_c: bool = True, changes=(), raw: bool = False) -> WalkResult:
     """Simulate braun7 walking: the case's settings (resolved), physical parameters by name.
 
     start: {"x": state, "states": (right, left)} to start from a state of a walk (a heel
@@ -444,17 +472,20 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
     items touching there.  in_c=False runs every step in Python (the reference the C inner
     loop and the feasible reading's C step are tested against).  changes: [(TIME, NAME, VALUE)] of
     CHANGEABLE settings, each applied at the first heel strike at or after TIME (at TIME 0: from
-    the start, step 1)."""
+    the start, step 1).  raw=True returns the engine's bipedsim.hybrid.Result alone, without the
+    analysis (for the stride map's many short walks, stride.py)."""
     t_setup = time.perf_counter()
     check_run_length(steps, duration)
     schedule = ChangeSchedule(changes, SETTINGS, CHANGEABLE)
     t_end = float(duration) if duration is not None else (1e6 if steps is not None else 10.0)
     source = {"from": "rest"}
-    if start is None and settings["init_from"] == "cycle":
-        start, source = cycle_state(case, settings, model_params)
+    if start is None and settings["init_from"] == "cycle":  # the fixed point of `cycle` (stride.py)
+        from .stride import start_on_cycle
+
+        start, source = start_on_cycle(case, settings, model_params)
     elif start is not None:
         source = {"from": "given state"}
-    walk = BraunWalk(settings, model_params, in_c)
+    walk = BraunWalk(settings, model_params, in_c, case)
     walk.schedule = schedule
     walk.stages[0] = settings | schedule.due(0.0, 1)  # changes at TIME 0 act from the start (step 1)
     system = walk.system
@@ -500,46 +531,23 @@ def run(case: str, settings: dict, model_params: dict, *, steps: int | None = No
             if steps is not None and len(heel_strikes) >= steps:
                 raise Stop("walking", f"completed {steps} steps at t={ev.t:.3f} s")
 
-    setup = time.perf_counter() - t_setup
+    walk.setup_time = time.perf_counter() - t_setup
     t0 = time.perf_counter()
-    s = settings
-    res = simulate(phases, walk.reset, mode0.name, np.concatenate([q0, qd0]), 0.0, t_end,
-                   rtol=float(s["rtol"]), atol=float(s["atol"]), h_max=float(s["h_max"]), on_event=on_event,
-                   on_sample=live.sample if live is not None else None,
-                   max_steps=integrator_limit(steps, t_end if duration is None and steps is None else duration))
+    res = walk.integrate(phases, mode0.name, np.concatenate([q0, qd0]), t_end,
+                         integrator_limit(steps, t_end if duration is None and steps is None else duration),
+                         h_max=float(settings["h_max"]), on_event=on_event,
+                         on_sample=live.sample if live is not None else None)
     wall = time.perf_counter() - t0
+    if raw:
+        return res
     if walk._feasible_steps is not None:  # the QPs solved in C count too
         system.qp_infeasible_calls += walk._feasible_steps.infeasible_calls
         system.qp_worst_violation = max(system.qp_worst_violation, walk._feasible_steps.worst_violation)
-    if res.status in ("completed", "walking"):
-        status, reason = "walking", (res.reason if res.status == "walking" else f"walked to t={t_end:g} s")
-    elif res.status in ("fell", *KEPT_STATUSES):
-        status, reason = res.status, res.reason
-    else:
-        status, reason = "error", f"{res.status}: {res.reason}"
     from .analysis import summarize
 
-    result = summarize(walk, case, res, status, reason, wall, setup, q_printed, q0, eq_items, PAPER_SPEED.get(case))
+    result = summarize(walk, res, t_end, wall, q_printed, q0, eq_items, PAPER_SPEED.get(case))
     result.extra["initial_state_source"] = source
     result.extra["summary"]["initial_state_source"] = source
     result.extra["summary"]["changes"] = schedule.record()
     return result
 
-
-def cycle_state(case: str, settings: dict, model_params: dict) -> tuple[dict, dict]:
-    """The state just after the last right heel strike before init_cycle_time of the case
-    walked from rest under contact_release=desired on flat ground without the push
-    (init_from=cycle; a slope then starts at t = 0, the state kept relative to the ground)."""
-    t_cycle = float(settings["init_cycle_time"])
-    pre = dict(settings) | {"contact_release": "desired", "push_force": 0.0, "slope_deg": 0.0, "slope_start": 0.0,
-                            "init_from": "rest"}
-    res = run(case, pre, model_params, duration=t_cycle)
-    strikes = [ev for ev in res.events if "right" in ev.info.get("heel_strike", ())]
-    if res.status != "walking" or not strikes:
-        raise ValueError(f"init_from=cycle: the contact_release=desired walk of {case} for init_cycle_time="
-                         f"{t_cycle:g} s gave no right heel strike to start from ({res.status}: {res.reason}); "
-                         "use init_from=rest or other settings")
-    ev = strikes[-1]
-    source = {"from": "cycle", "reading": "desired", "t": float(ev.t), "states": list(ev.info["states"]),
-              "x": ev.x_plus.tolist()}
-    return {"x": ev.x_plus, "states": ev.info["states"]}, source
