@@ -1,4 +1,5 @@
-"""The benchmark's rows (bipedsim/bench/jacobians.py) mean what they say.
+"""The benchmark's rows (bipedsim/bench/jacobians.py, at the states of each walker's
+bench.py) mean what they say.
 
 Each row of `python -m bipedsim bench` is built here with the derivatives library taken
 through CasADi's VM (the same expression graphs the compiled library is made from, so nothing
@@ -13,6 +14,8 @@ import pytest
 import bipedsim
 from bipedsim.backend import DERIVATIVES, MAIN, compiler, load_functions
 from bipedsim.bench import jacobians
+from bipedsim.braun import bench as braun_bench
+from bipedsim.olensek import bench as olensek_bench
 from bipedsim.bench.precision import reference_jacobian
 from bipedsim.bench.timing import build_harness
 
@@ -44,8 +47,8 @@ def vm_bench(monkeypatch):
     timed = []  # what each timed function returned: the timers time the method the row names
     monkeypatch.setattr(jacobians, "median_time", lambda f, reps: (timed.append(f()), PY_S)[1])
     monkeypatch.setattr(jacobians, "timed", timed, raising=False)
-    settled = jacobians.settled_states
-    monkeypatch.setattr(jacobians, "settled_states", lambda: settled(walk_steps=6))  # as test_bench's
+    settled = olensek_bench.settled_states
+    monkeypatch.setattr(olensek_bench, "settled_states", lambda: settled(walk_steps=6))  # as test_bench's
     return jacobians
 
 
@@ -81,10 +84,10 @@ def test_olensek_closed_loop_rows(vm_bench, exe, monkeypatch):
     """olensek8's closed loop in single and double support: a row for each phase, the Jacobian
     over (q, qd) of the settled phase's state."""
     model = bipedsim.load_model("olensek8")
-    states = vm_bench.settled_states()
-    for phase in jacobians.PHASES:  # one phase at a time: the C loop's measured times are the last row's
-        monkeypatch.setattr(jacobians, "settled_states", lambda: {phase: states[phase]})
-        rows = vm_bench.closed_loop(model, exe, True)
+    states = olensek_bench.settled_states()
+    for phase in olensek_bench.PHASES:  # one phase at a time: the C loop's measured times are the last row's
+        monkeypatch.setattr(olensek_bench, "settled_states", lambda: {phase: states[phase]})
+        rows = olensek_bench.closed_loop(model, exe, True)
         assert list(rows) == [phase]
         row = rows[phase]
         check_jacobian_row(row, vm_bench.measured)
@@ -104,7 +107,7 @@ def test_braun_modes_are_single_and_double_support_states_of_a_walk():
     inputs (the row mask holds that many feet's rows)."""
     from bipedsim.braun.system import ITEM_ROWS
 
-    modes = jacobians.braun_modes(duration=2.0)
+    modes = braun_bench.braun_modes(duration=2.0)
     assert set(modes) == {"single_support", "double_support"}
     for label, feet in (("single_support", 1), ("double_support", 2)):
         x, t, p, c, m = modes[label]
@@ -115,12 +118,11 @@ def test_braun_modes_are_single_and_double_support_states_of_a_walk():
 
 
 def test_braun_closed_loop_rows(vm_bench, exe, monkeypatch):
-    modes = jacobians.braun_modes(duration=2.0)
-    monkeypatch.setattr(jacobians, "braun_modes", lambda: modes)
+    modes = braun_bench.braun_modes(duration=2.0)
     model = bipedsim.load_model("braun7")
     for mode in modes:  # one mode at a time: the C loop's measured times are the last row's
-        monkeypatch.setattr(jacobians, "braun_modes", lambda: {mode: modes[mode]})
-        row = vm_bench.braun_closed_loop(model, exe, True)[mode]
+        monkeypatch.setattr(braun_bench, "braun_modes", lambda: {mode: modes[mode]})
+        row = braun_bench.closed_loop(model, exe, True)[mode]
         check_jacobian_row(row, vm_bench.measured, exact_below=1e-10)
 
 
@@ -129,8 +131,8 @@ def test_lie_derivative_rows(vm_bench):
     composition agree with the reference to round-off, the differences of L_f h to ~1e-7; every
     error is against the reference; times in microseconds."""
     model = bipedsim.load_model("olensek8")
-    rows = vm_bench.lie_derivatives(model, True)
-    assert list(rows) == list(jacobians.PHASES)
+    rows = vm_bench.lie_derivatives(model, olensek_bench.settled_states(), True)
+    assert list(rows) == list(olensek_bench.PHASES)
     for row in rows.values():
         for term in ("LgLfh", "Lf2h"):
             compiled, frost, fd = (row[f"{k}_{term}_error"] for k in ("compiled", "frost", "fd"))
@@ -188,7 +190,8 @@ def test_stride_map_row(monkeypatch, quick):
 
         def __init__(self, sm):
             super().__init__(sm, backend="casadi")
-            self.done, made[:] = {}, [self]
+            self.done = {}
+            made.append(self)  # the stride map's first (`cycle case3` makes its own after it)
 
         def jacobian(self, z):
             key = z.tobytes()
@@ -201,7 +204,7 @@ def test_stride_map_row(monkeypatch, quick):
 
     made = []
     monkeypatch.setattr(sensitivity, "StrideSensitivity", Once)
-    row = jacobians.stride_map(quick)
+    row = olensek_bench.stride_map(quick)
     # at the differences' step 1e-6 the integration's noise shows (measured 1.1e-4 and 1.9e-2;
     # tests/test_bench.py checks the sensitivities tightly against the step 1e-4)
     assert row["max_error"] < 1e-3 and row["multiplier_error"] < 0.1
