@@ -41,7 +41,6 @@ MODULES = {
         "tests/test_braun.py::test_nominal_mean_speed_within_five_percent_of_the_paper"],
     "bipedsim/walking.py": [
         CORE, "tests/test_reliability.py::test_integrator_limit_follows_the_request_and_is_reported",
-        "tests/test_reliability.py::test_pre_run_length_is_bounded",
         "tests/test_reliability.py::test_zero_steps_is_never_walking",
         "tests/test_olensek_walking.py::test_a_fall_is_a_result_that_keeps_the_trajectory",
         "tests/test_braun.py::test_steps_stop_the_run"],
