@@ -153,7 +153,7 @@ def compile_sources(srcs: list[Path], cc: str | None = None) -> Path:
         if verified(d / "lib" / name):
             return d / "lib" / name
     if os.environ.get(NO_COMPILE):
-        raise BuildError(f"{src.name} has no compiled library in {', '.join(str(d / 'lib') for d in dirs)} and "
+        raise BuildError(f"{srcs[0].name} has no compiled library in {', '.join(str(d / 'lib') for d in dirs)} and "
                          f"compiling is off here ({NO_COMPILE} is set, as in a sweep's workers): build it first "
                          "(`python -m bipedsim build`) where this process finds it (BIPEDSIM_BUILD_DIR)")
     problems = []
