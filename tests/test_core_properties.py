@@ -670,3 +670,18 @@ def test_braun_rows_are_gaps_with_their_rates_and_gradients(braun_system):
         assert gaps[ROWS.index(f"{point}_z")] == pytest.approx(system.model.point_position(point, q)[1], abs=1e-12)
     touch, g, v = system.touching(q, qd)
     assert touch == [] and g["left_heel"] == gaps[ROWS.index("left_heel_z")]
+
+
+def test_settings_listing_shows_auto_values_only_for_auto_settings():
+    """The settings listing (`params`) shows `auto=<value>` for a setting left at auto, and a
+    setting given a number as that number, though the derivation returns every start setting."""
+    from bipedsim.olensek import derived_settings
+
+    table = settings_table("case3")
+    values, _ = table.resolve("case3", {})
+    derived = derived_settings(values)
+    assert values["init_hip_z"] == "auto" and "init_front_foot" in derived  # both kinds are derived
+    rows = {line.split()[0]: line.split()[1] for line in table.listing("case3", derived_settings).splitlines()
+            if line and not line.startswith(("#", "name"))}
+    assert rows["init_hip_z"] == f"auto={derived['init_hip_z']:.4g}"
+    assert rows["init_front_foot"] == f"{values['init_front_foot']:.6g}"
