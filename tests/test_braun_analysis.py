@@ -330,3 +330,24 @@ def test_steps_run_from_heel_strike_to_heel_strike_past_events_that_keep_the_mod
     steps = step_records(walk, res, lam, active)
     assert [(s.k, s.leg, s.t_start, s.t_end) for s in steps] == [(1, "right", 0.0, 0.5), (2, "left", 0.5, 0.8)]
     assert [s.speed for s in steps] == pytest.approx([1.0, 1.0])
+
+
+def test_mode_runs_split_the_samples_where_the_mode_changes():
+    from bipedsim.braun.analysis import mode_runs
+
+    assert mode_runs([]) == [] and mode_runs(np.array([], dtype=str)) == []
+    assert mode_runs(["a", "a", "b", "a"]) == [(0, 2, "a"), (2, 3, "b"), (3, 4, "a")]
+
+
+def test_cadence_is_a_mean_over_at_least_two_steps_after_the_first():
+    """Step 1 starts from the initial state, so the cadence is taken over the later steps, and
+    only when there are at least two of them (a mean, not one step's rate)."""
+    s, p = SettingsTable(SETTINGS, CASES, MODEL.parameter_info).resolve("braun-nominal", {})
+    for steps in (2, 3):
+        r = run("braun-nominal", s, p, steps=steps, duration=None)
+        assert len(r.steps) == steps, r.reason
+        cadence = r.extra["cadence_steps_per_min"]
+        if steps == 2:
+            assert cadence is None
+        else:
+            assert cadence == pytest.approx(60.0 / np.mean([x.t_end - x.t_start for x in r.steps[1:]]), rel=1e-12)
