@@ -685,3 +685,12 @@ def test_settings_listing_shows_auto_values_only_for_auto_settings():
             if line and not line.startswith(("#", "name"))}
     assert rows["init_hip_z"] == f"auto={derived['init_hip_z']:.4g}"
     assert rows["init_front_foot"] == f"{values['init_front_foot']:.6g}"
+
+
+def test_init_from_setting_says_what_the_cycle_leaves_out():
+    from bipedsim.settings import init_from_setting
+
+    plain, orbit = init_from_setting("the printed state", "init"), init_from_setting("x", "init", "without the push")
+    assert "'rest': the printed state" in plain.description and "  " not in plain.description
+    assert "same settings without the push (time 0" in orbit.description
+    assert plain.default == "rest" and plain.domain == "rest|cycle"
