@@ -165,14 +165,19 @@ def test_lambdify_row(vm_bench, exe, monkeypatch):
     seen = {}
 
     def lambdify(name, q, qd, p, reps):
-        seen.update(name=name, reps=reps)
+        seen.update(name=name, reps=reps, q=q, qd=qd)
         value = jac(q, qd, p)[0].copy()
         value[3, 4] += 1e-6 * np.abs(value).max()
         return {"value": value.tolist(), "call_us": 41.0, "derivation_s": 1.5, "lambdify_s": 0.25}
 
     monkeypatch.setattr(jacobians, "run_lambdify", lambdify)
     row = vm_bench.lambdify_comparison(model, exe, True)
+    q, qd = seen.pop("q"), seen.pop("qd")
     assert seen == {"name": "olensek8", "reps": 20}
+    # compared where the velocity terms count: C(q, qd) qd is quadratic in qd, so at qd = 0 its
+    # qd-derivative vanishes and the row would compare only gravity's and half the matrix
+    J = jac(q, qd, model.p)[0]
+    assert np.abs(J[:, model.n:]).max() > 1e-2 * np.abs(J).max() and np.all(qd != 0)
     assert row["lambdify_max_error"] == pytest.approx(1e-6, rel=1e-6)
     assert row["lambdify_python_us"] == 41.0 and row["lambdify_setup_s"] == 1.75
     assert 0 < row["compiled_max_error"] < 1e-12 and row["compiled_c_us"] == pytest.approx(C_NS / 1e3, rel=1e-12)
