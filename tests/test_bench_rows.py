@@ -250,3 +250,12 @@ def test_pinocchio_row_is_absent_without_pinocchio(monkeypatch, exe):
 
     monkeypatch.setitem(sys.modules, "pinocchio", None)  # import pinocchio raises ImportError
     assert jacobians.pinocchio_aba(bipedsim.load_model("olensek8"), exe, True) is None
+
+
+@pytest.mark.parametrize("name, height", [("olensek8", "zH"), ("braun7", "y"), ("rabbit", "z_hip")])
+def test_vertical_base_is_the_coordinate_that_lifts_every_point(name, height):
+    """The Pinocchio row lifts the base 1 m (off the ground, as Pinocchio's free flyer sees it):
+    the coordinate found is the one that moves every named point straight up, and no other."""
+    model = bipedsim.load_model(name)
+    q = np.random.default_rng(0).uniform(-0.5, 0.5, model.n)
+    assert jacobians.vertical_base(model, q) == [model.coordinates.index(height)]
