@@ -16,7 +16,7 @@ def build(models=None, derivatives: bool = False) -> dict[str, Path] | None:
     from .backend import DERIVATIVES, compiler, shared_library
     from .generated import check_current, model_names
     from .steploop import library
-    from .walkers import walkers
+    from .walkers import walker_of_model, walkers
 
     if compiler() is None:
         return None
@@ -24,7 +24,9 @@ def build(models=None, derivatives: bool = False) -> dict[str, Path] | None:
     for name in names:
         check_current(name)
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        loops = [pool.submit(b) for b in (library, *(b for w in walkers().values() for b in w.runtime_libraries()))]
+        chosen = [walker_of_model(n) for n in names if n in {w.MODEL for w in walkers().values()}] if models \
+            else walkers().values()  # a sweep builds its own model's walker's C, not every walker's
+        loops = [pool.submit(b) for b in (library, *(b for w in chosen for b in w.runtime_libraries()))]
         if derivatives:
             loops += [pool.submit(shared_library, name, library=DERIVATIVES) for name in names]
         built = dict(zip(names, pool.map(shared_library, names)))

@@ -52,6 +52,10 @@ RANGE_SYNTAX = "NAME=LO:HI"
 CONSOLIDATE = 200  # part files consolidated into results.parquet during a sweep
 CRASHED = "crashed"  # status of a point whose worker process died while running it
 FAILED = ("error", CRASHED)
+# columns that differ between two sweeps of the same points (times, where a point ran): leave them
+# out to compare two sweeps' tables
+TIMING_COLUMNS = ("worker", "point_wall_time", "point_cpu_time", "wall_time", "setup_time", "realtime_factor",
+                  "session", "cycle_wall_time")
 # summary keys not in a row: constant over a sweep (sweep.json has them) or per step
 SKIPPED_KEYS = ("model", "case", "per_step", "human_comparison", "bipedsim")
 FIRST_COLUMNS = ("status", "reason", "fall_cause", "steps", "simulated_time", "mean_speed", "settled_speed",

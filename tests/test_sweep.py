@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 pytest.importorskip("pandas")
@@ -19,11 +20,11 @@ pytest.importorskip("pyarrow")
 
 import bipedsim  # noqa: E402
 from bipedsim import sweeps as sw  # noqa: E402
+from bipedsim.sweeps import TIMING_COLUMNS  # noqa: E402
 from bipedsim.cli import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # columns that differ between identical runs: where and how long
-VARYING = ("worker", "point_wall_time", "point_cpu_time", "wall_time", "setup_time", "realtime_factor", "session", "cycle_wall_time")
 
 
 def test_grid_points():
@@ -130,8 +131,8 @@ def serial_table():
 
 
 def _same(a, b):
-    cols = [c for c in a.columns if c not in VARYING]
-    assert sorted(cols) == sorted(c for c in b.columns if c not in VARYING)
+    cols = [c for c in a.columns if c not in TIMING_COLUMNS]
+    assert sorted(cols) == sorted(c for c in b.columns if c not in TIMING_COLUMNS)
     __import__("pandas").testing.assert_frame_equal(a[cols], b[cols], check_exact=True)
 
 
@@ -190,7 +191,8 @@ def test_resume_after_sigint_reruns_nothing_finished(tmp_path):
     assert [s["ran"] for s in sessions] == [k, 16 - k] and sessions[1]["skipped"] == k
     assert sessions[0]["interrupted"] and not sessions[1]["interrupted"]
     kept = first.set_index("key")
-    assert (final.set_index("key").loc[kept.index, "settled_speed"] == kept["settled_speed"]).all()
+    pd.testing.assert_series_equal(final.set_index("key").loc[kept.index, "settled_speed"], kept["settled_speed"],
+                                   check_exact=True)  # NaN (a fall) equals NaN here, unlike ==
     # a finished sweep resumed runs nothing; another sweep's definition is refused
     assert bipedsim.sweep("case3", grid={"v_gait_d": "0.8:1.1:16"}, steps=30, out=out, resume=True,
                           progress=False).attrs["ran"] == 0
@@ -210,11 +212,11 @@ def test_workers_compile_nothing(tmp_path):
 
 
 def test_api_run(tmp_path):
-    walk = bipedsim.run("case3", steps=4, v_gait_d=1.1)
-    assert walk.status == "walking" and len(walk.steps) == 4 and walk.settings["v_gait_d"] == 1.1
+    walk = bipedsim.run("case3", steps=20, v_gait_d=1.1)  # 20: settled near its 1.1 m/s
+    assert walk.status == "walking" and len(walk.steps) == 20 and walk.settings["v_gait_d"] == 1.1
     traj = walk.trajectories()
     assert traj["t"].shape == traj["xH"].shape == (len(walk.t),) and walk.events
-    assert walk.summary["steps"] == 4 and walk.summary["settled"]["speed"] > 0
+    assert walk.summary["steps"] == 20 and walk.summary["settled"]["speed"] == pytest.approx(1.1, rel=0.05)
     written = walk.save(tmp_path / "run")  # as `run --out`: the data, then the figures (what plot() draws)
     assert {"trajectory.npz", "summary.json", "settings.json"} <= {p.name for p in written}
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["settled"]["speed"] == \

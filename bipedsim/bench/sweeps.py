@@ -21,11 +21,11 @@ import time
 from pathlib import Path
 
 TARGETS = {"pool_over_serial": 0.6, "dask_over_pool": 1.3}
-VARYING = ("worker", "point_wall_time", "point_cpu_time", "wall_time", "setup_time", "realtime_factor", "session")
 
 
 def measure(points_per_axis: int = 10, steps: int = 60, workers: int = 2, rounds: int = 1) -> dict:
     import bipedsim
+    from bipedsim.sweeps import TIMING_COLUMNS
 
     n = points_per_axis
     grid = {"v_gait_d": f"0.8:1.15:{n}", "q_T_d": f"0:0.09:{n}"}
@@ -41,7 +41,7 @@ def measure(points_per_axis: int = 10, steps: int = 60, workers: int = 2, rounds
                 df = bipedsim.sweep("case3", grid=grid, steps=steps, out=Path(tmp) / f"{name}{r}", progress=False,
                                     **kw)
                 times[name] = time.perf_counter() - t0
-                cols = [c for c in df.columns if c not in VARYING]
+                cols = [c for c in df.columns if c not in TIMING_COLUMNS]
                 if reference is None:
                     reference = df[cols]
                 elif not df[cols].equals(reference):

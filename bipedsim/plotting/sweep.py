@@ -17,6 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..output import atomic_path  # noqa: E402
+
 FAILED = ("error", "crashed")
 
 
@@ -60,7 +62,8 @@ def lines(df, x: str, q: str, by: list[str], out: Path) -> Path:
         ax.legend(fontsize=7)
     fig.tight_layout()
     path = out / f"{q}.png"
-    fig.savefig(path, dpi=90)
+    with atomic_path(path) as tmp:  # a Ctrl-C mid-write leaves the old figure or none, never half of one
+        fig.savefig(tmp, format="png", dpi=90)
     plt.close(fig)
     return path
 
@@ -97,14 +100,15 @@ def maps(df, x: str, y: str, quantities: list[str], path: Path, title: str | Non
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=90, bbox_inches="tight")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
 
 
 def figures(df, swept: list[str], quantities: list[str], out: Path) -> list[Path]:
-    """A figure per quantity: lines over one swept (numeric) setting, a heat map over two; with
-    more, the first two numeric ones (the others' values as separate lines: one setting only)."""
+    """A figure per quantity: a heat map over two swept settings when both are numeric, else lines
+    over the first numeric one (the other swept settings' values as separate lines)."""
     numeric = [s for s in swept if df[s].dtype.kind in "fi"]
     if not numeric:
         return []
