@@ -235,19 +235,22 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
     strides = iterations = 0
     r, T, ref, note, stalled = float("nan"), float("nan"), None, "", ""
 
-    def ended(status, reason):
-        return Cycle(case, z, problem.period_steps, T, np.zeros(0), empty, empty, r, status, reason, iterations,
-                     strides, problem.jacobian_method, time.perf_counter() - t_start, problem.names, problem.section,
-                     ref.modes if ref is not None else ())
+    def ended(status, reason):  # an early end keeps the best point walked (its own residual and period)
+        z_end, ref_end, r_end = best if best is not None else (z, ref, r)
+        T_end = ref_end.period if ref_end is not None else T
+        return Cycle(case, z_end, problem.period_steps, T_end, np.zeros(0), empty, empty, r_end, status, reason,
+                     iterations, strides, problem.jacobian_method, time.perf_counter() - t_start, problem.names,
+                     problem.section, ref_end.modes if ref_end is not None else ())
 
+    best = None
     try:
         ref = problem.stride(z)
         r, T = float(np.max(np.abs(ref.z - z))), ref.period
         while r > close and strides < settle_strides:  # walk until close
             if interrupt_requested():
                 return ended("interrupted", f"interrupted while walking to the cycle (residual {r:.1e})")
-            z = ref.z
-            ref = problem.stride(z)
+            ref_new = problem.stride(ref.z)  # walked first, as in the Newton steps below
+            z, ref = ref.z, ref_new
             r, T = float(np.max(np.abs(ref.z - z))), ref.period
             strides += 1
 
@@ -262,8 +265,9 @@ def find_cycle(case: str, settings: dict, params: dict, *, tol: float = TOL, clo
             if interrupt_requested():
                 return ended("interrupted", f"interrupted in Newton step {iterations + 1} (residual {r:.1e})")
             dz = -B @ np.linalg.solve(J - np.eye(J.shape[0]), B.T @ (ref.z - z))
-            z = problem.retract(z + dz)
-            ref, r_before = problem.stride(z), r
+            z_new = problem.retract(z + dz)
+            ref_new = problem.stride(z_new)  # walked first: a stride that fails leaves (z, ref, r) a checked point
+            z, ref, r_before = z_new, ref_new, r
             r, T = float(np.max(np.abs(ref.z - z))), ref.period
             iterations += 1
             if r < best[2]:
