@@ -337,11 +337,14 @@ class BraunWalk(HybridWalker):
             return {"u": u, "lam": lam, "qdd": xdot[:, n:], "qp_binding": held[:, 0] > 0}
         keys = [(mode, xi.tobytes()) for xi in x]
         new = sorted({k: i for i, k in reversed(list(enumerate(keys))) if k not in self._outputs}.values())
+        fresh = {}  # asked now; kept for a later call only when `remember`
         if new:
             xdot, u, lam, held = batch.evaluate(f, {4: x[new]}, range(4))
             for j, i in enumerate(new):
-                self._outputs[keys[i]] = (u[j], lam[j], xdot[j, n:], held[j, 0] > 0)
-        rows = [self._outputs[k] for k in keys]
+                fresh[keys[i]] = (u[j], lam[j], xdot[j, n:], held[j, 0] > 0)
+            if remember:
+                self._outputs.update(fresh)
+        rows = [self._outputs[k] if k in self._outputs else fresh[k] for k in keys]
         return {"u": np.array([r[0] for r in rows]).reshape(len(x), -1),
                 "lam": np.array([r[1] for r in rows]).reshape(len(x), -1),
                 "qdd": np.array([r[2] for r in rows]).reshape(len(x), -1),
