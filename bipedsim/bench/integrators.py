@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..hybrid import DOPRI5_A, DOPRI5_C, DOPRI5_E
+from ..hybrid import _ERR_EXPONENT, _FAC_MAX, _FAC_MIN, _SAFETY, DOPRI5_A, DOPRI5_C, DOPRI5_E
 
 
 def _dopri5():
@@ -37,7 +37,7 @@ def integrate(f, x0, t0, t1, rtol, atol, h_max, pair: str, h0: float = 1e-3) -> 
     right-hand side evaluations."""
     if pair == "dopri5":
         A, C, E = _dopri5()
-        exponent, stages = -0.2, 7
+        exponent, stages = _ERR_EXPONENT, 7
     else:
         from scipy.integrate._ivp import dop853_coefficients as D
 
@@ -45,7 +45,7 @@ def integrate(f, x0, t0, t1, rtol, atol, h_max, pair: str, h0: float = 1e-3) -> 
         exponent, stages = -1.0 / 8.0, D.N_STAGES
     x, t, h = np.array(x0, dtype=float), float(t0), h0
     k0 = f(t, x)
-    evals, steps, rejected, fac_max = 1, 0, 0, 5.0
+    evals, steps, rejected, fac_max = 1, 0, 0, _FAC_MAX
     n = x.size
     K = np.empty((stages + 1, n))
     while t < t1:
@@ -70,17 +70,17 @@ def integrate(f, x0, t0, t1, rtol, atol, h_max, pair: str, h0: float = 1e-3) -> 
             e5 = np.sum(((E5 @ K) / scale) ** 2)
             e3 = np.sum(((E3 @ K) / scale) ** 2)
             norm = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n) if e5 > 0 else 0.0
-        fac = 0.9 * max(norm, 1e-10) ** exponent
+        fac = _SAFETY * max(norm, 1e-10) ** exponent  # the engine's controller, its constants
         if norm > 1.0:
             rejected += 1
-            h *= max(0.2, fac)
+            h *= max(_FAC_MIN, fac)
             fac_max = 1.0
             continue
         steps += 1
         t = t1 if last else t + h
         x, k0 = x_new, k_new.copy()
-        h *= min(fac_max, max(0.2, fac))
-        fac_max = 5.0
+        h *= min(fac_max, max(_FAC_MIN, fac))
+        fac_max = _FAC_MAX
     return {"x": x, "steps": steps, "rejected": rejected, "rhs_evals": evals}
 
 
