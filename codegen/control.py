@@ -94,19 +94,24 @@ def lie_derivatives(h: cs.SX, q: cs.SX, qd: cs.SX, t: cs.SX):
     return H, dh, drift
 
 
-def solve_square(A: cs.SX, c: cs.SX):
-    """x = A^-1 c by Householder-free QR (Gram-Schmidt in SX) and back substitution."""
+def square_solver(A: cs.SX):
+    """c -> A^-1 c (any number of columns) by Householder-free QR (Gram-Schmidt in SX) and back
+    substitution, one factorization for every right-hand side; and A's conditioning min|R_ii| / max|R_ii|."""
     Q, R = cs.qr(A)
-    y = Q.T @ c
     n = A.shape[0]
-    x = [None] * n
-    for i in reversed(range(n)):
-        s = y[i]
-        for j in range(i + 1, n):
-            s = s - R[i, j] * x[j]
-        x[i] = s / R[i, i]
+
+    def solve(c):
+        y = Q.T @ c
+        x = [None] * n
+        for i in reversed(range(n)):
+            s = y[i, :]
+            for j in range(i + 1, n):
+                s = s - R[i, j] * x[j]
+            x[i] = s / R[i, i]
+        return cs.vertcat(*x)
+
     diag = cs.fabs(cs.diag(R))
-    return cs.vertcat(*x), cs.mmin(diag) / cs.mmax(diag)
+    return solve, cs.mmin(diag) / cs.mmax(diag)
 
 
 def solve_min_norm(A: cs.SX, c: cs.SX):
@@ -115,6 +120,49 @@ def solve_min_norm(A: cs.SX, c: cs.SX):
     D, LT, perm = cs.ldl(AAT, True)
     d = cs.fabs(D)
     return A.T @ cs.ldl_solve(c, D, LT, perm), cs.sqrt(cs.mmin(d) / cs.mmax(d))
+
+
+class ClosedLoopEquations:
+    """A controlled phase's closed loop as equations linear in z = (q_dd, lambda, u), K(x) z = r(x):
+
+        M q_dd - J^T lambda - B u = -(C qd + G)                   eq. (1) with the phase's contacts
+        J q_dd                    = -J_dot qd                     the contacts held
+        dh/dq q_dd                = -(drift + K_D L_f h + K_P h)  eq. (26): y_ddot = -K_D y_dot - K_P y
+        W lambda                  = r                             the force rows
+
+    `solve` applies K^-1 to any number of columns by block elimination on the factorizations the
+    value is computed with (the LDL^T of M and of the Schur complement, the QR of the output rows
+    A = [dh/dq g; W Lambda]); `derivative` gives dz/dv = -K^-1 dR/dv for the residual
+    R(z, v) = K z - r differentiated at z held fixed (Carpentier & Mansard's way for ABA: the
+    equations differentiated, not the solver), so one factorization serves the value and every
+    direction.
+    """
+
+    def __init__(self, sxm, constraint_set: str, g, Lam, H, out_drift, W, ref, solve_outputs):
+        self.sxm, self.g, self.Lam = sxm, g, Lam
+        self.J, self.jd, _, _ = sxm.schur(constraint_set)
+        self.constrained = sxm.constrained_solve(constraint_set)
+        self.H, self.out_drift, self.W, self.ref = H, out_drift, W, ref
+        self.solve_outputs = solve_outputs
+
+    def residual(self, qdd, lam, u):
+        s = self.sxm
+        return cs.vertcat(s.M @ qdd + s.h - self.J.T @ lam - s.B @ u, self.J @ qdd + self.jd,
+                          self.H @ qdd + self.out_drift, self.W @ lam - self.ref)
+
+    def solve(self, a):
+        """z = K^-1 a (columns), a split as the residual's rows."""
+        n, nc, ny = self.sxm.model.n, self.J.shape[0], self.H.shape[0]
+        x, lam = self.constrained(a[:n, :], a[n:n + nc, :])
+        u = self.solve_outputs(cs.vertcat(a[n + nc:n + nc + ny, :] - self.H @ x, a[n + nc + ny:, :] - self.W @ lam))
+        return x + self.g @ u, lam + self.Lam @ u, u
+
+    def derivative(self, z, wrt):
+        """d(q_dd, lambda, u)/d wrt at the solution z = (q_dd, lambda, u)."""
+        held = [cs.SX.sym(k, v.shape[0]) for k, v in zip(("qdd", "lam", "u"), z)]
+        dR = cs.jacobian(self.residual(*held), wrt)
+        dR = cs.substitute(dR, cs.vertcat(*held), cs.vertcat(*z))
+        return self.solve(-dR)
 
 
 def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) -> dict:
@@ -158,8 +206,18 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
         rhs.append(sx(ref) - sum((w[r] * lam0[r] for r in w), cs.SX(0)))
         residual.append((w, sx(ref)))
     A, b = cs.vertcat(*rows), cs.vertcat(*rhs)
+    equations = None
     if A.shape[0] == A.shape[1]:
-        u, cond = solve_square(A, b)
+        solve_outputs, cond = square_solver(A)
+        u = solve_outputs(b)
+        W = cs.SX(len(residual), Lam.shape[0])
+        for k, (w, _) in enumerate(residual):
+            for r, wt in w.items():
+                W[k, r] = wt
+        equations = ClosedLoopEquations(
+            sxm, phase.constraint_set, g, Lam, Hs if outputs else cs.SX(0, n),
+            drift_s + kd * dhs + kp * hs if outputs else cs.SX(0, 1), W,
+            cs.vertcat(*[ref for _, ref in residual]) if residual else cs.SX(0, 1), solve_outputs)
     elif A.shape[0] < A.shape[1]:
         u, cond = solve_min_norm(A, b)
     else:
@@ -180,22 +238,35 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
            f"outputs of {phase.name} with their rates and accelerations, and the force rows' residuals, "
            f"under given torques (the hand-over at phase entry)")
     if derivatives:
-        xdot = cs.vertcat(qd, qdd)
-        fs.add(f"{phase.name}_jacobian", ins, [("dxdot_dx", cs.jacobian(xdot, cs.vertcat(q, qd)))],
-               f"Jacobian of the closed-loop state derivative of {phase.name} (forward AD)", DERIVATIVES)
+        xdot, x = cs.vertcat(qd, qdd), cs.vertcat(q, qd)
+        tc = cs.vertcat(t, c)
+        w = cs.SX.sym("w", lam.shape[0])
+        if equations is not None:  # by the equations: one factorization for the value and every direction
+            y = cs.vertcat(x, tc)
+            dqdd, dlam, _ = equations.derivative((qdd, lam, u), y)
+            dxdot = cs.vertcat(cs.horzcat(cs.SX.zeros(n, n), cs.SX.eye(n), cs.SX.zeros(n, tc.shape[0])), dqdd)
+            dxdot_dx, dxdot_dtc, dwlam = dxdot[:, :2 * n], dxdot[:, 2 * n:], w.T @ dlam
+            how = "by differentiating the closed loop's equations (ClosedLoopEquations)"
+        else:  # a wide output system (minimum-norm torques): forward AD through the solves
+            dxdot_dx, dxdot_dtc = cs.jacobian(xdot, x), cs.jacobian(xdot, tc)
+            dwlam = cs.jtimes(lam, cs.vertcat(x, tc), w, True).T
+            how = "by forward AD through the solves"
+        fs.add(f"{phase.name}_jacobian", ins, [("dxdot_dx", dxdot_dx)],
+               f"Jacobian of the closed-loop state derivative of {phase.name}, {how}", DERIVATIVES)
+        fs.add(f"{phase.name}_jacobian_ad", ins, [("dxdot_dx", cs.jacobian(xdot, x))],
+               f"the same Jacobian by forward AD through the solves (the benchmark's comparison)", DERIVATIVES)
         # The stride map's variational sensitivities (bipedsim/olensek/sensitivity.py): xdot and
         # its derivative in (t, c) (that in x is <phase>_jacobian); where a force output ends
         # the phase (double support's take-off guard is the rear toe's normal force), also the
-        # gradient of a weighted contact force w . lam in (q, qd, t, c), by one reverse sweep.
-        outs = [("xdot", xdot), ("lam", lam), ("dxdot_dtc", cs.jacobian(xdot, cs.vertcat(t, c)))]
+        # gradient of a weighted contact force w . lam in (q, qd, t, c).
+        outs = [("xdot", xdot), ("lam", lam), ("dxdot_dtc", dxdot_dtc)]
         extra = []
         if phase.force_outputs:
-            w = cs.SX.sym("w", lam.shape[0])
             extra = [("w", w)]
-            outs.append(("dwlam", cs.jtimes(lam, cs.vertcat(q, qd, t, c), w, True).T))
+            outs.append(("dwlam", dwlam))
         fs.add(f"{phase.name}_jacobian_tc", ins + extra, outs,
                f"closed-loop xdot, lam of {phase.name}, d xdot/d(t, c) and (double support) "
-               f"d(w . lam)/d(q, qd, t, c): the stride map's variational sensitivities", DERIVATIVES)
+               f"d(w . lam)/d(q, qd, t, c), {how}: the stride map's variational sensitivities", DERIVATIVES)
     if derivatives and outputs:
         fs.add(f"{phase.name}_lie", ins, [("h", hs), ("Lfh", dhs), ("Lf2h", Lf2h), ("LgLfh", LgLfh)],
                f"outputs of {phase.name} and their Lie derivatives under its constraints", DERIVATIVES)

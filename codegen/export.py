@@ -124,6 +124,7 @@ class SXModel:
         self.J_all = self.sx(sp.Matrix.vstack(*d.point_jacobians))
         self.Jdqd = self.sx(jacobian_dot_qd(d))
         self.solve = ldl_solver(self.M)
+        self._schur_cache: dict[str, tuple] = {}
 
     def sx(self, e, translate: SympyToSX | None = None) -> cs.SX:
         return to_sx_matrix(translate or self.translate, e if isinstance(e, sp.MatrixBase) else sp.Matrix([e]))
@@ -140,11 +141,26 @@ class SXModel:
         jd = cs.vertcat(*[self.Jdqd[r % 2, r // 2] for r in rows])
         return J, jd
 
-    def _schur(self, set_name: str):
-        """J, J_dot qd, M^-1 J^T and a solve with S = J M^-1 J^T (LDL^T) for a set's rows."""
-        J, jd = self.constraint_rows(set_name)
-        MinvJT = self.solve(J.T)
-        return J, jd, MinvJT, ldl_solver(J @ MinvJT)
+    def schur(self, set_name: str):
+        """J, J_dot qd, M^-1 J^T and a solve with S = J M^-1 J^T (LDL^T) for a set's rows; made once
+        per set, so that every solve with the set (the value and its derivatives) shares one factorization."""
+        if set_name not in self._schur_cache:
+            J, jd = self.constraint_rows(set_name)
+            MinvJT = self.solve(J.T)
+            self._schur_cache[set_name] = (J, jd, MinvJT, ldl_solver(J @ MinvJT))
+        return self._schur_cache[set_name]
+
+    def constrained_solve(self, set_name: str):
+        """(a1, a2) -> (x, lambda) with M x - J^T lambda = a1, J x = a2 for the set's rows (any number of
+        columns): M^-1 and S^-1 by their LDL^T factors, lambda = S^-1 (a2 - J M^-1 a1)."""
+        J, _, MinvJT, solve_S = self.schur(set_name)
+
+        def solve(a1, a2):
+            x0 = self.solve(a1)
+            lam = solve_S(a2 - J @ x0)
+            return x0 + MinvJT @ lam, lam
+
+        return solve
 
     def accelerations(self, set_name: str | None, tau: cs.SX):
         """q_dd and lambda for generalized force tau with the set's rows held.
@@ -155,14 +171,14 @@ class SXModel:
         a = self.solve(tau - self.h)
         if set_name is None:
             return a, cs.SX(0, 1)
-        J, jd, MinvJT, solve_S = self._schur(set_name)
+        J, jd, MinvJT, solve_S = self.schur(set_name)
         lam = solve_S(-(jd + J @ a))
         return a + MinvJT @ lam, lam
 
     def affine_dynamics(self, set_name: str):
         """The same, affine in the torques: q_dd = f + g u, lambda = lambda_0 + Lambda u."""
         f, g = self.solve(-self.h), self.solve(self.B)
-        J, jd, MinvJT, solve_S = self._schur(set_name)
+        J, jd, MinvJT, solve_S = self.schur(set_name)
         lam0, Lam = solve_S(-(jd + J @ f)), solve_S(-(J @ g))
         return f + MinvJT @ lam0, g + MinvJT @ Lam, lam0, Lam
 

@@ -165,7 +165,14 @@ def gauss_dynamics(sxm, c, m):
     Pi = cs.diag(cs.vertcat(cs.SX.zeros(8), D[8], D[9])) + delta * Pi_c
     Z = E_pinv @ A.T @ Pi
     GH = G + Z @ Z.T
-    u = ldl_solver(GH)(rhs)  # eq. (7)
+    solve_GH = ldl_solver(GH)
+    u = solve_GH(rhs)  # eq. (7)
+
+    def rows_held(a1, a2):  # M x - A^T D mu = a1, D A x + (I - D) mu = a2 (the solves of eq. 4, any columns)
+        x0 = sxm.solve(a1)
+        mu = solve_S(a2 - Dm @ (A @ x0))
+        return x0 + MinvAT @ (Dm @ mu), mu
+
     qdd_d, lam_d = constrained(Qd + push)
     # The real motion is affine in u for a fixed mask: q_dd = q_dd0 + P E u (eq. 4),
     # lambda = lambda0 - S^+ A M^-1 E u; the feasible-torque reading's QP is built on these.
@@ -182,8 +189,50 @@ def gauss_dynamics(sxm, c, m):
     ctrl = dict(zip(ctrl, cs.substitute(list(ctrl.values()), [sxm.p], [pc])))
     qdd, lam = constrained(E @ ctrl["u"] + push)
     row_acc = A @ qdd - b  # second derivative of each row's value (gap acceleration)
+    # in the plant's p, before the controller's p_c is substituted: for closed_loop_jacobian
+    equations = {"rows_held": rows_held, "solve_GH": solve_GH, "u": u, "null_penalty": Z @ Z.T, "push": push}
     return ctrl | {"qdd": qdd, "lam": lam, "row_acc": row_acc, "rows": phi, "row_rates": A @ sxm.qd, "Qd": Qd,
-                   "A": A, "b": b, "mask": D, "qdd0": qdd0, "qdd_u": PE, "lam0_real": lam0, "lam_u_real": lam_u}
+                   "A": A, "b": b, "mask": D, "qdd0": qdd0, "qdd_u": PE, "lam0_real": lam0, "lam_u_real": lam_u,
+                   "equations": equations}
+
+
+def closed_loop_jacobian(sxm, c, out) -> cs.SX:
+    """d xdot/dx of the closed loop by differentiating its equations, not the solvers.
+
+    The closed loop is linear in its unknowns.  The controller's (on its model p_c): zeta =
+    P (Q_d - E u), its row forces mu, and u, by eq. (7)'s normal equations with the tie-break,
+
+        M zeta - A^T D mu + E u = Q_d,    D A zeta + (I - D) mu = 0,    E^T zeta - Z Z^T u = 0;
+
+    the plant's (on p), eq. (4) driven by E u:  M q_dd - A^T D lambda - E u = push - h,
+    D A q_dd + (I - D) lambda = D b.  With R(z, x) their residual, dz/dx = -K^-1 dR/dx at z held
+    (K the unknowns' matrix), solved block by block with the value's own factorizations: the LDL^T
+    of M and of S~, and that of G + Z Z^T (u = (G + Z Z^T)^-1 (E^T zeta~ - a_3) eliminates zeta).
+    """
+    eq, n = out["equations"], sxm.model.n
+    q, qd, p, E, h, M = sxm.q, sxm.qd, sxm.p, sxm.B, sxm.h, sxm.M
+    x = cs.vertcat(q, qd)
+    A, b, D = out["A"], out["b"], out["mask"]
+    Dm, free = cs.diag(D), cs.diag(1 - D)
+    k = A.shape[0]
+
+    def derivative(residual, z):  # dR/dx at z held, the held values substituted
+        held = [cs.SX.sym(f"z{i}", v.shape[0]) for i, v in enumerate(z)]
+        dR = cs.jacobian(residual(*held), x)
+        return -cs.substitute(dR, cs.vertcat(*held), cs.vertcat(*z))
+
+    # the controller, in p; its model p_c substituted at the end (as gauss_dynamics does)
+    zeta, mu = eq["rows_held"](out["Qd"] - E @ eq["u"], cs.SX.zeros(k))
+    a = derivative(lambda z, m, v: cs.vertcat(M @ z - A.T @ (Dm @ m) + E @ v - out["Qd"], Dm @ (A @ z) + free @ m,
+                                              E.T @ z - eq["null_penalty"] @ v), (zeta, mu, eq["u"]))
+    zeta_t, _ = eq["rows_held"](a[:n, :], a[n:n + k, :])
+    du = eq["solve_GH"](E.T @ zeta_t - a[n + k:, :])
+    du = cs.substitute(du, p, c[len(CONTROL_PARAMS):])
+    # the plant, in p, driven by the controller's torques
+    a = derivative(lambda z, lam, v: cs.vertcat(M @ z - A.T @ (Dm @ lam) - E @ v - eq["push"] + h,
+                                                Dm @ (A @ z) + free @ lam - Dm @ b), (out["qdd"], out["lam"], out["u"]))
+    dqdd, _ = eq["rows_held"](a[:n, :] + E @ du, a[n:, :])
+    return cs.vertcat(cs.horzcat(cs.SX.zeros(n, n), cs.SX.eye(n)), dqdd)
 
 
 def export(sxm, fs) -> dict:
@@ -211,8 +260,12 @@ def export(sxm, fs) -> dict:
     closed = fs.add("gauss_closed_loop", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
                     [("xdot", cs.vertcat(qd, out["qdd"]))], "closed-loop state derivative with eq. (7) torques")
     fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
+           [("dxdot_dx", closed_loop_jacobian(sxm, c, out))],
+           "Jacobian of the closed-loop state derivative by differentiating its equations (closed_loop_jacobian)",
+           DERIVATIVES)
+    fs.add("gauss_jacobian_ad", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
            [("dxdot_dx", cs.jacobian(cs.vertcat(qd, out["qdd"]), cs.vertcat(q, qd)))],
-           "Jacobian of the closed-loop state derivative (forward AD), for the benchmark", DERIVATIVES)
+           "the same Jacobian by forward AD through the solves (the benchmark's comparison)", DERIVATIVES)
     X, T, H = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h")
     P, Cc, Mm = cs.MX.sym("p", p.shape[0]), cs.MX.sym("c", c.shape[0]), cs.MX.sym("m", m.shape[0])
     x_new, err = dopri5_step(lambda xx, tt: closed(xx, tt, P, Cc, Mm), X, T, H)
