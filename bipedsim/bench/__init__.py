@@ -247,7 +247,7 @@ def figures(result: dict, out: Path) -> list[Path]:
             ax.axhline(row["jacobian_max_error"] or 1e-17, ls="--", lw=0.8, color="k")
     ax.set_xlabel("finite-difference step")
     ax.set_ylabel("max |J - J_ref| / max |J_ref|")
-    ax.set_title("closed-loop Jacobians:\nfinite differences vs compiled AD (dashed)", fontsize=10)
+    ax.set_title("closed-loop Jacobians:\nfinite differences vs compiled (dashed)", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
     paths.append(out / "fd_error.png")
@@ -465,6 +465,11 @@ def render_runs(runs: dict) -> list[str]:
     return L
 
 
+def _rhs_worth(row: dict, key: str) -> str:
+    """A Jacobian's C time in right-hand sides' worth (central differences cost 2n)."""
+    return f"= {row[key] / row['rhs_c_us']:.1f} RHS"
+
+
 def render(r: dict) -> str:
     T = TARGETS
     L = []
@@ -475,8 +480,14 @@ def render(r: dict) -> str:
         L.append(f"{phase:<24} {'right-hand side':<26} {row['rhs_c_us']:>9.2f} {row['rhs_python_us']:>10.2f} {'':>9}"
                  f"  {_mark(row['rhs_c_us'] <= T['rhs_c_us'])} C<={T['rhs_c_us']}"
                  f" {_mark(row['rhs_python_us'] <= T['rhs_python_us'])} Py<={T['rhs_python_us']}")
-        L.append(f"{'':<24} {'compiled AD':<26} {row['jacobian_c_us']:>9.2f} {row['jacobian_python_us']:>10.2f} "
-                 f"{row['jacobian_max_error']:>9.1e}")
+        label = "compiled, by the equations" if "jacobian_ad_c_us" in row else "compiled AD"
+        L.append(f"{'':<24} {label:<26} {row['jacobian_c_us']:>9.2f} {row['jacobian_python_us']:>10.2f} "
+                 f"{row['jacobian_max_error']:>9.1e}  {_rhs_worth(row, 'jacobian_c_us')}")
+        if "jacobian_ad_c_us" in row:
+            L.append(f"{'':<24} {'compiled forward AD':<26} {row['jacobian_ad_c_us']:>9.2f} "
+                     f"{row['jacobian_ad_python_us']:>10.2f} {row['jacobian_ad_max_error']:>9.1e}  "
+                     f"{_rhs_worth(row, 'jacobian_ad_c_us')}; instructions {row['jacobian_instructions']} by the "
+                     f"equations, {row['jacobian_ad_instructions']} by AD, {row['rhs_instructions']} the RHS")
         L.append(f"{'':<24} {'CasADi VM (same Function)':<26} {'':>9} {row['jacobian_vm_us']:>10.1f}")
         for kind in ("forward", "central"):
             L.append(f"{'':<24} {kind + ' differences':<26} {row[f'jacobian_fd_{kind}_c_us']:>9.2f} "
@@ -484,7 +495,7 @@ def render(r: dict) -> str:
         sc = row["jacobian_fd_central_c_us"] / row["jacobian_c_us"]
         sp = row["jacobian_fd_central_python_us"] / row["jacobian_python_us"]
         acc = row["jacobian_fd_central_max_error"] / max(row["jacobian_max_error"], 1e-300)
-        L.append(f"{'':<24} AD vs central: {sc:.1f}x faster in C ({_mark(sc >= T['speedup_c'])}), {sp:.1f}x from "
+        L.append(f"{'':<24} compiled vs central: {sc:.1f}x faster in C ({_mark(sc >= T['speedup_c'])}), {sp:.1f}x from "
                  f"Python ({_mark(sp >= T['speedup_python'])}), {acc:.1e}x more accurate "
                  f"({_mark(acc >= T['accuracy_gain'])})")
     L.append("")

@@ -36,7 +36,7 @@ def braun_modes(duration: float = 4.0) -> dict:
 def closed_loop(model, exe, quick: bool) -> dict:
     """braun7: the Gauss-principle closed loop's Jacobian with one foot and with both feet down."""
     return {mode: jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian",
-                                [x, np.array([t]), p, c, m], 1, quick)
+                                [x, np.array([t]), p, c, m], 1, quick, ad_name="gauss_jacobian_ad")
             for mode, (x, t, p, c, m) in braun_modes().items()}
 
 
