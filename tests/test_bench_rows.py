@@ -224,7 +224,11 @@ def test_stride_map_row(monkeypatch, quick):
         assert len(ev) == 6  # the six leading ones (the map has more dimensions)
         assert np.all(np.diff(np.abs(ev)) <= 1e-15)  # largest first
         assert row["spectral_radius"][kind] == pytest.approx(abs(ev[0]), rel=1e-12) and abs(ev[0]) < 1
-    assert row["spectral_radius"]["sensitivity"] == pytest.approx(row["spectral_radius"]["fd"], abs=0.05)
+    # the row's differences (step 1e-6) are noise-dominated for this non-normal map's leading multiplier
+    # (measured 0.690 against the sensitivities' 0.604 after 10 strides); with the step 1e-4 they agree
+    # (measured 2e-4), as test_bench checks for the whole Jacobian
+    ev_fd4, _ = sm.multipliers(sm.settle(10 if quick else 30), eps=1e-4)
+    assert row["spectral_radius"]["sensitivity"] == pytest.approx(np.max(np.abs(ev_fd4)), abs=2e-3)
     if quick:
         assert "max_error_fd_eps_1e-4" not in row  # the quick run leaves the second step out
     else:  # the differences' own error: with the step 1e-4 they agree better (measured 3e-6, tests/test_bench.py)
