@@ -97,11 +97,11 @@ def assignments(draw, case: str, max_settings: int = 5, max_params: int = 2) -> 
     values, _ = table.resolve(case, {})
     names = sorted(table.settings)
     chosen = draw(st.lists(st.sampled_from(names), min_size=1, max_size=max_settings, unique=True))
-    out = {k: draw(setting_values(table.settings[k], values[k]), label=k) for k in chosen}
+    out = {k: draw(setting_values(table.settings[k], values[k])) for k in chosen}
     params = table.model_parameters
     defaults = {k: i.default for k, i in params.items()}
     for k in draw(st.lists(st.sampled_from(sorted(params)), max_size=max_params, unique=True)):
-        out[k] = draw(parameter_values(k, params[k], defaults), label=k)
+        out[k] = draw(parameter_values(k, params[k], defaults))
     return out
 
 

@@ -104,9 +104,9 @@ def model_and_state(draw, name):
     base = DEFAULTS[name]
     info = base.parameter_info
     defaults = {k: i.default for k, i in info.items()}
-    params = {k: draw(parameter_values(k, info[k], defaults), label=k)
+    params = {k: draw(parameter_values(k, info[k], defaults))
               for k in draw(st.lists(st.sampled_from(sorted(info)), max_size=4, unique=True))}
-    scale = draw(st.sampled_from([1.0, 10.0, 1e3]), label="scale")  # near standing, wild, huge
+    scale = draw(st.sampled_from([1.0, 10.0, 1e3]))  # near standing, wild, huge
     q = np.array(draw(st.lists(st.floats(-scale, scale), min_size=base.n, max_size=base.n)))
     qd = np.array(draw(st.lists(st.floats(-scale, scale), min_size=base.n, max_size=base.n)))
     u = np.array(draw(st.lists(reals, min_size=base.m, max_size=base.m)))
