@@ -122,3 +122,30 @@ def test_square_solver_applies_one_factorization_to_every_column():
     np.testing.assert_allclose(np.array(X), np.linalg.solve(A_num, C_num), rtol=1e-12, atol=1e-12)
     R = np.linalg.qr(A_num, mode="r")
     assert float(k) == pytest.approx(np.min(np.abs(np.diag(R))) / np.max(np.abs(np.diag(R))), rel=1e-12)
+
+
+def test_braun7_torque_derivative_by_the_equations_equals_forward_ad(braun_states):
+    """eq. (7)'s du/dx, built on the symbolic side as gauss_jacobian is: in double support its
+    tie-break term d(Z Z^T)/dx u (the null space of self-equilibrated contact forces turning with
+    the legs) is part of du, though not of the plant's q_dd (it lies in null(P E))."""
+    from codegen.__main__ import derive, discover
+    from codegen.export import SXModel
+    from codegen.models import braun7_control
+
+    sxm = SXModel(derive(discover()["braun7"].model.MODEL))
+    c = cs.SX.sym("c", len(braun7_control.CONTROL_PARAMS) + sxm.p.shape[0])
+    m = cs.SX.sym("m", len(braun7_control.ROWS))
+    out = braun7_control.gauss_dynamics(sxm, c, m)
+    x = cs.vertcat(sxm.q, sxm.qd)
+    _, du = braun7_control.closed_loop_jacobian(sxm, c, out)
+    f = cs.Function("du", [x, sxm.p, c, m], [du, cs.jacobian(out["u"], x), out["null_penalty"]])
+    n_params = sxm.p.shape[0]
+    tie_break = 0
+    for x0, _, p, c0, m0 in braun_states:
+        for scale in (1.0, 1.05):
+            cc = c0.copy()
+            cc[-n_params:] *= scale
+            got, ad, ZZ = (np.array(v) for v in f(x0, p, cc, m0))
+            assert rel(got, ad) < TOL, (m0, scale)
+            tie_break += np.linalg.matrix_rank(ZZ, tol=1e-9) > int(m0[8] + m0[9])  # contact internal forces
+    assert tie_break > 0  # some visited set has the contact part of the null space

@@ -190,14 +190,15 @@ def gauss_dynamics(sxm, c, m):
     qdd, lam = constrained(E @ ctrl["u"] + push)
     row_acc = A @ qdd - b  # second derivative of each row's value (gap acceleration)
     # in the plant's p, before the controller's p_c is substituted: for closed_loop_jacobian
-    equations = {"rows_held": rows_held, "solve_GH": solve_GH, "u": u, "null_penalty": Z @ Z.T, "push": push}
+    equations = {"rows_held": rows_held, "solve_GH": solve_GH, "u": u, "null_basis": Z, "push": push}
     return ctrl | {"qdd": qdd, "lam": lam, "row_acc": row_acc, "rows": phi, "row_rates": A @ sxm.qd, "Qd": Qd,
                    "A": A, "b": b, "mask": D, "qdd0": qdd0, "qdd_u": PE, "lam0_real": lam0, "lam_u_real": lam_u,
                    "equations": equations}
 
 
-def closed_loop_jacobian(sxm, c, out) -> cs.SX:
-    """d xdot/dx of the closed loop by differentiating its equations, not the solvers.
+def closed_loop_jacobian(sxm, c, out) -> tuple[cs.SX, cs.SX]:
+    """d xdot/dx of the closed loop, and du/dx of eq. (7)'s torques, by differentiating its equations,
+    not the solvers.
 
     The closed loop is linear in its unknowns.  The controller's (on its model p_c): zeta =
     P (Q_d - E u), its row forces mu, and u, by eq. (7)'s normal equations with the tie-break,
@@ -223,8 +224,12 @@ def closed_loop_jacobian(sxm, c, out) -> cs.SX:
 
     # the controller, in p; its model p_c substituted at the end (as gauss_dynamics does)
     zeta, mu = eq["rows_held"](out["Qd"] - E @ eq["u"], cs.SX.zeros(k))
-    a = derivative(lambda z, m, v: cs.vertcat(M @ z - A.T @ (Dm @ m) + E @ v - out["Qd"], Dm @ (A @ z) + free @ m,
-                                              E.T @ z - eq["null_penalty"] @ v), (zeta, mu, eq["u"]))
+    a = derivative(lambda z, m, v: cs.vertcat(M @ z - A.T @ (Dm @ m) + E @ v - out["Qd"], Dm @ (A @ z) + free @ m),
+                   (zeta, mu, eq["u"]))
+    # the tie-break's row E^T zeta - Z Z^T u: -d/dx at u held is d(Z Z^T) u = Z (dZ^T u), since Z^T u = 0 at
+    # the solution (u is the minimum-norm torque, orthogonal to the null space range(Z))
+    Z = eq["null_basis"]
+    a = cs.vertcat(a, -Z @ derivative(lambda v: Z.T @ v, (eq["u"],)))
     zeta_t, _ = eq["rows_held"](a[:n, :], a[n:n + k, :])
     du = eq["solve_GH"](E.T @ zeta_t - a[n + k:, :])
     du = cs.substitute(du, p, c[len(CONTROL_PARAMS):])
@@ -232,7 +237,7 @@ def closed_loop_jacobian(sxm, c, out) -> cs.SX:
     a = derivative(lambda z, lam, v: cs.vertcat(M @ z - A.T @ (Dm @ lam) - E @ v - eq["push"] + h,
                                                 Dm @ (A @ z) + free @ lam - Dm @ b), (out["qdd"], out["lam"], out["u"]))
     dqdd, _ = eq["rows_held"](a[:n, :] + E @ du, a[n:, :])
-    return cs.vertcat(cs.horzcat(cs.SX.zeros(n, n), cs.SX.eye(n)), dqdd)
+    return cs.vertcat(cs.horzcat(cs.SX.zeros(n, n), cs.SX.eye(n)), dqdd), du
 
 
 def export(sxm, fs) -> dict:
@@ -260,7 +265,7 @@ def export(sxm, fs) -> dict:
     closed = fs.add("gauss_closed_loop", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
                     [("xdot", cs.vertcat(qd, out["qdd"]))], "closed-loop state derivative with eq. (7) torques")
     fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
-           [("dxdot_dx", closed_loop_jacobian(sxm, c, out))],
+           [("dxdot_dx", closed_loop_jacobian(sxm, c, out)[0])],
            "Jacobian of the closed-loop state derivative by differentiating its equations (closed_loop_jacobian)",
            DERIVATIVES)
     fs.add("gauss_jacobian_ad", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
