@@ -129,7 +129,8 @@ class CompiledPhase:
     def engine_phase(self, in_c: bool = True) -> Phase:
         loop = None
         if in_c and isinstance(self._step, CompiledFunction):
-            loop = StepLoop(self._step, self._step_fsal, self.margin, self.force_guards[0] if self.force_guards else -1)
+            loop = StepLoop(self._step, self._step_fsal, self._guards, self.margin,
+                            self.force_guards[0] if self.force_guards else -1)
             self.loop = loop
         return Phase(self.name, self.step, self.guards, tuple(Guard(g, -1, True) for g in self.guard_names),
                      loop=loop)

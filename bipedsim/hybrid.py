@@ -113,7 +113,8 @@ class Phase:
     loop: optionally the same steps and guards as one compiled inner loop
     (bipedsim.steploop.StepLoop): accepted steps then run in C until a guard crosses,
     with the same step-size control, error norm and arming (agreeing to the integration
-    tolerance); locating the crossing and the reset stay here.
+    tolerance), and the crossing is located in C by the same iterations on the same step and
+    guards as _Simulation._locate (to the last bit); the reset stays here.
     """
 
     name: str
@@ -312,6 +313,13 @@ def _guarded(fn, what: str, t: float, *args):
         raise Stop("error", f"{what} failed at t={t:.10g}: {type(exc).__name__}: {exc}") from exc
 
 
+def _non_finite_guards(ph: Phase, g: np.ndarray, t: float) -> Stop:
+    """The Stop of guard values g at t that are not all finite, naming the guards."""
+    bad = [s.name for s, v in zip(ph.guard_specs, g) if not np.isfinite(v)]
+    return Stop("error", f"non-finite value of guard(s) {', '.join(bad)} in phase {ph.name!r} at t={t:.10g}",
+                NON_FINITE)
+
+
 class _Arming:
     """Zero-crossing bookkeeping of the guards of one phase run.
 
@@ -450,7 +458,8 @@ class _Simulation:
         return t, x, h, None, g
 
     def _run_phase_in_c(self, name: str, ph: Phase, x: np.ndarray, t: float, h: float):
-        """_run_phase with the accepted steps taken by ph.loop in C (the same to the tolerance)."""
+        """_run_phase with the accepted steps taken by ph.loop in C (the same to the tolerance) and their
+        crossings located there (the same as _locate to the last bit)."""
         g = self._guards(ph, x, t, check_shape=True)
         arm = _Arming(ph.guard_specs, g, self.guard_tol)
         atol = np.broadcast_to(np.asarray(self.atol, dtype=float), x.shape)
@@ -480,22 +489,28 @@ class _Simulation:
             if code == "full":
                 continue
             if code == "crossed":
-                x_prev, g_prev = ph.loop.x_prev.copy(), ph.loop.g_prev.copy()
-                tau, x, g = self._locate(ph, arm, x_prev, st.t_prev, g_prev, st.h_step, x, g)
-                t = st.t_prev + tau if tau < st.h_step else t
-                self._record(name, t, x)
-                fired = self._crossings(ph, arm, t, x, g)
-                if fired is not None:
-                    return t, x, h, fired, g
-                continue
+                code, st = ph.loop.locate(self.event_tol)
+                self.n_step_calls += st.n_step_calls
+                self.n_guard_evals += st.n_guard_evals
+                t = st.t
+                if code == "located":
+                    x, g = ph.loop.x.copy(), ph.loop.g.copy()
+                    self._record(name, t, x)
+                    fired = self._crossings(ph, arm, t, x, g)
+                    if fired is not None:
+                        return t, x, h, fired, g
+                    continue
+                if code == "guard_nonfinite":
+                    raise _non_finite_guards(ph, ph.loop.g, t)
             if code == "max_steps":
                 if self.max_steps is None or self.n_steps < self.max_steps:  # a chunk ended: poll, go on
                     continue
                 raise Stop("max_steps", f"reached max_steps={self.max_steps} at t={t:.10g} in phase {name!r}")
             if code == "too_small":
                 raise Stop("error", f"step size {h:.3g} below h_min={self.h_min:g} in phase {name!r} at t={t:.10g}")
-            if code == "step_failed":
-                raise Stop("error", f"the compiled step of phase {name!r} failed at t={t:.10g}")
+            if code in ("step_failed", "guards_failed"):
+                what = "step" if code == "step_failed" else "guards"
+                raise Stop("error", f"the compiled {what} of phase {name!r} failed at t={t:.10g}")
             what = "guard value" if code == "guard_nonfinite" else "state"
             raise Stop("error", f"non-finite {what} in phase {name!r} in the step from t={t:.10g} (h={h:.3g})",
                        NON_FINITE)
@@ -508,9 +523,7 @@ class _Simulation:
             raise ValueError(f"phase {ph.name!r}: guards must return a 1-D numpy array of {len(ph.guard_specs)} "
                              f"values (one per guard spec), got {g!r}")
         if not math.isfinite(g.dot(g)):
-            bad = [s.name for s, v in zip(ph.guard_specs, g) if not np.isfinite(v)]
-            raise Stop("error", f"non-finite value of guard(s) {', '.join(bad)} in phase {ph.name!r} at t={t:.10g}",
-                       NON_FINITE)
+            raise _non_finite_guards(ph, g, t)
         return g
 
     def _locate(self, ph: Phase, arm: _Arming, x, t, g0, h, x_h, g_h):

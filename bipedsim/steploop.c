@@ -6,8 +6,10 @@
  * values and the state derivative at its end (its last stage), and step_fsal, the same
  * given that derivative at its start (first same as last: six stages instead of seven).  Step-size
  * control, the error norm and the guards' arming are exactly those of bipedsim/hybrid.py
- * (_run_phase, _error_norm, _Arming), so both paths give the same trajectory; the engine
- * locates the crossing and applies the reset in Python.
+ * (_run_phase, _error_norm, _Arming), so both paths give the same trajectory.  bipedsim_locate
+ * then finds the crossing by the Illinois iterations of the engine's Python locator
+ * (_Simulation._locate) on the same compiled step and guards, to the last bit; the engine
+ * applies the reset in Python.
  */
 #include <math.h>
 #include <string.h>
@@ -32,6 +34,7 @@ typedef struct {
     ci max_steps;
     int k1_arg;            /* the index of step_fsal's input k1 (its last input) */
     int watch;             /* a guard whose smallest accepted value (less margin) is kept, or -1 */
+    double event_tol;      /* bipedsim_locate's bracket width */
 } options_t;
 
 typedef struct {  /* in/out */
@@ -41,10 +44,11 @@ typedef struct {  /* in/out */
     ci n_steps, n_rejected, n_step_calls, n_guard_evals;
     double watch_min;
     ci n_fsal_calls;                       /* of n_step_calls, those given their first stage */
+    double tau;                            /* bipedsim_locate: the crossing's time within the step */
 } state_t;
 
-enum { DONE = 0, CROSSED = 1, FULL = 2, MAX_STEPS = 3, NONFINITE = -1, TOO_SMALL = -2, GUARD_NONFINITE = -3,
-       STEP_FAILED = -4 };
+enum { DONE = 0, CROSSED = 1, FULL = 2, MAX_STEPS = 3, LOCATED = 4, NONFINITE = -1, TOO_SMALL = -2,
+       GUARD_NONFINITE = -3, STEP_FAILED = -4, GUARDS_FAILED = -5 };
 
 /* 1 if a live guard crossed at g; else the references move to g (as _Arming.check). */
 static int crossed(const options_t *o, double *ref, const double *g) {
@@ -125,6 +129,79 @@ int bipedsim_advance(const fn_t *S, const fn_t *F, const options_t *o, state_t *
         if (++*n_samples == capacity) return FULL;
     }
     return DONE;
+}
+
+/* Python's min(a, b) and max(a, b) of two floats (the first unless the second is smaller / larger). */
+static double py_min(double a, double b) { return b < a ? b : a; }
+static double py_max(double a, double b) { return b > a ? b : a; }
+
+/* The smallest ref * g over the live guards, INFINITY if none (as _Arming.phi). */
+static double phi(const options_t *o, const double *ref, const double *g) {
+    double f = INFINITY;
+    for (int i = 0; i < o->ng; i++)
+        if (ref[i] != 0 && o->dirs[i] != ref[i]) f = fmin(f, ref[i] * g[i]);
+    return f;
+}
+
+/* The crossing in the step of code CROSSED (from (t_prev, x_prev), g_prev, of size h_step, to
+ * (t, x), g): _Simulation._locate's Illinois iterations, on L (a step: L(x, t, h, ...) -> x_new
+ * first) and G (the guards: G(x, t, ...) -> g, plus margin), whose other inputs the caller set.
+ * Returns LOCATED with tau, and the crossed end of the final bracket in x, g and t (t_prev + tau
+ * when tau < h_step); each iteration counts one step call and one guard evaluation, and G's raw
+ * watched guard goes into watch_min (as CompiledPhase.guards).  A failure returns its code with
+ * t at the failing call (and g the non-finite guard values). */
+int bipedsim_locate(const fn_t *L, const fn_t *G, const options_t *o, state_t *st) {
+    const int nx = o->nx, ng = o->ng;
+    const double tol = o->event_tol, t = st->t_prev;
+    double a = 0.0, fa = phi(o, st->ref, st->g_prev);
+    double b = st->h_step, fb = phi(o, st->ref, st->g);
+    int side = 0;                            /* which end moved last */
+    double width0 = INFINITY, width1 = INFINITY;  /* the last two bracket widths */
+    while (b - a > tol) {
+        double width = b - a, m;
+        if (width > 0.9 * width0) m = 0.5 * (a + b);
+        else m = py_min(py_max(b - fb * width / (fb - fa), a + 0.5 * tol), b - 0.5 * tol);
+        width0 = width1;
+        width1 = width;
+        memcpy(L->arg[0], st->x_prev, nx * sizeof(double));
+        L->arg[1][0] = t;
+        L->arg[2][0] = m;
+        st->n_step_calls++;
+        if (L->f((const double **)L->arg, L->res, L->iw, L->w, 0)) { st->t = t; return STEP_FAILED; }
+        memcpy(G->arg[0], L->res[0], nx * sizeof(double));
+        G->arg[1][0] = t + m;
+        st->n_guard_evals++;
+        if (G->f((const double **)G->arg, G->res, G->iw, G->w, 0)) { st->t = t + m; return GUARDS_FAILED; }
+        const double *raw = G->res[0];
+        if (o->watch >= 0) st->watch_min = fmin(st->watch_min, raw[o->watch]);
+        double gm[ng > 0 ? ng : 1], gg = 0;
+        for (int i = 0; i < ng; i++) {
+            gm[i] = raw[i] + o->margin[i];
+            gg += gm[i] * gm[i];
+        }
+        if (!isfinite(gg)) {  /* as _Simulation._guards */
+            memcpy(st->g, gm, ng * sizeof(double));
+            st->t = t + m;
+            return GUARD_NONFINITE;
+        }
+        double fm = phi(o, st->ref, gm);
+        if (fm <= 0) {
+            b = m;
+            fb = fm;
+            memcpy(st->x, L->res[0], nx * sizeof(double));
+            memcpy(st->g, gm, ng * sizeof(double));
+            if (side == 1) fa *= 0.5;
+            side = 1;
+        } else {
+            a = m;
+            fa = fm;
+            if (side == -1) fb *= 0.5;
+            side = -1;
+        }
+    }
+    st->tau = b;
+    if (b < st->h_step) st->t = t + b;
+    return LOCATED;
 }
 
 /* One generated function over n samples, for a run's analysis (bipedsim/batch.py).  in and out

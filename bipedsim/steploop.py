@@ -1,10 +1,12 @@
 """The engine's inner loop in C (steploop.c) for phases whose step and guards are compiled.
 
-`StepLoop(step, step_fsal, margin)` wraps the compiled step functions step(x, t, h, ...)
--> (x_new, err, g_new, k_last) and step_fsal(x, t, h, ..., k1) -> the same (their input
-buffers other than x, t, h, k1 must already hold p and c);
+`StepLoop(step, step_fsal, guards, margin)` wraps the compiled step functions step(x, t, h, ...)
+-> (x_new, err, g_new, k_last) and step_fsal(x, t, h, ..., k1) -> the same, and the phase's
+guards(x, t, ...) -> g (their input buffers other than x, t, h, k1 must already hold p and c);
 `advance(...)` runs accepted steps in C until a guard crosses or the phase time runs
-out, and hands back the samples.  bipedsim.hybrid.simulate uses it when a Phase carries one (Phase.loop).
+out, and hands back the samples; `locate(...)` then finds the crossing in C, by the engine's
+Python locator's iterations on the phase's own step and guards (the same numbers).
+bipedsim.hybrid.simulate uses it when a Phase carries one (Phase.loop).
 """
 
 from __future__ import annotations
@@ -19,15 +21,16 @@ from .backend import CallBinding as FnStruct, c_library
 SOURCE = Path(__file__).with_name("steploop.c")
 CAPACITY = 4096  # samples per call; a fuller buffer only costs one more call
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
-CODES = {0: "done", 1: "crossed", 2: "full", 3: "max_steps", -1: "nonfinite", -2: "too_small", -3: "guard_nonfinite",
-         -4: "step_failed"}
+CODES = {0: "done", 1: "crossed", 2: "full", 3: "max_steps", 4: "located", -1: "nonfinite", -2: "too_small",
+         -3: "guard_nonfinite", -4: "step_failed", -5: "guards_failed"}
 
 
 class _Options(ctypes.Structure):
     _fields_ = [("nx", ctypes.c_int), ("ng", ctypes.c_int), ("t_end", ctypes.c_double),
                 ("h_max", ctypes.c_double), ("h_min", ctypes.c_double), ("rtol", ctypes.c_double),
                 ("guard_tol", ctypes.c_double), ("atol", DOUBLE_P), ("dirs", DOUBLE_P), ("margin", DOUBLE_P),
-                ("max_steps", ctypes.c_longlong), ("k1_arg", ctypes.c_int), ("watch", ctypes.c_int)]
+                ("max_steps", ctypes.c_longlong), ("k1_arg", ctypes.c_int), ("watch", ctypes.c_int),
+                ("event_tol", ctypes.c_double)]
 
 
 class _State(ctypes.Structure):
@@ -35,12 +38,12 @@ class _State(ctypes.Structure):
                 ("g", DOUBLE_P), ("ref", DOUBLE_P), ("x_prev", DOUBLE_P), ("t_prev", ctypes.c_double), ("g_prev", DOUBLE_P),
                 ("h_step", ctypes.c_double), ("n_steps", ctypes.c_longlong), ("n_rejected", ctypes.c_longlong),
                 ("n_step_calls", ctypes.c_longlong), ("n_guard_evals", ctypes.c_longlong),
-                ("watch_min", ctypes.c_double), ("n_fsal_calls", ctypes.c_longlong)]
+                ("watch_min", ctypes.c_double), ("n_fsal_calls", ctypes.c_longlong), ("tau", ctypes.c_double)]
 
 
 def library() -> ctypes.CDLL:
     """The compiled inner loop (built once under build/lib/)."""
-    return c_library(SOURCE, "bipedsim_advance", "bipedsim_map")
+    return c_library(SOURCE, "bipedsim_advance", "bipedsim_locate", "bipedsim_map")
 
 
 def fn_struct(cf) -> FnStruct:
@@ -53,12 +56,18 @@ def _ptr(a: np.ndarray):
 
 
 class StepLoop:
-    """watch: index of a guard whose smallest accepted value (less margin) is kept in watch_min."""
+    """The inner loop of one phase (or of modes sharing its functions).
 
-    def __init__(self, step, step_fsal, margin, watch: int = -1):
+    guards: the phase's compiled guards, plus margin (the values its Python guards give); locate_step:
+    the compiled step the Python locator calls (default: step).  watch: index of a guard whose
+    smallest value (less margin; advance's accepted points and locate's trial points) is kept in
+    watch_min."""
+
+    def __init__(self, step, step_fsal, guards, margin, watch: int = -1, locate_step=None):
         library()  # compiled (once) now, not inside a timed run
         self.step_fn, self.fsal_fn = fn_struct(step), fn_struct(step_fsal)
-        self._keep = (step, step_fsal)
+        self.locate_fn, self.guards_fn = fn_struct(step if locate_step is None else locate_step), fn_struct(guards)
+        self._keep = (step, step_fsal, guards, locate_step)
         self.k1_arg = len(step_fsal.inputs) - 1
         self.nx = step.inputs[0].size
         self.margin = np.asarray(margin, dtype=float)
@@ -70,6 +79,7 @@ class StepLoop:
         self.n = ctypes.c_int(0)
         self.watch = watch
         self.watch_min = np.inf
+        self._opts = self._st = self._pointed = None  # the last advance's options and state: locate's inputs
 
     def advance(self, x, t, h, fac_max, g, ref: np.ndarray, dirs: np.ndarray, *, t_end, h_max, h_min, rtol, atol,
                 guard_tol, max_steps):
@@ -95,4 +105,20 @@ class StepLoop:
                                            ctypes.byref(self.n))
         k = self.n.value
         self.watch_min = st.watch_min
+        self._opts, self._st, self._pointed = opts, st, (ref, dirs)  # locate's inputs, and the arrays they point to
         return CODES[code], st, self.samples_t[:k].copy(), self.samples_x[:k].copy()
+
+    def locate(self, event_tol: float):
+        """The crossing in the step the last advance() ended with (code "crossed"), within event_tol:
+        bipedsim.hybrid's locator in C, on locate_step and guards (with the arming references advance
+        was given).  Returns (code, state): "located" with the crossed end of the final bracket in x,
+        g and state.t (tau in state.tau), the step calls and guard evaluations counted; or a failure's
+        code, state.t its time (g the guard values when they are not finite)."""
+        opts, st = self._opts, self._st
+        opts.event_tol = event_tol
+        st.n_steps = st.n_rejected = st.n_step_calls = st.n_guard_evals = st.n_fsal_calls = 0
+        st.watch_min = self.watch_min
+        code = library().bipedsim_locate(ctypes.byref(self.locate_fn), ctypes.byref(self.guards_fn),
+                                          ctypes.byref(opts), ctypes.byref(st))
+        self.watch_min = st.watch_min
+        return CODES[code], st

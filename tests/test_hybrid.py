@@ -485,11 +485,19 @@ def test_the_first_signal_asks_and_the_second_aborts(monkeypatch):
 class FakeLoop:
     """A compiled inner loop's interface (bipedsim.steploop.StepLoop): each call answers the
     next scripted code (the last one from then on) after one accepted step to t + h, or, for
-    "max_steps", after as many steps as it was allowed."""
+    "max_steps", after as many steps as it was allowed; locate answers locate_code half-way
+    through the step that crossed, with guard values g_located there."""
 
-    def __init__(self, code, n=1):
+    def __init__(self, code, n=1, locate_code="located", g_located=()):
         self.codes = [code] if isinstance(code, str) else list(code)
         self.calls, self.x, self.g = 0, np.zeros(n), np.zeros(0)
+        self.locate_code, self.g_located = locate_code, np.array(g_located, dtype=float)
+
+    def locate(self, event_tol):
+        from types import SimpleNamespace
+
+        self.g = self.g_located
+        return self.locate_code, SimpleNamespace(n_step_calls=3, n_guard_evals=3, t=0.5e-3, tau=0.5e-3)
 
     def advance(self, x, t, h, fac_max, g, ref, dirs, **kw):
         from types import SimpleNamespace
@@ -529,3 +537,16 @@ def test_a_phase_with_a_projection_never_runs_in_the_compiled_loop():
     ph.loop = loop
     res = simulate({"osc": ph}, None, "osc", [1.0, 0.0], 0.0, 0.1)
     assert loop.calls == 0 and res.status == "completed"
+
+
+@pytest.mark.parametrize("code, words", [("step_failed", "the compiled step of phase 'p' failed at t=0.0005"),
+                                         ("guards_failed", "the compiled guards of phase 'p' failed at t=0.0005"),
+                                         ("guard_nonfinite", "non-finite value of guard(s) b in phase 'p' at t=0.0005")])
+def test_a_failure_while_locating_in_c_ends_the_run_naming_it(code, words):
+    loop = FakeLoop("crossed", locate_code=code, g_located=[1.0, math.nan])
+    ph = Phase("p", lambda x, t, h: pytest.fail("the Python step ran"), lambda x, t: np.array([1.0, 1.0]),
+               (Guard("a"), Guard("b")), loop=loop)
+    res = simulate({"p": ph}, lambda *a: pytest.fail("a reset"), "p", [0.0], 0.0, 1.0)
+    assert res.status == "error" and res.reason == words
+    assert res.info == ({"cause": "non_finite"} if code == "guard_nonfinite" else {})
+    assert res.stats["n_step_calls"] == 1 + 3 and res.stats["n_guard_evals"] == 1 + 1 + 3

@@ -102,9 +102,10 @@ def test_a_stop_during_a_reset_is_a_result(monkeypatch, case3):
     check_result(result)
 
 
-@pytest.mark.parametrize("calls", [1, 2, 40])
-def test_braun_stop_at_a_guard_evaluation_is_a_result(monkeypatch, tmp_path, calls):
-    """braun7: a stop raised by the k-th guard evaluation in Python (the start, an event location)."""
+@pytest.mark.parametrize("calls, in_c", [(1, True), (2, True), (8, True), (40, False)])
+def test_braun_stop_at_a_guard_evaluation_is_a_result(monkeypatch, tmp_path, calls, in_c):
+    """braun7: a stop raised by the k-th guard evaluation in Python (the start, a later mode's start;
+    without the C loop, an event location)."""
     from bipedsim.braun import walker as bw
 
     real, n = bw.BraunWalk.phase, [0]
@@ -124,7 +125,7 @@ def test_braun_stop_at_a_guard_evaluation_is_a_result(monkeypatch, tmp_path, cal
 
     monkeypatch.setattr(bw.BraunWalk, "phase", phase)
     s, mp = settings_table("braun-nominal").resolve("braun-nominal", {})
-    result = braun.run("braun-nominal", s, mp, duration=2.0)
+    result = braun.run("braun-nominal", s, mp, duration=2.0, in_c=in_c)
     assert result.status == "fell" and f"guard evaluation {calls}" in result.reason
     output.write_json(tmp_path / "b.json", check_result(result))
     assert strict_json(tmp_path / "b.json")["status"] == "fell"

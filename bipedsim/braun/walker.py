@@ -180,16 +180,23 @@ class _Modes(Mapping):
 
 class ModeLoop:
     """The C inner loop (bipedsim.steploop) for one contact mode: the step functions are
-    shared by every mode, so the mode's inputs (p, c, m, o) are set before each call."""
+    shared by every mode, so the mode's inputs (p, c, m, o) are set before each call (located:
+    the locator's own functions, as (function, first input, values))."""
 
-    def __init__(self, loop: StepLoop, functions, inputs):
-        self.loop, self.functions, self.inputs = loop, functions, inputs
+    def __init__(self, loop: StepLoop, functions, inputs, located=()):
+        self.loop, self.functions, self.inputs, self.located = loop, functions, inputs, located
 
     def advance(self, *args, **kwargs):
         for f in self.functions:
             for k, value in enumerate(self.inputs, start=3):
                 f.inputs[k][:] = value
         return self.loop.advance(*args, **kwargs)
+
+    def locate(self, event_tol: float):
+        for f, first, values in self.located:
+            for k, value in enumerate(values, start=first):
+                f.inputs[k][:] = value
+        return self.loop.locate(event_tol)
 
     def __getattr__(self, name):  # the loop's state buffers: x, g, x_prev, g_prev
         return getattr(self.loop, name)
@@ -298,7 +305,7 @@ class BraunWalk(HybridWalker):
             x_new, err = f_step(x, t, h, p, c, m)
             return x_new[:, 0].copy(), err[:, 0].copy()
 
-        return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
+        return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o), f_step, f_guard))
 
     def outputs(self, name: str, x: np.ndarray, remember: bool = False) -> dict:
         """What a run reports at the states x (one per row) of the mode `name`, one row each: the
@@ -370,7 +377,8 @@ class BraunWalk(HybridWalker):
         return Phase(name, step, guards, GUARD_SPECS, loop=loop)
 
     def _feasible_mode_loop(self, mode: Mode, inputs) -> "ModeLoop | None":
-        """The C inner loop on the feasible reading's C step, when the model is compiled."""
+        """The C inner loop on the feasible reading's C step, when the model is compiled (its crossings
+        located on that step and the compiled guards, as from Python)."""
         fns = self.workspace.functions["gauss_affine"], self.workspace.functions["gauss_guards"]
         if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
             return None
@@ -378,19 +386,21 @@ class BraunWalk(HybridWalker):
             from .feasible_loop import FeasibleSteps
 
             self._feasible_steps = FeasibleSteps(self.workspace, self.system.watch_omega, self.system.friction_limit)
-            self._feasible_loop = StepLoop(self._feasible_steps.step, self._feasible_steps.fsal,
+            self._feasible_loop = StepLoop(self._feasible_steps.step, self._feasible_steps.fsal, fns[1],
                                            margin=np.zeros(len(GUARD_SPECS)))
         steps = self._feasible_steps
-        return ModeLoop(self._feasible_loop, (steps.step, steps.fsal), (*inputs, steps.spec(mode.items, mode.watch)))
+        return ModeLoop(self._feasible_loop, (steps.step, steps.fsal), (*inputs, steps.spec(mode.items, mode.watch)),
+                        ((fns[1], 2, inputs),))
 
-    def _mode_loop(self, inputs) -> "ModeLoop | None":
-        """The engine's C inner loop for a mode, when the model is compiled."""
+    def _mode_loop(self, inputs, step, guards) -> "ModeLoop | None":
+        """The engine's C inner loop for a mode, when the model is compiled; its crossings located on the
+        mode's Python step and guards' compiled functions (step(x, t, h, p, c, m), guards(x, t, p, c, m, o))."""
         fns = self.workspace.functions["gauss_loop_step"], self.workspace.functions["gauss_loop_step_fsal"]
-        if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
+        if not self.in_c or not all(isinstance(f, CompiledFunction) for f in (*fns, step, guards)):
             return None
         if self._loop is None:
-            self._loop = StepLoop(*fns, margin=np.zeros(len(GUARD_SPECS)))
-        return ModeLoop(self._loop, fns, inputs)
+            self._loop = StepLoop(*fns, guards, margin=np.zeros(len(GUARD_SPECS)), locate_step=step)
+        return ModeLoop(self._loop, fns, inputs, ((step, 3, inputs[:3]), (guards, 2, inputs)))
 
     # --- events -----------------------------------------------------------------------
     def settle(self, q, qd, mode: Mode, items, t: float, cause: str) -> Mode:
