@@ -276,3 +276,30 @@ def test_target_rows_mark_each_figure_against_its_target():
     assert py["value"] == 15.0 and not py["ok"]
     assert rows["make codegen + compile, 1 models, s"]["ok"]
     assert "MISS" in render_runs(r["runs"])[2]
+
+
+def test_the_split_run_is_timed_by_parts_that_add_up_to_no_more_than_its_whole():
+    """time_split: the parts are the run's own (the C loop's steps and events, the walker's and the
+    engine's Python, the analysis maps), no more than the simulation and the run they are part of;
+    the wrapped calls are put back afterwards."""
+    from bipedsim import batch, hybrid, steploop
+    from bipedsim.bench import render_split, time_split
+    from bipedsim.braun.walker import BraunWalk
+    from bipedsim.cases import settings_table
+
+    originals = (steploop.library().bipedsim_advance, steploop.library().bipedsim_locate, hybrid._guarded,
+                 batch.evaluate, BraunWalk.phase)
+    for case, kw, walker_calls in (("case3", {"steps": 2, "duration": None}, ()),
+                                   ("braun-nominal", {"steps": None, "duration": 1.0}, ((BraunWalk, "phase"),))):
+        settings, params = settings_table(case).resolve(case, {})
+        s = time_split(case, settings, params, kw, walker_calls)
+        assert s["events"] > 0 and s["c_steps_s"] > 0 and s["c_events_s"] > 0 and s["walker_python_s"] > 0
+        assert s["c_loop_s"] == s["c_steps_s"] + s["c_events_s"]
+        assert s["c_loop_s"] + s["walker_python_s"] <= s["simulation_s"] and s["engine_python_s"] >= 0
+        assert s["simulation_s"] + s["analysis_maps_s"] <= s["run_s"] and 0 < s["analysis_maps_s"]
+        assert s["engine_python_us_per_event"] == pytest.approx(s["engine_python_s"] / s["events"] * 1e6)
+        assert s["c_loop_realtime_factor"] == pytest.approx(s["simulated_s"] / s["c_loop_s"])
+        assert case in render_split({case: {"split": s}})[2]
+    assert (steploop.library().bipedsim_advance, steploop.library().bipedsim_locate, hybrid._guarded,
+            batch.evaluate, BraunWalk.phase) == originals
+    assert "phase" in vars(BraunWalk) and "bipedsim_advance" in vars(steploop.library())

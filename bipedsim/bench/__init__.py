@@ -6,7 +6,9 @@
    extended-precision reference (precision.py), finite-difference errors over steps.
 2. Per-call costs of the main compiled functions, in a C loop (harness.c) and from
    Python (ctypes, the checked API, casadi.external, CasADi's virtual machine).
-3. Whole runs: each walker's, the simulation alone and the whole run (with its analysis).
+3. Whole runs: each walker's, the simulation alone and the whole run (with its analysis); one
+   more run of each timed by parts (time_split): the C loop's steps and events, the engine's and
+   the walker's Python per event, the analysis maps.
 4. Codegen: derivation, SX/CSE, writing and compilation per model, C size, and the
    derivation time of a generic planar chain of 3..15 links with its fitted exponent.
 5. A walker's stride (Poincare) map: its Jacobian and multipliers from compiled variational
@@ -37,6 +39,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,6 +69,8 @@ class WalkerBench:
           runs for the integrator comparison (integrators.py)
     sections: (key, measure(tmp, quick) -> rows, render(rows) -> lines) of its own measurements;
           the JSON keeps rows under key, the first line rendered is the section's heading
+    walker_calls: (owner, attribute) of its own Python that the engine calls other than through
+          its reset map, observers and phase functions (time_split counts them as the walker's)
     """
 
     states: str = ""
@@ -76,6 +81,7 @@ class WalkerBench:
     stride_states: str = ""
     stretches: Callable | None = None
     sections: tuple = ()
+    walker_calls: tuple = ()
 
 
 def walker_benches() -> dict[str, WalkerBench]:
@@ -201,14 +207,82 @@ def per_call_costs(name: str, exe: Path, quick: bool) -> dict:
     return rows
 
 
+class _PartTimer:
+    """Wall time spent in wrapped calls, by part: each call's own time, less that of the timed
+    calls inside it (which count to their own parts)."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self._inner = [0.0]  # the time of the timed calls inside each running one, innermost last
+
+    def wrap(self, fn: Callable, part: str) -> Callable:
+        def timed(*args, **kwargs):
+            self._inner.append(0.0)
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                elapsed = time.perf_counter() - t0
+                self.seconds[part] = self.seconds.get(part, 0.0) + elapsed - self._inner.pop()
+                self._inner[-1] += elapsed
+
+        return timed
+
+    @contextmanager
+    def around(self, calls):
+        """calls: (owner, attribute, part): each attribute wrapped while the block runs, then put back."""
+        saved = []
+        try:
+            for owner, name, part in calls:
+                saved.append((owner, name, vars(owner).get(name), name in vars(owner)))
+                setattr(owner, name, self.wrap(getattr(owner, name), part))
+            yield self
+        finally:
+            for owner, name, own, had in reversed(saved):
+                if had:
+                    setattr(owner, name, own)
+                else:
+                    delattr(owner, name)
+
+
+def time_split(case: str, settings: dict, params: dict, kw: dict, walker_calls=()) -> dict:
+    """One run of `case` timed by parts (time.perf_counter around the existing calls): the C loop's
+    steps (bipedsim_advance) and events (bipedsim_locate); the walker's Python the engine calls (its
+    reset map, observers and phase functions through hybrid._guarded, and its walker_calls); the
+    engine's Python, the rest of the simulation (simulate itself, the C loop's Python side); per
+    event, and the analysis maps (bipedsim.batch.evaluate) within the rest of the run."""
+    from .. import batch, hybrid, steploop
+    from ..cases import walker_for
+
+    lib = steploop.library()
+    calls = [(lib, "bipedsim_advance", "c_steps_s"), (lib, "bipedsim_locate", "c_events_s"),
+             (hybrid, "_guarded", "walker_python_s"), (batch, "evaluate", "analysis_maps_s")]
+    calls += [(owner, name, "walker_python_s") for owner, name in walker_calls]
+    with _PartTimer().around(calls) as timer:
+        t0 = time.perf_counter()
+        result = walker_for(case).run(case, settings, params, **kw)
+        run_s = time.perf_counter() - t0 - result.setup_time
+    part = {k: timer.seconds.get(k, 0.0) for k in ("c_steps_s", "c_events_s", "walker_python_s", "analysis_maps_s")}
+    sim, T, events = result.wall_time, result.simulated_time, len(result.events)
+    c_loop = part["c_steps_s"] + part["c_events_s"]
+    engine = sim - c_loop - part["walker_python_s"]
+    return part | {
+        "simulated_s": T, "simulation_s": sim, "realtime_factor": T / sim, "c_loop_s": c_loop,
+        "c_loop_realtime_factor": T / c_loop if c_loop > 0 else math.inf, "engine_python_s": engine, "events": events,
+        "engine_python_us_per_event": engine / max(events, 1) * 1e6,
+        "walker_python_us_per_event": part["walker_python_s"] / max(events, 1) * 1e6,
+        "run_s": run_s, "analysis_s": run_s - sim, "analysis_other_s": run_s - sim - part["analysis_maps_s"]}
+
+
 def whole_runs(quick: bool = False) -> dict:
     """Each walker's runs (its WalkerBench's), each `repeats` times: the median wall time of its simulation (the engine) and of the whole
-    walker run (simulation and analysis: torques, forces, monitors, summary; start-up apart)."""
+    walker run (simulation and analysis: torques, forces, monitors, summary; start-up apart); then
+    one more run timed by parts (`split`, time_split)."""
     from ..cases import settings_table, walker_for
 
     repeats = 1 if quick else 3
     out = {}
-    for name, case, over, kw, target in (run for bench in walker_benches().values() for run in bench.runs):
+    for bench, (name, case, over, kw, target) in ((b, run) for b in walker_benches().values() for run in b.runs):
         settings, params = settings_table(case).resolve(case, over)
         sim, whole = [], []
         for _ in range(repeats):
@@ -227,7 +301,8 @@ def whole_runs(quick: bool = False) -> dict:
                      "steps_per_simulated_s": stats.get("n_steps", math.nan) / T,
                      "rhs_evals_per_simulated_s": stats.get("n_rhs_evals", math.nan) / T,
                      "realtime_target": TARGETS[target],
-                     "numeric_jacobian": "not used: the integrator is explicit (DOPRI5), no run uses a Jacobian"}
+                     "numeric_jacobian": "not used: the integrator is explicit (DOPRI5), no run uses a Jacobian",
+                     "split": time_split(case, settings, params, kw, bench.walker_calls)}
     return out
 
 
@@ -465,6 +540,21 @@ def render_runs(runs: dict) -> list[str]:
     return L
 
 
+def render_split(runs: dict) -> list[str]:
+    """Section 3's split: one more run of each timed by parts."""
+    L = ["   by parts (one more run each, time_split): the simulation's C loop (steps, events), the engine's and the "
+         "walker's Python (µs per event), and the analysis",
+         f"{'run':<23} {'sim s':>6} {'C steps':>7} {'C events':>8} {'C x real':>8} {'events':>6} "
+         f"{'engine µs/ev':>12} {'walker µs/ev':>12} {'analysis s':>10} {'maps s':>7}"]
+    for case, row in runs.items():
+        s = row["split"]
+        L.append(f"{case:<23} {s['simulation_s']:>6.3f} {s['c_steps_s']:>7.3f} {s['c_events_s']:>8.4f} "
+                 f"{s['c_loop_realtime_factor']:>8.0f} {s['events']:>6} {s['engine_python_us_per_event']:>12.0f} "
+                 f"{s['walker_python_us_per_event']:>12.0f} {s['analysis_s']:>10.3f} {s['analysis_maps_s']:>7.3f}")
+    L.append("")
+    return L
+
+
 def render(r: dict) -> str:
     T = TARGETS
     L = []
@@ -517,6 +607,7 @@ def render(r: dict) -> str:
                      + ("" if row["c_matches_python"] else "  C/PYTHON MISMATCH"))
     L.append("")
     L += render_runs(r["runs"])
+    L += render_split(r["runs"])
     c = r["codegen"]
     L.append(f"4. codegen from a clean tree: {c['codegen_wall_s']:.1f} s (CPU {c['codegen_cpu_s']:.1f} s) + compiling "
              f"(every piece in parallel; CPU {c['compile_cpu_s']:.1f} s, the largest piece {c['largest_piece_s']:.1f} s) "

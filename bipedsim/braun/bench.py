@@ -14,6 +14,7 @@ from ..bench import WalkerBench
 from ..bench.integrators import closed_loop_rhs
 from ..bench.jacobians import jacobian_row
 from . import masks
+from .walker import BraunWalk
 
 
 def braun_modes(duration: float = 4.0) -> dict:
@@ -66,4 +67,5 @@ BENCH = WalkerBench(
     runs=(("braun-nominal", "braun-nominal", {}, {"steps": None, "duration": 10.0}, "realtime_factor"),
           ("braun-nominal/feasible", "braun-nominal", FEASIBLE, {"steps": None, "duration": 10.0},
            "realtime_factor_feasible")),
-    closed_loop=closed_loop, stretches=stretches, sections=(("braun7_masks", masks.mask_costs, masks.render),))
+    closed_loop=closed_loop, stretches=stretches, sections=(("braun7_masks", masks.mask_costs, masks.render),),
+    walker_calls=((BraunWalk, "phase"),))  # a mode's phase, made on its first use
