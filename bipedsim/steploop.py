@@ -12,6 +12,7 @@ bipedsim.hybrid.simulate uses it when a Phase carries one (Phase.loop).
 from __future__ import annotations
 
 import ctypes
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -64,7 +65,7 @@ class StepLoop:
     watch_min."""
 
     def __init__(self, step, step_fsal, guards, margin, watch: int = -1, locate_step=None):
-        library()  # compiled (once) now, not inside a timed run
+        lib = library()  # compiled (once) now, not inside a timed run
         self.step_fn, self.fsal_fn = fn_struct(step), fn_struct(step_fsal)
         self.locate_fn, self.guards_fn = fn_struct(step if locate_step is None else locate_step), fn_struct(guards)
         self._keep = (step, step_fsal, guards, locate_step)
@@ -74,12 +75,21 @@ class StepLoop:
         self.ng = self.margin.size
         self.x, self.x_prev = np.zeros(self.nx), np.zeros(self.nx)
         self.g, self.g_prev = np.zeros(self.ng), np.zeros(self.ng)
+        self.ref, self.dirs = np.zeros(self.ng), np.zeros(self.ng)  # the arming references and directions of a call
         self.samples_t, self.samples_x = np.zeros(CAPACITY), np.zeros((CAPACITY, self.nx))
         self.atol = np.zeros(self.nx)
         self.n = ctypes.c_int(0)
         self.watch = watch
         self.watch_min = np.inf
-        self._opts = self._st = self._pointed = None  # the last advance's options and state: locate's inputs
+        # the C side's options and state, on these buffers (their addresses taken once); advance sets the rest
+        self._opts = _Options(self.nx, self.ng, atol=_ptr(self.atol), dirs=_ptr(self.dirs), margin=_ptr(self.margin),
+                              k1_arg=self.k1_arg, watch=watch)
+        self._st = _State(x=_ptr(self.x), g=_ptr(self.g), ref=_ptr(self.ref), x_prev=_ptr(self.x_prev),
+                          g_prev=_ptr(self.g_prev))
+        opts, st = ctypes.byref(self._opts), ctypes.byref(self._st)
+        self._advance = partial(lib.bipedsim_advance, ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), opts, st,
+                                _ptr(self.samples_t), _ptr(self.samples_x), CAPACITY, ctypes.byref(self.n))
+        self._locate = partial(lib.bipedsim_locate, ctypes.byref(self.locate_fn), ctypes.byref(self.guards_fn), opts, st)
 
     def advance(self, x, t, h, fac_max, g, ref: np.ndarray, dirs: np.ndarray, *, t_end, h_max, h_min, rtol, atol,
                 guard_tol, max_steps):
@@ -90,35 +100,32 @@ class StepLoop:
         crossing step's x_prev, t_prev, g_prev, h_step, and the step counts of this call (n_fsal_calls:
         the step calls given their first stage, step_fsal's).
         """
-        if ref.dtype != np.float64 or not ref.flags.c_contiguous:
-            raise ValueError("the arming references must be a contiguous float64 array")
         self.x[:] = x
         self.g[:] = g
+        self.ref[:] = ref
+        self.dirs[:] = dirs
         self.atol[:] = atol
-        dirs = np.ascontiguousarray(dirs, dtype=float)
-        opts = _Options(self.nx, self.ng, t_end, h_max, h_min, rtol, guard_tol, _ptr(self.atol), _ptr(dirs),
-                        _ptr(self.margin), max_steps, self.k1_arg, self.watch)
-        st = _State(_ptr(self.x), t, h, fac_max, _ptr(self.g), _ptr(ref), _ptr(self.x_prev), 0.0, _ptr(self.g_prev),
-                    0.0, 0, 0, 0, 0, self.watch_min, 0)
-        code = library().bipedsim_advance(ctypes.byref(self.step_fn), ctypes.byref(self.fsal_fn), ctypes.byref(opts),
-                                           ctypes.byref(st), _ptr(self.samples_t), _ptr(self.samples_x), CAPACITY,
-                                           ctypes.byref(self.n))
+        opts, st = self._opts, self._st
+        opts.t_end, opts.h_max, opts.h_min, opts.rtol, opts.guard_tol = t_end, h_max, h_min, rtol, guard_tol
+        opts.max_steps = max_steps
+        st.t, st.h, st.fac_max, st.watch_min = t, h, fac_max, self.watch_min
+        st.n_steps = st.n_rejected = st.n_step_calls = st.n_guard_evals = st.n_fsal_calls = 0
+        code = self._advance()
+        ref[:] = self.ref
         k = self.n.value
         self.watch_min = st.watch_min
-        self._opts, self._st, self._pointed = opts, st, (ref, dirs)  # locate's inputs, and the arrays they point to
         return CODES[code], st, self.samples_t[:k].copy(), self.samples_x[:k].copy()
 
     def locate(self, event_tol: float):
         """The crossing in the step the last advance() ended with (code "crossed"), within event_tol:
         bipedsim.hybrid's locator in C, on locate_step and guards (with the arming references advance
-        was given).  Returns (code, state): "located" with the crossed end of the final bracket in x,
+        ended with).  Returns (code, state): "located" with the crossed end of the final bracket in x,
         g and state.t (tau in state.tau), the step calls and guard evaluations counted; or a failure's
         code, state.t its time (g the guard values when they are not finite)."""
-        opts, st = self._opts, self._st
-        opts.event_tol = event_tol
+        st = self._st
+        self._opts.event_tol = event_tol
         st.n_steps = st.n_rejected = st.n_step_calls = st.n_guard_evals = st.n_fsal_calls = 0
         st.watch_min = self.watch_min
-        code = library().bipedsim_locate(ctypes.byref(self.locate_fn), ctypes.byref(self.guards_fn),
-                                          ctypes.byref(opts), ctypes.byref(st))
+        code = self._locate()
         self.watch_min = st.watch_min
         return CODES[code], st
