@@ -381,7 +381,7 @@ class _Simulation:
         self.max_events, self.max_steps = max_events, max_steps
         self.events: list[Event] = []
         self._t: list[float] = []
-        self._x: list[np.ndarray] = []
+        self._x: list[np.ndarray] = []  # states (rows) and blocks of them (the C loop's samples), in order
         self._segments: list[tuple[int, str]] = []  # (index of first sample, phase name)
         self.n_steps = self.n_rejected = self.n_step_calls = self.n_guard_evals = self.n_fsal_calls = 0
 
@@ -477,7 +477,7 @@ class _Simulation:
             self.n_guard_evals += st.n_guard_evals
             if self.on_sample is None:
                 self._t.extend(ts.tolist())
-                self._x.extend(xs)
+                self._x.append(xs)
             else:
                 for t_k, x_k in zip(ts, xs):
                     self._record(name, float(t_k), x_k)
@@ -628,5 +628,5 @@ class _Simulation:
                  "n_step_calls": self.n_step_calls, "n_guard_evals": self.n_guard_evals,
                  # right-hand side evaluations: every stage of a step, less the first of a step given it
                  "n_rhs_evals": STAGES * self.n_step_calls - self.n_fsal_calls}
-        return Result(np.array(self._t), np.array(self._x), phase, self.events, status, reason,
+        return Result(np.array(self._t), np.vstack(self._x), phase, self.events, status, reason,
                       dict(info or {}), stats, list(self._segments))
