@@ -15,22 +15,31 @@ satisfied the larger set already satisfies them, so it passes unchanged.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg.lapack import dpotrf, dpotrs
 
 
 class SingularContactError(RuntimeError):
     """The contact rows are dependent or M is not positive definite."""
 
 
+def _cholesky(A: np.ndarray) -> np.ndarray:
+    """scipy.linalg.cho_factor(A)'s factor (upper), by its own LAPACK call without its checks: the
+    engine stops on a non-finite state, and a reset's non-finite result ends the run too."""
+    c, info = dpotrf(A, lower=0, clean=0)
+    if info > 0:
+        raise np.linalg.LinAlgError(f"{info}-th leading minor of the array is not positive definite")
+    return c
+
+
 def impact_map(M: np.ndarray, J: np.ndarray, qd_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(qd_plus, impulses) of a plastic impact that enforces J qd_plus = 0, eq. (6)."""
     try:
-        Mc = cho_factor(M)
-        MinvJT = cho_solve(Mc, J.T)
-        S = cho_factor(J @ MinvJT)
+        Mc = _cholesky(M)
+        MinvJT = dpotrs(Mc, J.T, lower=0)[0]  # scipy.linalg.cho_solve's call
+        S = _cholesky(J @ MinvJT)
     except np.linalg.LinAlgError as exc:
         raise SingularContactError(f"impact with {J.shape[0]} contact rows: {exc}") from exc
-    impulse = cho_solve(S, -(J @ qd_minus))
+    impulse = dpotrs(S, -(J @ qd_minus), lower=0)[0]
     return qd_minus + MinvJT @ impulse, impulse
 
 
@@ -39,8 +48,8 @@ def hold_points(model, x: np.ndarray, points) -> tuple[np.ndarray, np.ndarray]:
     (x_plus, impulses: x and z of each point, in order)."""
     n = model.n
     q = x[:n]
-    J = np.vstack([model.point_jacobian(p, q) for p in points])
-    qd_plus, impulse = impact_map(model.mass_matrix(q), J, x[n:])
+    jacobians = model.point_jacobians(q)
+    qd_plus, impulse = impact_map(model.mass_matrix(q), np.vstack([jacobians[p] for p in points]), x[n:])
     return np.concatenate([q, qd_plus]), impulse
 
 

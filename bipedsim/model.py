@@ -227,6 +227,11 @@ class Model:
         r = self.functions["point_positions"](self._q(q), self.p)[0]
         return {name: r[:, k].copy() for name, k in self._point_index.items()}
 
+    def point_jacobians(self, q) -> dict[str, np.ndarray]:
+        """point_jacobian of every point, from one evaluation."""
+        r = self.functions["point_jacobians"](self._q(q), self.p)[0]
+        return {name: r[2 * k:2 * k + 2].copy() for name, k in self._point_index.items()}
+
     def summary(self) -> str:
         lines = [f"{self.name}: {self.title}",
                  f"  backend: {self.backend}",

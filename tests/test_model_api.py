@@ -41,6 +41,14 @@ def test_results_are_not_shared_buffers(model):
     np.testing.assert_array_equal(M1, model.mass_matrix(q))
 
 
+def test_every_point_jacobian_at_once_is_each_ones(model):
+    q, _ = random_state(model, np.random.default_rng(3))
+    every = model.point_jacobians(q)
+    assert list(every) == list(model.points)
+    for name in model.points:
+        np.testing.assert_array_equal(every[name], model.point_jacobian(name, q))
+
+
 def test_point_velocity_is_jacobian_times_qd(model):
     q, qd = random_state(model, np.random.default_rng(2))
     for name in model.points:
