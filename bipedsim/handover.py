@@ -14,17 +14,35 @@ come in over T_blend instead of in one sample.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 BLEND_PREFIXES = ("b0_", "b1_", "b2_", "f0_")
+
+
+@cache
+def _hand_over_names(names: tuple[str, ...]) -> tuple[tuple[tuple[str, str], ...], tuple[str, ...]]:
+    """Controller vector `names`' time constants (entry, its output) and coefficient entries."""
+    return (tuple((k, k.removeprefix("T_blend_")) for k in names if k.startswith("T_blend")),
+            tuple(k for k in names if k.startswith(BLEND_PREFIXES)))
 
 
 def plain(names, T_blend: float, T_output: dict[str, float] | None = None) -> dict[str, float]:
     """The hand-over entries of controller vector `names` for no hand-over (all zero), with the
     time constants: T_blend, or T_output[o] for output o."""
     T_output = T_output or {}
-    times = {k: T_output.get(k.removeprefix("T_blend_"), T_blend) for k in names if k.startswith("T_blend")}
-    return times | {k: 0.0 for k in names if k.startswith(BLEND_PREFIXES)}
+    times, coefficients = _hand_over_names(tuple(names))
+    return {k: T_output.get(o, T_blend) for k, o in times} | dict.fromkeys(coefficients, 0.0)
+
+
+@cache
+def _hand_over_rows(names: tuple[str, ...], outputs: tuple[str, ...], force_outputs: tuple[str, ...]):
+    """The rows of controller vector `names` that matched() reads and sets: the outputs' T_blend,
+    b0, b1, b2, and the force outputs' f0."""
+    index = {k: i for i, k in enumerate(names)}
+    return ([index[f"T_blend_{o}"] for o in outputs], [[index[f"b{k}_{o}"] for o in outputs] for k in range(3)],
+            [index[f"f0_{o}"] for o in force_outputs])
 
 
 def coefficients(y: np.ndarray, dy: np.ndarray, ddy: np.ndarray, T: float):
@@ -38,11 +56,11 @@ def coefficients(y: np.ndarray, dy: np.ndarray, ddy: np.ndarray, T: float):
 def matched(names, c: np.ndarray, entry: dict, outputs, force_outputs, forces: bool = True) -> np.ndarray:
     """c with its hand-over entries set from `entry` (the phase's <name>_entry at c, plain, and u-);
     forces=False keeps the force rows plain."""
-    index = {k: i for i, k in enumerate(names)}
+    times, rows, force_rows = _hand_over_rows(tuple(names), tuple(outputs), tuple(force_outputs))
     c = np.array(c, dtype=float)
-    b = coefficients(entry["y"], entry["dy"], entry["ddy"], c[[index[f"T_blend_{o}"] for o in outputs]])
+    b = coefficients(entry["y"], entry["dy"], entry["ddy"], c[times])
     for k in range(3):
-        c[[index[f"b{k}_{o}"] for o in outputs]] = b[k]
+        c[rows[k]] = b[k]
     if forces:
-        c[[index[f"f0_{o}"] for o in force_outputs]] = entry["force_residual"]
+        c[force_rows] = entry["force_residual"]
     return c

@@ -12,6 +12,7 @@ by the virtual stance-leg rate, taken as the rate at phase start (at least
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import numpy as np
 
@@ -20,13 +21,15 @@ from .. import handover
 
 def polynomial(n: int, conditions: list[tuple[int, float, float]]) -> np.ndarray:
     """Coefficients c_0..c_{n-1} of sum c_i s^i meeting (derivative order, s, value) x n."""
-    A = np.zeros((n, n))
-    b = np.zeros(n)
-    for row, (order, s, value) in enumerate(conditions):
-        for i in range(order, n):
-            A[row, i] = math.perm(i, order) * s ** (i - order)
-        b[row] = value
-    return np.linalg.solve(A, b)
+    A = [[0.0] * order + [math.perm(i, order) * s ** (i - order) for i in range(order, n)]
+         for order, s, _ in conditions]
+    return np.linalg.solve(np.array(A, dtype=float), np.array([value for _, _, value in conditions], dtype=float))
+
+
+@cache
+def _gain_outputs(names: tuple[str, ...]) -> tuple[str, ...]:
+    """The outputs with a gain kp_<output> in controller vector `names`."""
+    return tuple(k.removeprefix("kp_") for k in names if k.startswith("kp_"))
 
 
 def step_angle(settings: dict, separation: float) -> float:
@@ -72,7 +75,7 @@ def single_support(names, m: dict, mdot: dict, t0: float, settings: dict, Ldot_e
     for key, coefs in (("pelvis", pelvis), ("leg", leg), ("ankle", ankle), ("swing_ankle", swing)):
         c.update({f"c_{key}{i}": v for i, v in enumerate(coefs)})
     w, z = s_["omega_ss"], s_["zeta_ss"]
-    for o in (k.removeprefix("kp_") for k in names if k.startswith("kp_")):  # every output of the phase
+    for o in _gain_outputs(tuple(names)):  # every output of the phase
         c[f"kp_{o}"], c[f"kd_{o}"] = w * w, 2 * z * w
     return np.array([c[k] for k in names])
 
