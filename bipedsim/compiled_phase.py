@@ -47,7 +47,7 @@ class CompiledPhase:
         self.c = np.zeros(len(self.params))
         self.transitions = tuple(transitions)  # the guards that end the phase through a reset (not falls)
         self.margin = np.array([0.0 if g in self.transitions else FALL_MARGIN for g in self.guard_names])
-        self.force_guards = [i for i, g in enumerate(self.guard_names) if g == watch]
+        self.watched = self.guard_names.index(watch) if watch in self.guard_names else None  # the force guard kept
         self._min_normal_force = math.inf  # over the guard evaluations here since reset_watch()
         self.loop: StepLoop | None = None
 
@@ -69,8 +69,8 @@ class CompiledPhase:
         f.inputs[0][:] = x
         f.inputs[1][0] = t
         g = f.call()[0][:, 0]
-        if self.force_guards:
-            self._min_normal_force = min(self._min_normal_force, g[self.force_guards].min())
+        if self.watched is not None:
+            self._min_normal_force = min(self._min_normal_force, g[self.watched])
         return g + self.margin
 
     def reset_watch(self) -> None:
@@ -130,7 +130,7 @@ class CompiledPhase:
         loop = None
         if in_c and isinstance(self._step, CompiledFunction):
             loop = StepLoop(self._step, self._step_fsal, self._guards, self.margin,
-                            self.force_guards[0] if self.force_guards else -1)
+                            -1 if self.watched is None else self.watched)
             self.loop = loop
         return Phase(self.name, self.step, self.guards, tuple(Guard(g, -1, True) for g in self.guard_names),
                      loop=loop)
