@@ -43,13 +43,15 @@ def impact_map(M: np.ndarray, J: np.ndarray, qd_minus: np.ndarray) -> tuple[np.n
     return qd_minus + MinvJT @ impulse, impulse
 
 
-def hold_points(model, x: np.ndarray, points) -> tuple[np.ndarray, np.ndarray]:
+def hold_points(model, x: np.ndarray, points, M: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The state x with its velocity projected (eq. 6) onto the named points held at rest:
-    (x_plus, impulses: x and z of each point, in order)."""
+    (x_plus, impulses: x and z of each point, in order).  M: the mass matrix at x, when the
+    caller has it."""
     n = model.n
     q = x[:n]
     jacobians = model.point_jacobians(q)
-    qd_plus, impulse = impact_map(model.mass_matrix(q), np.vstack([jacobians[p] for p in points]), x[n:])
+    qd_plus, impulse = impact_map(model.mass_matrix(q) if M is None else M,
+                                  np.vstack([jacobians[p] for p in points]), x[n:])
     return np.concatenate([q, qd_plus]), impulse
 
 

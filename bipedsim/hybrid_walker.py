@@ -189,7 +189,8 @@ class HybridWalker:
             raise Stop("fell", f"t = {t:.4f} s, step {k}: the swing foot ({reset.strike}) touched the ground "
                                f"{-ahead:.3f} m behind the stance foot", {"guard": guard})
         n = self.model.n
-        x_plus, impulse = hold_points(self.model, x, reset.hold)  # eq. (6): x, z of each held point
+        M = self.model.mass_matrix(x[:n])
+        x_plus, impulse = hold_points(self.model, x, reset.hold, M)  # eq. (6): x, z of each held point
         impulses = {p: impulse[2 * i: 2 * i + 2] for i, p in enumerate(reset.hold)}
         lift = {p: float(self.model.point_velocity(p, x_plus[:n], x_plus[n:])[1]) for p in reset.lifts}
         if reset.lifts and (any(v[1] <= 0 for v in impulses.values()) or min(lift.values()) <= 0):
@@ -203,7 +204,7 @@ class HybridWalker:
             "t": t, "k": k, "striking": leg_of(reset.strike), "striking_impulse": striking.tolist(),
             "impulses": {p: v.tolist() for p, v in impulses.items()},
             "friction_ratio": abs(striking[0]) / striking[1] if striking[1] > 0 else math.inf,
-            "takeoff_velocity": lift, "energy_loss": energy_loss(self.model.mass_matrix(x[:n]), x[n:], x_plus[n:]),
+            "takeoff_velocity": lift, "energy_loss": energy_loss(M, x[n:], x_plus[n:]),
         })
         invariant = x.copy()
         invariant[self.model.coordinates.index(meas["coordinate"])] -= m[meas["swing"]]
