@@ -181,6 +181,9 @@ class WheelModel:
         phi = self.angle(name, q)
         return np.array([[1.0, 0.0, -L * math.cos(phi)], [0.0, 1.0, L * math.sin(phi)]])
 
+    def point_jacobians(self, q):
+        return {name: self.point_jacobian(name, q) for name in self.points}
+
     def point_velocity(self, name, q, qd):
         return self.point_jacobian(name, q) @ qd
 
