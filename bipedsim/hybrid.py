@@ -387,6 +387,7 @@ class _Simulation:
 
     def run(self, name: str, x: np.ndarray, t: float, h: float) -> Result:
         """Alternate phases and resets until t_end or a Stop."""
+        self.atol_vector = np.broadcast_to(np.asarray(self.atol, dtype=float), x.shape)  # the C loop's
         self._start_phase(name, t, x)
         try:
             while True:
@@ -462,13 +463,12 @@ class _Simulation:
         crossings located there (the same as _locate to the last bit)."""
         g = self._guards(ph, x, t, check_shape=True)
         arm = _Arming(ph.guard_specs, g, self.guard_tol)
-        atol = np.broadcast_to(np.asarray(self.atol, dtype=float), x.shape)
         fac_max = _FAC_MAX
         while True:
             INTERRUPTS.poll(t)
             code, st, ts, xs = ph.loop.advance(
                 x, t, h, fac_max, g, arm.ref, arm.dirs, t_end=self.t_end, h_max=self.h_max, h_min=self.h_min, rtol=self.rtol,
-                atol=atol, guard_tol=self.guard_tol,
+                atol=self.atol_vector, guard_tol=self.guard_tol,
                 max_steps=_C_CHUNK if self.max_steps is None else min(_C_CHUNK, self.max_steps - self.n_steps))
             self.n_steps += st.n_steps
             self.n_rejected += st.n_rejected
@@ -482,26 +482,25 @@ class _Simulation:
                 for t_k, x_k in zip(ts, xs):
                     self._record(name, float(t_k), x_k)
             t, h, fac_max = st.t, st.h, st.fac_max
-            x, g = ph.loop.x.copy(), ph.loop.g.copy()
             arm.refresh()
-            if code == "done":
-                return t, x, h, None, g
-            if code == "full":
-                continue
             if code == "crossed":
                 code, st = ph.loop.locate(self.event_tol)
                 self.n_step_calls += st.n_step_calls
                 self.n_guard_evals += st.n_guard_evals
                 t = st.t
-                if code == "located":
-                    x, g = ph.loop.x.copy(), ph.loop.g.copy()
-                    self._record(name, t, x)
-                    fired = self._crossings(ph, arm, t, x, g)
-                    if fired is not None:
-                        return t, x, h, fired, g
-                    continue
                 if code == "guard_nonfinite":
                     raise _non_finite_guards(ph, ph.loop.g, t)
+            x, g = ph.loop.x.copy(), ph.loop.g.copy()
+            if code == "located":
+                self._record(name, t, x)
+                fired = self._crossings(ph, arm, t, x, g)
+                if fired is not None:
+                    return t, x, h, fired, g
+                continue
+            if code == "done":
+                return t, x, h, None, g
+            if code == "full":
+                continue
             if code == "max_steps":
                 if self.max_steps is None or self.n_steps < self.max_steps:  # a chunk ended: poll, go on
                     continue
