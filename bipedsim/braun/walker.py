@@ -398,7 +398,7 @@ class BraunWalk(HybridWalker):
         fns = self.workspace.functions["gauss_loop_step"], self.workspace.functions["gauss_loop_step_fsal"]
         if not self.in_c or not all(isinstance(f, CompiledFunction) for f in (*fns, step, guards)):
             return None
-        if self._loop is None:
+        if self._loop is None:  # shared by every mode: each steps, and locates, on the same compiled functions
             self._loop = StepLoop(*fns, guards, margin=np.zeros(len(GUARD_SPECS)), locate_step=step)
         return ModeLoop(self._loop, fns, inputs, ((step, 3, inputs[:3]), (guards, 2, inputs)))
 
