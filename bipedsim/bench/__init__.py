@@ -250,7 +250,9 @@ def time_split(case: str, settings: dict, params: dict, kw: dict, walker_calls=(
     steps (bipedsim_advance) and events (bipedsim_locate); the walker's Python the engine calls (its
     reset map, observers and phase functions through hybrid._guarded, and its walker_calls); the
     engine's Python, the rest of the simulation (simulate itself, the C loop's Python side); per
-    event, and the analysis maps (bipedsim.batch.evaluate) within the rest of the run."""
+    event, and the analysis maps (bipedsim.batch.evaluate) within the rest of the run.  Made after
+    runs of the same case (whole_runs' repeats): an init_from=cycle start's orbit is searched once
+    and kept, and that search's walks, start-up outside the simulation, would count here."""
     from .. import batch, hybrid, steploop
     from ..cases import walker_for
 
