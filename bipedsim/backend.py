@@ -1,6 +1,6 @@
 """Calling the generated functions: a compiled shared library, or serialized CasADi.
 
-The fast path compiles generated/<model>.c once into a shared library (cached under
+The fast path compiles generated/<model>.c once into a shared library (at GENERATED_CFLAGS; cached under
 build/lib/ in a checkout, keyed by the source, compiler and flags; BIPEDSIM_BUILD_DIR moves it;
 an installed wheel, or a read-only checkout, uses the user's cache directory: $XDG_CACHE_HOME/bipedsim,
 else ~/.cache/bipedsim, ~/Library/Caches/bipedsim on macOS) and calls each function through
@@ -30,6 +30,10 @@ import numpy as np
 from .generated import ROOT, _sha256, generated_dir, installed, model_entry
 
 CFLAGS = ("-O3", "-fPIC", "-shared")
+# the generated runtime libraries (<model>.c and its pieces): -O1, which compiles braun7's specialized
+# functions in about half the time of -O3 and runs them as fast (docs/benchmarks.md, section 4);
+# bipedsim's own C (steploop.c, braun/feasible.c) and the benchmark's derivatives library take CFLAGS
+GENERATED_CFLAGS = ("-O1", "-fPIC", "-shared")
 # set (to anything): a missing library is an error, never compiled here (a sweep's workers: the sweep built them)
 NO_COMPILE = "BIPEDSIM_NO_COMPILE"
 MAIN, DERIVATIVES = "main", "derivatives"  # the runtime's library; the benchmark's, built on demand
@@ -91,30 +95,36 @@ def generated_sources(name: str, library: str = MAIN) -> list[Path]:
     return [generated_dir() / files[k]["path"] for k in kinds]
 
 
+def library_flags(library: str = MAIN) -> tuple[str, ...]:
+    """The compiler flags of a generated library: GENERATED_CFLAGS for the runtime's, CFLAGS for the
+    benchmark's derivatives."""
+    return GENERATED_CFLAGS if library == MAIN else CFLAGS
+
+
 def shared_library(name: str, cc: str | None = None, library: str = MAIN) -> Path:
     """Compile generated/<name>.c (or <name>_derivatives.c) and its pieces once; return the library's path."""
-    return compile_sources(generated_sources(name, library), cc)
+    return compile_sources(generated_sources(name, library), cc, library_flags(library))
 
 
-def _key(parts: list[bytes], cc: str) -> str:
-    return hashlib.sha256(b"".join(parts) + " ".join(CFLAGS).encode() + _compiler_id(cc).encode()).hexdigest()[:16]
+def _key(parts: list[bytes], cc: str, flags: tuple[str, ...] = CFLAGS) -> str:
+    return hashlib.sha256(b"".join(parts) + " ".join(flags).encode() + _compiler_id(cc).encode()).hexdigest()[:16]
 
 
-def _library_name(src: Path | list[Path], cc: str | None) -> str:
+def _library_name(src: Path | list[Path], cc: str | None, flags: tuple[str, ...] = CFLAGS) -> str:
     cc = cc or compiler()
     if cc is None:
         raise BuildError("no C compiler found (set CC)")
     srcs = [src] if isinstance(src, Path) else list(src)
     if len(srcs) == 1:  # one C file: keyed by its text
-        return f"{srcs[0].stem}-{_key([srcs[0].read_bytes()], cc)}.so"
-    return f"{srcs[0].stem}-{_key([hashlib.sha256(p.read_bytes()).digest() for p in srcs], cc)}.so"
+        return f"{srcs[0].stem}-{_key([srcs[0].read_bytes()], cc, flags)}.so"
+    return f"{srcs[0].stem}-{_key([hashlib.sha256(p.read_bytes()).digest() for p in srcs], cc, flags)}.so"
 
 
-def library_path(src: Path | list[Path], cc: str | None = None) -> Path:
+def library_path(src: Path | list[Path], cc: str | None = None, flags: tuple[str, ...] = CFLAGS) -> Path:
     """Where compile_source puts (or has put) the library of one C file (or of a library's pieces):
     keyed by source, flags and compiler; the first build directory holding a verified copy, else
     the first."""
-    name = _library_name(src, cc)
+    name = _library_name(src, cc, flags)
     for d in build_dirs():
         if verified(d / "lib" / name):
             return d / "lib" / name
@@ -140,14 +150,14 @@ def compile_source(src: Path, cc: str | None = None) -> Path:
     return compile_sources([src], cc)
 
 
-def compile_sources(srcs: list[Path], cc: str | None = None) -> Path:
-    """The verified library of C files (a library's pieces): an existing one whose size and hash
-    match its record, else built into the first writable build directory, each piece compiled
-    to an object (in parallel, at most one compiler per core over every build of the process;
-    a piece's object is reused while its text, the flags and the compiler are the same) and the
-    objects linked."""
+def compile_sources(srcs: list[Path], cc: str | None = None, flags: tuple[str, ...] = CFLAGS) -> Path:
+    """The verified library of C files (a library's pieces) compiled with `flags`: an existing one
+    whose size and hash match its record, else built into the first writable build directory, each
+    piece compiled to an object (in parallel, at most one compiler per core over every build of the
+    process; a piece's object is reused while its text, the flags and the compiler are the same)
+    and the objects linked."""
     cc = cc or compiler()
-    name = _library_name(srcs, cc)
+    name = _library_name(srcs, cc, flags)
     dirs = build_dirs()
     for d in dirs:
         if verified(d / "lib" / name):
@@ -160,8 +170,8 @@ def compile_sources(srcs: list[Path], cc: str | None = None) -> Path:
     for d in dirs:
         try:
             if len(srcs) == 1:
-                return _compile(srcs[0], cc, d / "lib" / name)
-            return _build_pieces(srcs, cc, d, name)
+                return _compile(srcs[0], cc, d / "lib" / name, flags)
+            return _build_pieces(srcs, cc, d, name, flags)
         except OSError as exc:  # not writable (a read-only checkout): the next place
             problems.append(f"{d}: {exc.strerror or exc}")
     raise BuildError(f"cannot compile {srcs[0].name}: no writable build directory ({'; '.join(problems)}); "
@@ -198,42 +208,41 @@ def _write_record(out: Path, record: dict) -> None:
     atomic_write(_record(out), lambda f: f.write(json.dumps(record, indent=1) + "\n"))
 
 
-def _object(src: Path, cc: str, d: Path) -> Path:
+def _object(src: Path, cc: str, d: Path, flags: tuple[str, ...]) -> Path:
     """The verified object of one piece under d/obj (compiled when missing)."""
     from .output import atomic_path
 
-    obj = d / "obj" / f"{src.stem}-{_key([src.read_bytes()], cc)}.o"
+    obj = d / "obj" / f"{src.stem}-{_key([src.read_bytes()], cc, flags)}.o"
     if verified(obj):
         return obj
-    flags = [f for f in CFLAGS if f != "-shared"]
     with atomic_path(obj, 0o666) as tmp:
-        _run([cc, *flags, "-c", "-o", str(tmp), str(src)], str(src))
+        _run([cc, *(f for f in flags if f != "-shared"), "-c", "-o", str(tmp), str(src)], str(src))
         record = _record_of(tmp, str(src), cc)
     _write_record(obj, record)
     return obj
 
 
-def _compile(src: Path, cc: str, lib: Path) -> Path:
+def _compile(src: Path, cc: str, lib: Path, flags: tuple[str, ...]) -> Path:
     """One C file compiled into the library lib."""
     from .output import atomic_path
 
     with atomic_path(lib, 0o777) as tmp:  # atomic: a concurrent build never sees half a library
-        _run([cc, *CFLAGS, "-o", str(tmp), str(src), "-lm"], str(src))
+        _run([cc, *flags, "-o", str(tmp), str(src), "-lm"], str(src))
         record = _record_of(tmp, str(src), cc)
     _write_record(lib, record)
     return lib
 
 
-def _build_pieces(srcs: list[Path], cc: str, d: Path, name: str) -> Path:
+def _build_pieces(srcs: list[Path], cc: str, d: Path, name: str, flags: tuple[str, ...]) -> Path:
     from concurrent.futures import ThreadPoolExecutor
 
     from .output import atomic_path
 
     with ThreadPoolExecutor(max_workers=len(srcs)) as pool:  # the semaphore keeps one compiler per core
-        objects = list(pool.map(lambda s: _object(s, cc, d), srcs))
+        objects = list(pool.map(lambda s: _object(s, cc, d, flags), srcs))
     lib = d / "lib" / name
     with atomic_path(lib, 0o777) as tmp:  # atomic: a concurrent build never sees half a library
-        _run([cc, *CFLAGS, "-o", str(tmp), *map(str, objects), "-lm"], f"{srcs[0]} and its pieces (linking)")
+        _run([cc, *flags, "-o", str(tmp), *map(str, objects), "-lm"], f"{srcs[0]} and its pieces (linking)")
         record = _record_of(tmp, " ".join(str(s) for s in srcs), cc)
     _write_record(lib, record)
     return lib

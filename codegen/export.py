@@ -273,15 +273,18 @@ def library_stem(name: str, library: str) -> str:
 
 
 PIECES = 4  # the most C files of one library: compiled in parallel, each rebuilt only when it changes
+SMALL_CALLEE = 0.01  # a callee under this share of its library's instructions is copied into each piece calling it
 
 
 def compile_units(functions: list[cs.Function], pieces: int = PIECES) -> list[list[cs.Function]]:
     """The library's functions in at most `pieces` groups, each written to its own C file.
 
-    Functions calling a common function (a step and the closed loop it calls) share a group,
-    so that the callee's code is written and compiled once; the groups are packed by their size
-    (instructions, each callee counted once), largest first onto the smallest piece, and keep
-    the library's order inside: the same functions give the same files."""
+    Functions calling a common large function (a step and the closed loop it calls) share a
+    group, so that the callee's code is written and compiled once; a small callee (under
+    SMALL_CALLEE of the library's instructions: a few guard terms shared by every mode's steps)
+    does not tie its callers together, each piece writes its own copy.  The groups are packed
+    by their size (instructions, each callee counted once), largest first onto the smallest
+    piece, and keep the library's order inside: the same functions give the same files."""
     index = {f.name(): k for k, f in enumerate(functions)}
     parent = list(range(len(functions)))
 
@@ -293,9 +296,11 @@ def compile_units(functions: list[cs.Function], pieces: int = PIECES) -> list[li
 
     callees = {f.name(): {g.name(): g for g in (f.find_functions() if f.class_name() == "MXFunction" else [])}
                for f in functions}
+    every = {f.name(): f for f in functions} | {n: g for c in callees.values() for n, g in c.items()}
+    total = sum(g.n_instructions() for g in every.values())
     owner: dict[str, int] = {}
     for k, f in enumerate(functions):
-        for g in [f.name(), *callees[f.name()]]:
+        for g in [f.name(), *(n for n, g in callees[f.name()].items() if g.n_instructions() >= SMALL_CALLEE * total)]:
             if g in owner:
                 parent[root(owner[g])] = root(k)
             else:

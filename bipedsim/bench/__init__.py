@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..backend import CFLAGS, DERIVATIVES, compiler, generated_source, library_path, load_functions, shared_library
+from ..backend import (CFLAGS, DERIVATIVES, GENERATED_CFLAGS, compiler, generated_source, library_path,
+                       load_functions, shared_library)
 from ..generated import ROOT, model_entry, model_names
 from ..hybrid import interrupt_requested
 from ..walking import EXIT_INTERRUPTED
@@ -128,7 +129,7 @@ def codegen_costs(tmp: Path, chain_max: int) -> dict:
     manifest = json.loads((out / "manifest.json").read_text())["models"]
     pieces = {name: [out / f["path"] for kind, f in sorted(manifest[name]["files"].items(), key=lambda kv: kv[0])
                      if kind.split("_")[0] == "c"] for name in per_model}
-    flags = [f for f in CFLAGS if f != "-shared"]
+    flags = [f for f in GENERATED_CFLAGS if f != "-shared"]  # as the runtime builds them
 
     def compile_piece(src):
         t0 = time.perf_counter()
@@ -139,7 +140,7 @@ def codegen_costs(tmp: Path, chain_max: int) -> dict:
     every = [src for name in per_model for src in pieces[name]]
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:  # every piece of every model, as `make build`
         seconds = dict(zip(every, pool.map(compile_piece, every)))
-        links = {name: pool.submit(subprocess.run, [compiler(), *CFLAGS, "-o", str(tmp / f"{name}.so"),
+        links = {name: pool.submit(subprocess.run, [compiler(), *GENERATED_CFLAGS, "-o", str(tmp / f"{name}.so"),
                                                     *[str(p.with_suffix(".o")) for p in pieces[name]], "-lm"],
                                    check=True) for name in per_model}
         for job in links.values():
@@ -342,6 +343,7 @@ def main(quick: bool = False, json_path: str | None = None) -> int:
                     "cpus": os.cpu_count(), "python": sys.version.split()[0]},
         "versions": _versions(),
         "cflags": list(CFLAGS),
+        "generated_cflags": list(GENERATED_CFLAGS),
         "quick": quick,
         "codegen_seconds": costs["codegen_wall_s"] + costs["compile_wall_s"],
         "codegen": costs,
@@ -415,8 +417,9 @@ def target_rows(r: dict) -> list[dict]:
     closed = r["closed_loop"]
     for model, phases in closed.items():
         worst = max(phases, key=lambda k: phases[k]["rhs_c_us"])
+        masked = phases[worst].get("rhs_masked_c_us")  # braun7: the mode's specialized RHS, the masked one beside it
         row(f"{model} closed-loop RHS in C (slowest phase, {worst}), µs", phases[worst]["rhs_c_us"], T["rhs_c_us"],
-            False, f"{phases[worst]['rhs_c_us']:.2f}")
+            False, f"{phases[worst]['rhs_c_us']:.2f}" + (f" (masked {masked:.2f})" if masked is not None else ""))
     for where, key, goal in (("C", "c", T["speedup_c"]), ("Python", "python", T["speedup_python"])):
         speed = {f"{m} {p}": row_[f"jacobian_fd_central_{key}_us"] / row_[f"jacobian_{key}_us"]
                  for m, ph in closed.items() for p, row_ in ph.items()}
@@ -475,6 +478,9 @@ def render(r: dict) -> str:
         L.append(f"{phase:<24} {'right-hand side':<26} {row['rhs_c_us']:>9.2f} {row['rhs_python_us']:>10.2f} {'':>9}"
                  f"  {_mark(row['rhs_c_us'] <= T['rhs_c_us'])} C<={T['rhs_c_us']}"
                  f" {_mark(row['rhs_python_us'] <= T['rhs_python_us'])} Py<={T['rhs_python_us']}")
+        if "rhs_masked_c_us" in row:
+            L.append(f"{'':<24} {'right-hand side, masked':<26} {row['rhs_masked_c_us']:>9.2f} "
+                     f"{row['rhs_masked_python_us']:>10.2f}")
         L.append(f"{'':<24} {'compiled AD':<26} {row['jacobian_c_us']:>9.2f} {row['jacobian_python_us']:>10.2f} "
                  f"{row['jacobian_max_error']:>9.1e}")
         L.append(f"{'':<24} {'CasADi VM (same Function)':<26} {'':>9} {row['jacobian_vm_us']:>10.1f}")

@@ -1,7 +1,8 @@
 """braun7's part of the benchmark (`python -m bipedsim bench`; bipedsim.bench.WalkerBench).
 
 The Gauss-principle closed loop's Jacobian with one foot and with both feet down (a
-braun-nominal walk), and the whole runs braun-nominal for 10 s, also under its feasible
+braun-nominal walk; its right-hand side the mode's specialized one, the masked one beside it),
+and the whole runs braun-nominal for 10 s, also under its feasible
 reading from the walking cycle (its QP on the C loop when compiled); for the integrator
 comparison, braun-nominal's longest mode after 5 s; and what its row masks cost (masks.py).
 """
@@ -10,10 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..backend import shared_library
 from ..bench import WalkerBench
 from ..bench.integrators import closed_loop_rhs
 from ..bench.jacobians import jacobian_row
+from ..bench.timing import c_loop_ns, median_time
+from ..generated import model_entry
 from . import masks
+from .system import specialization
 
 
 def braun_modes(duration: float = 4.0) -> dict:
@@ -34,10 +39,23 @@ def braun_modes(duration: float = 4.0) -> dict:
 
 
 def closed_loop(model, exe, quick: bool) -> dict:
-    """braun7: the Gauss-principle closed loop's Jacobian with one foot and with both feet down."""
-    return {mode: jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian",
-                                [x, np.array([t]), p, c, m], 1, quick)
-            for mode, (x, t, p, c, m) in braun_modes().items()}
+    """braun7: the Gauss-principle closed loop's Jacobian with one foot and with both feet down (of the
+    masked closed loop, as gauss_jacobian); the right-hand side's time that of the function the run
+    calls (specialized to the mode's mask when it has one: system.specialization), the masked one's
+    beside it (rhs_masked_c_us, rhs_masked_python_us)."""
+    rows = {}
+    for mode, (x, t, p, c, m) in braun_modes().items():
+        inputs = [x, np.array([t]), p, c, m]
+        row = rows[mode] = jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian", inputs, 1, quick)
+        row["rhs_masked_c_us"], row["rhs_masked_python_us"] = row["rhs_c_us"], row["rhs_python_us"]
+        row["rhs_function"] = "gauss_closed_loop" + specialization(m, p, c)
+        if row["rhs_function"] != "gauss_closed_loop":
+            symbol = model_entry("braun7")["functions"][row["rhs_function"]]["symbol"]
+            reps = 200 if quick else 2000  # as jacobian_row's
+            row["rhs_c_us"] = c_loop_ns(exe, shared_library("braun7"), symbol, inputs, reps * 10)[0] / 1e3
+            f = model.functions[row["rhs_function"]]
+            row["rhs_python_us"] = median_time(lambda: f(*inputs), reps * 5) * 1e6
+    return rows
 
 
 def stretches(quick: bool = False) -> dict:
@@ -53,7 +71,8 @@ def stretches(quick: bool = False) -> dict:
     runs = [(bounds[k + 1] - a, a, bounds[k + 1], name) for k, (a, name) in enumerate(r.entries) if r.t[a] > 5.0]
     _, a, b, name = max(runs)
     inputs = r.extra["mode_inputs"][name]
-    fn = load_model("braun7", **r.params).workspace().functions["gauss_closed_loop"]
+    fn = load_model("braun7", **r.params).workspace().functions[
+        "gauss_closed_loop" + specialization(inputs["m"], inputs["p"], inputs["c"])]  # what the run calls
     fn.inputs[2][:], fn.inputs[3][:], fn.inputs[4][:] = inputs["p"], inputs["c"], inputs["m"]
     t0, t1 = r.t[a], r.t[b - 1]
     return {"braun-nominal " + name: (closed_loop_rhs(fn), r.x[a], t0, t0 + 0.99 * (t1 - t0), float(settings["rtol"]),

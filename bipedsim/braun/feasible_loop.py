@@ -4,7 +4,8 @@
 bipedsim.steploop.StepLoop (a C function with the CasADi calling convention, its argument and
 result buffers): `step(x, t, h, p, c, m, o, spec) -> (x_new, err, g_new, k_last)` and `fsal`,
 the same given k1.  Each Dormand-Prince stage solves the QP of BraunSystem.feasible_motion in C
-on the compiled affine maps; `spec(items, watch)` encodes a mode's bounds.  `outputs` gives
+on the compiled affine maps; `spec(items, watch)` encodes a mode's bounds, `use(suffix)` selects
+the affine maps and guards a mode calls (the masked ones, or those specialized to its row mask).  `outputs` gives
 the state derivative, torques and forces at one state (the run's samples; the tests against
 the numpy path).
 """
@@ -61,7 +62,9 @@ class _Step:
 class FeasibleSteps:
     def __init__(self, model, watch_omega: float, friction_limit: float):
         lib = library()
+        self.functions = model.functions
         self.affine, self.guard_fn = model.functions["gauss_affine"], model.functions["gauss_guards"]
+        self._suffix = ""
         self.omega, self.mu = float(watch_omega), float(friction_limit)
         ng = self.guard_fn.outputs[0].shape[0]
         sizes = [a.size for a in self.guard_fn.inputs]  # x, t, p, c, m, o
@@ -80,6 +83,14 @@ class FeasibleSteps:
         # at one state: (p, c, m, spec, x) -> (x_dot, u, lambda, bounds held); bipedsim.batch maps it over samples
         self.sample = _Step(lib.braun_feasible_sample, ptr, [*sizes[2:5], SPEC_SIZE, nx], [nx, 6, 10, 1])
         self._ptr = ptr
+
+    def use(self, suffix: str) -> None:
+        """Call the affine maps and guards named with `suffix` (bipedsim.braun.system.specialization; ""
+        the masked ones) from now on; the same calling convention, the same context and warm start."""
+        if suffix != self._suffix:
+            self.ctx.affine = fn_struct(self.functions["gauss_affine" + suffix])
+            self.ctx.guards = fn_struct(self.functions["gauss_guards" + suffix])
+            self._suffix = suffix
 
     def spec(self, items, watch) -> np.ndarray:
         """A mode's bounds: active unilateral rows, watched rows, omega, mu and each foot's rows."""

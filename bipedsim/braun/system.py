@@ -52,6 +52,10 @@ LEG_PARAMS = tuple(name.removeprefix("right_") for name in LAYOUT["control_param
 GUARD_NAMES = tuple(LAYOUT["guards"])
 GUARD_OPTIONS = tuple(LAYOUT["guard_options"])
 SIDES = ("right", "left")
+# the row masks whose hot functions are also generated specialized (to the mask and to p_c = p), and
+# those functions' names: the masked ones' with the suffix (codegen/models/braun7_control.py)
+SPECIALIZED = LAYOUT["specialized"]
+SPECIALIZED_MASKS = frozenset(SPECIALIZED["masks"])
 
 
 def row_mask(items) -> np.ndarray:
@@ -59,6 +63,17 @@ def row_mask(items) -> np.ndarray:
     for k in items:
         m[list(ITEM_ROWS[k])] = 1.0
     return m
+
+
+def specialization(m, p, c) -> str:
+    """The suffix of the compiled functions a mode with row mask m, plant parameters p and controller
+    vector c calls: those specialized to its mask (0/1 products folded; the controller's model the
+    plant's, so eq. (7)'s M, A and solves computed once) when m is one of SPECIALIZED_MASKS and the
+    controller's model p_c (the tail of c) is p bit for bit; else "" (the masked functions: an
+    unlisted mode, a model-error run).  Both give the same numbers (tests/test_braun_specialized.py)."""
+    key = "".join("1" if v else "0" for v in m)
+    single = np.asarray(c, dtype=float)[C_MODEL].tobytes() == np.asarray(p, dtype=float).tobytes()
+    return SPECIALIZED["suffix"].format(mask=key) if key in SPECIALIZED_MASKS and single else ""
 
 
 def independent_rows(items) -> list[int]:

@@ -5,7 +5,8 @@ also the watched items).  Each mode is one engine Phase whose step is one compil
 step of the closed loop (eqs. 4, 7, 8 with the mode's row mask and controller vector; under
 the feasible reading the QP torques of feasible.c) and whose guards are compiled too: an
 inactive item's gap, an active item's force (release), the fall conditions and the push's
-start and end.
+start and end.  A mode calls the functions specialized to its row mask when there are
+some and the controller's model is the plant's (system.specialization), else the masked ones.
 Modes are made on first use.  A reset applies the impact map and the contact logic of
 bipedsim/braun/system.py, then the per-leg state machine of Fig. 3:
 
@@ -33,7 +34,7 @@ from ..settings import ChangeSchedule
 from ..steploop import StepLoop
 from ..walking import StepRecord, WalkResult, check_run_length, integrator_limit
 from .cases import CHANGEABLE, PAPER_SPEED, SETTINGS
-from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask
+from .system import C_INDEX, GUARD_NAMES, GUARD_OPTIONS, ITEM_ROW, ITEMS, SIDES, BraunSystem, row_mask, specialization
 
 GUARD_SPECS = tuple(Guard(name, +1 if name.startswith("push") else -1) for name in GUARD_NAMES)
 STALL_DEADLINE = GUARD_OPTIONS.index("stall_deadline")
@@ -180,12 +181,15 @@ class _Modes(Mapping):
 
 class ModeLoop:
     """The C inner loop (bipedsim.steploop) for one contact mode: the step functions are
-    shared by every mode, so the mode's inputs (p, c, m, o) are set before each call."""
+    shared by the modes of one specialization, so the mode's inputs (p, c, m, o) are set before
+    each call (and `select()`, when given, points feasible.c at the mode's functions)."""
 
-    def __init__(self, loop: StepLoop, functions, inputs):
-        self.loop, self.functions, self.inputs = loop, functions, inputs
+    def __init__(self, loop: StepLoop, functions, inputs, select: Callable[[], None] | None = None):
+        self.loop, self.functions, self.inputs, self.select = loop, functions, inputs, select
 
     def advance(self, *args, **kwargs):
+        if self.select is not None:
+            self.select()
         for f in self.functions:
             for k, value in enumerate(self.inputs, start=3):
                 f.inputs[k][:] = value
@@ -220,7 +224,7 @@ class BraunWalk(HybridWalker):
         self.modes: dict[str, Mode] = {}
         self.transitions: list[dict] = []
         self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
-        self._loop: StepLoop | None = None  # the C inner loop, shared by every mode
+        self._loops: dict[str, StepLoop] = {}  # the C inner loop of each specialization (its suffix), shared by its modes
         self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loop
         self._feasible_loop: StepLoop | None = None
         self._outputs: dict = {}  # the feasible reading's outputs by (mode, state) the live step table asked for
@@ -272,8 +276,9 @@ class BraunWalk(HybridWalker):
 
     def phase(self, name: str) -> Phase:
         mode = self.modes[name]
-        f_step, f_guard = self.workspace.functions["gauss_step"], self.workspace.functions["gauss_guards"]
         p, c, m = self.p_of(mode), self.control_vector(mode), row_mask(mode.items)
+        suffix = specialization(m, p, c)
+        f_step, f_guard = self.workspace.functions["gauss_step" + suffix], self.workspace.functions["gauss_guards" + suffix]
         lock = self.system.locked(mode.states)
         big = 1e9
         window = {0: self.push_window, 1: (-big, self.push_window[1]), 2: (-big, -big)}[mode.push]
@@ -292,13 +297,13 @@ class BraunWalk(HybridWalker):
             return f_guard(x, t, p, c, m, o)[0][:, 0].copy()
 
         if self.system.feasible:
-            return self._feasible_phase(name, mode, (p, c, m, o), guards)
+            return self._feasible_phase(name, mode, (p, c, m, o), guards, suffix)
 
         def step(x, t, h):
             x_new, err = f_step(x, t, h, p, c, m)
             return x_new[:, 0].copy(), err[:, 0].copy()
 
-        return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o)))
+        return Phase(name, step, guards, GUARD_SPECS, loop=self._mode_loop((p, c, m, o), suffix))
 
     def outputs(self, name: str, x: np.ndarray, remember: bool = False) -> dict:
         """What a run reports at the states x (one per row) of the mode `name`, one row each: the
@@ -312,23 +317,25 @@ class BraunWalk(HybridWalker):
         mode, n = self.modes[name], self.n
         self.system.p = p = self.p_of(mode)
         c, m = self.control_vector(mode), row_mask(mode.items)
+        suffix = specialization(m, p, c)
         x = np.asarray(x, dtype=float).reshape(-1, 2 * n)
         if self.system.feasible and self._feasible_steps is None:
             rows = [self.system.dynamics(xi[:n], xi[n:], c, mode.items, mode.watch, feasible=True) for xi in x]
             out = {k: np.array([d[k] for d in rows]).reshape(len(x), -1) for k in ("u", "u_eq7", "lam", "lam_d", "qdd")}
             return out | {"qp_binding": np.array([bool(d["qp"].active) for d in rows], dtype=bool)}
-        f = self.system.f["gauss_dynamics"]
+        f = self.system.f["gauss_dynamics" + suffix]
         f.inputs[2][:], f.inputs[3][:], f.inputs[4][:] = p, c, m
         qdd, u, lam, lam_d = batch.evaluate(f, {0: x[:, :n], 1: x[:, n:]}, (0, 1, 2, 4))
         out = {"u": u, "u_eq7": u, "lam": lam, "lam_d": lam_d, "qdd": qdd, "qp_binding": np.zeros(len(x), dtype=bool)}
         if self._feasible_steps is not None:
-            out |= self._feasible_outputs(mode, x, p, c, m, remember)
+            out |= self._feasible_outputs(mode, x, p, c, m, remember, suffix)
         return out
 
-    def _feasible_outputs(self, mode: Mode, x: np.ndarray, p, c, m, remember: bool) -> dict:
+    def _feasible_outputs(self, mode: Mode, x: np.ndarray, p, c, m, remember: bool, suffix: str) -> dict:
         """feasible.c's u, lambda, q_dd and bound flag at the rows x of a mode, in one call over
         the states not asked before (in order); remember: keep them for a later call."""
         steps, n = self._feasible_steps, self.n
+        steps.use(suffix)
         f = steps.sample
         f.inputs[0][:], f.inputs[1][:], f.inputs[2][:] = p, c, m
         f.inputs[3][:] = steps.spec(mode.items, mode.watch)
@@ -350,10 +357,11 @@ class BraunWalk(HybridWalker):
                 "qdd": np.array([r[2] for r in rows]).reshape(len(x), -1),
                 "qp_binding": np.array([r[3] for r in rows], dtype=bool)}
 
-    def _feasible_phase(self, name: str, mode: Mode, inputs, guards) -> Phase:
-        """A mode under the feasible reading: its steps in C (feasible.c) on the C inner loop, or,
-        without a compiler (or in_c=False), numpy stages of BraunSystem.feasible_motion (the reference)."""
-        loop = self._feasible_mode_loop(mode, inputs)
+    def _feasible_phase(self, name: str, mode: Mode, inputs, guards, suffix: str) -> Phase:
+        """A mode under the feasible reading: its steps in C (feasible.c, on the functions named with
+        `suffix`) on the C inner loop, or, without a compiler (or in_c=False), numpy stages of
+        BraunSystem.feasible_motion (the reference)."""
+        loop = self._feasible_mode_loop(mode, inputs, suffix)
         if loop is None:
             n, system, (p, c, _, _) = self.n, self.system, inputs
 
@@ -365,13 +373,15 @@ class BraunWalk(HybridWalker):
         steps, loop_inputs = self._feasible_steps, loop.inputs
 
         def step(x, t, h):  # one step from Python: for locating events
+            steps.use(suffix)
             return steps.step_once(x, t, h, loop_inputs)
 
         return Phase(name, step, guards, GUARD_SPECS, loop=loop)
 
-    def _feasible_mode_loop(self, mode: Mode, inputs) -> "ModeLoop | None":
-        """The C inner loop on the feasible reading's C step, when the model is compiled."""
-        fns = self.workspace.functions["gauss_affine"], self.workspace.functions["gauss_guards"]
+    def _feasible_mode_loop(self, mode: Mode, inputs, suffix: str) -> "ModeLoop | None":
+        """The C inner loop on the feasible reading's C step, when the model is compiled (one loop and
+        one warm start for every mode, as in the masked path; `use` selects the mode's functions)."""
+        fns = self.workspace.functions["gauss_affine" + suffix], self.workspace.functions["gauss_guards" + suffix]
         if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
             return None
         if self._feasible_steps is None:
@@ -381,16 +391,19 @@ class BraunWalk(HybridWalker):
             self._feasible_loop = StepLoop(self._feasible_steps.step, self._feasible_steps.fsal,
                                            margin=np.zeros(len(GUARD_SPECS)))
         steps = self._feasible_steps
-        return ModeLoop(self._feasible_loop, (steps.step, steps.fsal), (*inputs, steps.spec(mode.items, mode.watch)))
+        return ModeLoop(self._feasible_loop, (steps.step, steps.fsal), (*inputs, steps.spec(mode.items, mode.watch)),
+                        lambda: steps.use(suffix))
 
-    def _mode_loop(self, inputs) -> "ModeLoop | None":
-        """The engine's C inner loop for a mode, when the model is compiled."""
-        fns = self.workspace.functions["gauss_loop_step"], self.workspace.functions["gauss_loop_step_fsal"]
+    def _mode_loop(self, inputs, suffix: str) -> "ModeLoop | None":
+        """The engine's C inner loop for a mode on the step functions named with `suffix`, when the
+        model is compiled."""
+        fns = (self.workspace.functions["gauss_loop_step" + suffix],
+               self.workspace.functions["gauss_loop_step_fsal" + suffix])
         if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
             return None
-        if self._loop is None:
-            self._loop = StepLoop(*fns, margin=np.zeros(len(GUARD_SPECS)))
-        return ModeLoop(self._loop, fns, inputs)
+        if suffix not in self._loops:
+            self._loops[suffix] = StepLoop(*fns, margin=np.zeros(len(GUARD_SPECS)))
+        return ModeLoop(self._loops[suffix], fns, inputs)
 
     # --- events -----------------------------------------------------------------------
     def settle(self, q, qd, mode: Mode, items, t: float, cause: str) -> Mode:

@@ -183,79 +183,126 @@ def gauss_dynamics(sxm, c, m):
     qdd, lam = constrained(E @ ctrl["u"] + push)
     row_acc = A @ qdd - b  # second derivative of each row's value (gap acceleration)
     return ctrl | {"qdd": qdd, "lam": lam, "row_acc": row_acc, "rows": phi, "row_rates": A @ sxm.qd, "Qd": Qd,
-                   "A": A, "b": b, "mask": D, "qdd0": qdd0, "qdd_u": PE, "lam0_real": lam0, "lam_u_real": lam_u}
+                   "A": A, "b": b, "qdd0": qdd0, "qdd_u": PE, "lam0_real": lam0, "lam_u_real": lam_u}
 
 
-def export(sxm, fs) -> dict:
-    """braun7_dynamics (diagnostics), braun7_closed_loop, braun7_step, braun7_guards."""
-    from ..integrators import dopri5_step
+# The row masks (row_mask(items) of bipedsim/braun/system.py, rows in ROWS order) with functions
+# specialized to them and to the single-model loop (p_c = p).  Found by running the paper's three
+# gaits (braun-nominal, braun-fast, braun-slow, 30 s; also contact_release=feasible from the walking
+# cycle) and collecting the masks of result.extra["mode_inputs"]: these eight (four mirror pairs: a
+# flat foot, with one or both knee stops; a heel and the other toe; a heel alone, with its knee stop)
+# hold at least 99.7 % of each walking run's time.  Every other mode (a flat foot with the other toe,
+# 0.2 %; a heel and a toe without a knee stop, 0.1 %; those of a fall) takes the masked functions.
+SPECIALIZED_MASKS = ("1111000010", "0000111101", "1111000011", "0000111111", "0011110010", "1100001101",
+                     "0011000010", "0000001101")
+SUFFIX = "_m{mask}"  # a specialized function's name: the masked one's with this suffix (gauss_step_m1111000010)
+HOT = ("gauss_dynamics", "gauss_affine", "gauss_closed_loop", "gauss_step", "gauss_guards", "gauss_loop_step",
+       "gauss_loop_step_fsal")
 
-    n = sxm.model.n
-    q, qd, p = sxm.q, sxm.qd, sxm.p
-    c = cs.SX.sym("c", len(CONTROL_PARAMS) + p.shape[0])  # the gains, then the controller's model p_c
-    m = cs.SX.sym("m", len(ROWS))
-    t = cs.SX.sym("t")
-    out = gauss_dynamics(sxm, c, m)
-    names = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
-    fs.add("gauss_dynamics", [("q", q), ("qd", qd), ("p", p), ("c", c), ("m", m)],
-           [(k, out[k]) for k in names] + [("A", out["A"]), ("b", out["b"])],
-           "eqs. (3), (4), (7), (8) with row masks m: accelerations, torques, constraint forces "
-           "(real and of the Q_d-driven motion), row values, rates and accelerations")
-    affine = ("G", "null_penalty", "rhs", "qdd0", "qdd_u", "lam0", "lam_u", "row_acc0", "row_acc_u", "rows",
-              "row_rates", "lam0_real", "lam_u_real")
-    fs.add("gauss_affine", [("q", q), ("qd", qd), ("p", p), ("c", c), ("m", m)], [(k, out[k]) for k in affine],
-           "the real motion as an affine function of the torques u for masks m (eq. 4): q_dd = qdd0 + qdd_u u, "
-           "lambda = lam0_real + lam_u_real u; the controller's model's prediction (p_c): lambda = lam0 + lam_u u, "
-           "row accelerations row_acc0 + row_acc_u u, eq. (5)'s error 1/2 u^T G u - rhs^T u (+ const) and the "
-           "penalty Z Z^T on its null space (eq. 7's tie-break)")
-    closed = fs.add("gauss_closed_loop", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
-                    [("xdot", cs.vertcat(qd, out["qdd"]))], "closed-loop state derivative with eq. (7) torques")
-    fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
-           [("dxdot_dx", cs.jacobian(cs.vertcat(qd, out["qdd"]), cs.vertcat(q, qd)))],
-           "Jacobian of the closed-loop state derivative (forward AD), for the benchmark", DERIVATIVES)
-    X, T, H = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h")
-    P, Cc, Mm = cs.MX.sym("p", p.shape[0]), cs.MX.sym("c", c.shape[0]), cs.MX.sym("m", m.shape[0])
-    x_new, err = dopri5_step(lambda xx, tt: closed(xx, tt, P, Cc, Mm), X, T, H)
-    fs.add("gauss_step", [("x", X), ("t", T), ("h", H), ("p", P), ("c", Cc), ("m", Mm)],
-           [("x_new", x_new), ("err", err)], "one Dormand-Prince 5(4) step of the closed loop")
-    # Guards: an inactive unilateral item's gap (plus a small allowance, so that an item
-    # released at zero gap is armed at once and a penetration beyond the allowance is an
-    # impact), an active one's force (real or desired; 1 when it may not release), the
-    # fall conditions (and the stall deadline: the last heel strike plus stall_time) and the
-    # push's start and end.  An active item releases when its force
-    # falls to its threshold (0 as printed; > 0 releases early, < 0 tolerates a pull).
-    o = cs.SX.sym("o", len(GUARD_OPTIONS))
+
+def guard_terms(sxm) -> cs.Function:
+    """The guard values (GUARDS) from q, t, p, the rows' forces (real and desired) and values, m and o.
+
+    An inactive unilateral item's gap (plus a small allowance, so that an item released at zero
+    gap is armed at once and a penetration beyond the allowance is an impact), an active one's
+    force (real or desired; 1 when it may not release), the fall conditions (and the stall
+    deadline: the last heel strike plus stall_time) and the push's start and end.  An active
+    item releases when its force falls to its threshold (0 as printed; > 0 releases early, < 0
+    tolerates a pull)."""
+    q, t, p = sxm.q, cs.SX.sym("t"), sxm.p
+    lam, lam_d, rows = (cs.SX.sym(k, len(ROWS)) for k in ("lam", "lam_d", "rows"))
+    m, o = cs.SX.sym("m", len(ROWS)), cs.SX.sym("o", len(GUARD_OPTIONS))
     rel, use_d, y_fall, t_on, t_off, allowance, thr, deadline = (o[:6], o[6], o[7], o[8], o[9], o[10], o[11:17],
                                                                  o[17])
-    D = out["mask"]
+    D = effective_mask(m)
     g = []
     for k, r in enumerate(UNILATERAL_ROWS):
-        force = use_d * out["lam_d"][r] + (1 - use_d) * out["lam"][r]
+        force = use_d * lam_d[r] + (1 - use_d) * lam[r]
         held = rel[k] * (force - thr[k]) + (1 - rel[k])
-        g.append(D[r] * held + (1 - D[r]) * (out["rows"][r] + allowance))
+        g.append(D[r] * held + (1 - D[r]) * (rows[r] + allowance))
     d = sxm.derivation
     Pz = sxm.sx(d.point_positions)[1, :]
     z = lambda name: Pz[d.point_index(name)]  # noqa: E731
     g += [q[1] - y_fall, z("right_knee"), z("left_knee"), z("hip"), z("upper_body_top"), deadline - t,
           t - t_on, t - t_off]
-    gfun = cs.Function("braun7_guard_values", [q, qd, t, p, c, m, o], [cs.vertcat(*g)], FUNCTION_OPTIONS)
-    O = cs.MX.sym("o", o.shape[0])
-    fs.add("gauss_guards", [("x", X), ("t", T), ("p", P), ("c", Cc), ("m", Mm), ("o", O)],
-           [("g", gfun(X[:n], X[n:], T, P, Cc, Mm, O))], "guard values: " + ", ".join(GUARDS))
+    return cs.Function("braun7_guard_values", [q, t, p, lam, lam_d, rows, m, o], [cs.vertcat(*g)], FUNCTION_OPTIONS)
+
+
+def add_hot(fs, sxm, out: dict, c, m, terms: cs.Function, mask: str | None = None) -> None:
+    """The runtime's hot functions (HOT) from gauss_dynamics' expressions `out`: masked (mask None:
+    m an input), or, with `out` specialized to a row mask and to p_c = p, named with SUFFIX (their
+    inputs the masked ones', m and c's p_c unread: one calling convention)."""
+    from ..integrators import dopri5_step
+
+    n, q, qd, p, t = sxm.model.n, sxm.q, sxm.qd, sxm.p, cs.SX.sym("t")
+    suffix, what = ("", "for masks m") if mask is None else (SUFFIX.format(mask=mask), f"for the row mask {mask}, p_c = p")
+    names = ("qdd", "u", "lam", "qdd_d", "lam_d", "row_acc", "row_acc_d", "rows", "row_rates", "Qd")
+    dynamics = fs.add("gauss_dynamics" + suffix, [("q", q), ("qd", qd), ("p", p), ("c", c), ("m", m)],
+                      [(k, out[k]) for k in names] + [("A", out["A"]), ("b", out["b"])],
+                      f"eqs. (3), (4), (7), (8) {what}: accelerations, torques, constraint forces "
+                      "(real and of the Q_d-driven motion), row values, rates and accelerations")
+    affine = ("G", "null_penalty", "rhs", "qdd0", "qdd_u", "lam0", "lam_u", "row_acc0", "row_acc_u", "rows",
+              "row_rates", "lam0_real", "lam_u_real")
+    fs.add("gauss_affine" + suffix, [("q", q), ("qd", qd), ("p", p), ("c", c), ("m", m)],
+           [(k, out[k]) for k in affine],
+           f"the real motion as an affine function of the torques u {what} (eq. 4): q_dd = qdd0 + qdd_u u, "
+           "lambda = lam0_real + lam_u_real u; the controller's model's prediction (p_c): lambda = lam0 + lam_u u, "
+           "row accelerations row_acc0 + row_acc_u u, eq. (5)'s error 1/2 u^T G u - rhs^T u (+ const) and the "
+           "penalty Z Z^T on its null space (eq. 7's tie-break)")
+    closed = fs.add("gauss_closed_loop" + suffix, [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
+                    [("xdot", cs.vertcat(qd, out["qdd"]))], f"closed-loop state derivative with eq. (7) torques {what}")
+    X, T, H = cs.MX.sym("x", 2 * n), cs.MX.sym("t"), cs.MX.sym("h")
+    P, Cc, Mm = cs.MX.sym("p", p.shape[0]), cs.MX.sym("c", c.shape[0]), cs.MX.sym("m", m.shape[0])
+    O, K1 = cs.MX.sym("o", len(GUARD_OPTIONS)), cs.MX.sym("k1", 2 * n)
+    mask_value = Mm if mask is None else cs.MX(cs.DM([float(v) for v in mask]))
+
+    def rhs(xx, tt):
+        return closed(xx, tt, P, Cc, Mm)
+
+    def guards(xx, tt):  # the guard values from the dynamics' forces and rows (GUARDS)
+        out_x = dynamics(xx[:n], xx[n:], P, Cc, Mm)
+        return terms(xx[:n], tt, P, out_x[names.index("lam")], out_x[names.index("lam_d")], out_x[names.index("rows")],
+                     mask_value, O)
+
+    x_new, err = dopri5_step(rhs, X, T, H)
+    fs.add("gauss_step" + suffix, [("x", X), ("t", T), ("h", H), ("p", P), ("c", Cc), ("m", Mm)],
+           [("x_new", x_new), ("err", err)], f"one Dormand-Prince 5(4) step of the closed loop {what}")
+    fs.add("gauss_guards" + suffix, [("x", X), ("t", T), ("p", P), ("c", Cc), ("m", Mm), ("o", O)],
+           [("g", guards(X, T))], f"guard values {what}: " + ", ".join(GUARDS))
     # For the engine's C inner loop: the step with the guard values at its end, and the same
     # step given the derivative at its start (first same as last: six stages, not seven).
-    K1 = cs.MX.sym("k1", 2 * n)
     loop_inputs = [("x", X), ("t", T), ("h", H), ("p", P), ("c", Cc), ("m", Mm), ("o", O)]
     for name, k1 in (("gauss_loop_step", None), ("gauss_loop_step_fsal", K1)):
-        x_end, err_end, k_last = dopri5_step(lambda xx, tt: closed(xx, tt, P, Cc, Mm), X, T, H,
-                                             with_outputs=True, k1=k1)
-        fs.add(name, loop_inputs + ([("k1", K1)] if k1 is not None else []),
-               [("x_new", x_end), ("err", err_end), ("g_new", gfun(x_end[:n], x_end[n:], T + H, P, Cc, Mm, O)),
-                ("k_last", k_last)], "one step with the guards and the derivative at its end (C inner loop)")
+        x_end, err_end, k_last = dopri5_step(rhs, X, T, H, with_outputs=True, k1=k1)
+        fs.add(name + suffix, loop_inputs + ([("k1", K1)] if k1 is not None else []),
+               [("x_new", x_end), ("err", err_end), ("g_new", guards(x_end, T + H)), ("k_last", k_last)],
+               f"one step with the guards and the derivative at its end (C inner loop) {what}")
+
+
+def export(sxm, fs) -> dict:
+    """braun7's functions: the hot ones (add_hot) masked and specialized to each of SPECIALIZED_MASKS
+    and p_c = p, and, masked only, gauss_jacobian (diagnostics and the benchmark)."""
+    q, qd, p = sxm.q, sxm.qd, sxm.p
+    c = cs.SX.sym("c", len(CONTROL_PARAMS) + p.shape[0])  # the gains, then the controller's model p_c
+    m = cs.SX.sym("m", len(ROWS))
+    t = cs.SX.sym("t")
+    out = gauss_dynamics(sxm, c, m)
+    terms = guard_terms(sxm)
+    add_hot(fs, sxm, out, c, m, terms)
+    fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
+           [("dxdot_dx", cs.jacobian(cs.vertcat(qd, out["qdd"]), cs.vertcat(q, qd)))],
+           "Jacobian of the closed-loop state derivative (forward AD), for the benchmark", DERIVATIVES)
+    # the same expressions with m := a mask and p_c := p (CasADi folds the 0/1 products and the
+    # controller's M, A and solves become the plant's: computed once), the masked ones' numbers
+    single = cs.vertcat(c[:len(CONTROL_PARAMS)], p)
+    for mask in SPECIALIZED_MASKS:
+        bits = cs.SX(cs.DM([float(v) for v in mask]))
+        add_hot(fs, sxm, dict(zip(out, cs.substitute(list(out.values()), [m, c], [bits, single]))), c, m, terms, mask)
     return {"walking": walking(), "gauss": {"rows": list(ROWS), "unilateral": list(UNILATERAL), "unilateral_rows": list(UNILATERAL_ROWS),
                       "control_params": [*CONTROL_PARAMS, *(f"model_{k.name}" for k in sxm.model.parameters)],
                       "guard_options": list(GUARD_OPTIONS),
-                      "guards": list(GUARDS)}}
+                      "guards": list(GUARDS),
+                      "specialized": {"masks": list(SPECIALIZED_MASKS), "suffix": SUFFIX, "functions": list(HOT)}}}
 
 
 FALLS = {"upper_body_low": "the upper body's mass centre fell below y_fall",
