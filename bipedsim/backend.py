@@ -22,6 +22,7 @@ import shutil
 import subprocess
 import sys
 import threading
+from collections.abc import Callable, Mapping
 from functools import cache
 from pathlib import Path
 
@@ -344,7 +345,29 @@ class CasadiFunction(_Buffers):
         return self.outputs
 
 
-def load_functions(name: str, backend: str | None = None, library: str = MAIN) -> tuple[str, dict]:
+class Functions(Mapping):
+    """A library's functions by short name, each made (its buffers allocated) on first use: a run
+    pays for the functions it calls only (braun7's library holds its hot functions once masked
+    and once per specialized row mask)."""
+
+    def __init__(self, make: Callable[[str], _Buffers], names):
+        self._make, self._names, self._made = make, tuple(names), {}
+
+    def __getitem__(self, name: str) -> _Buffers:
+        if name not in self._made:
+            if name not in self._names:
+                raise KeyError(name)
+            self._made[name] = self._make(name)
+        return self._made[name]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+def load_functions(name: str, backend: str | None = None, library: str = MAIN) -> tuple[str, Functions]:
     """The generated functions of a model's library, by short name, and the backend used.
 
     backend: "compiled", "casadi", or None to choose (BIPEDSIM_BACKEND, else compiled
@@ -375,10 +398,10 @@ def load_functions(name: str, backend: str | None = None, library: str = MAIN) -
                 _warned_fallback = True
             return load_functions(name, "casadi", library)
         lib = ctypes.CDLL(str(path))
-        return backend, {k: CompiledFunction(lib, f["symbol"], f) for k, f in functions.items()}
+        return backend, Functions(lambda k: CompiledFunction(lib, functions[k]["symbol"], functions[k]), functions)
     if backend == "casadi":
         loaded = serialized_functions(name, library)
-        return backend, {k: CasadiFunction(loaded[k], f) for k, f in functions.items()}
+        return backend, Functions(lambda k: CasadiFunction(loaded[k], functions[k]), functions)
     raise ValueError(f"unknown backend {backend!r}; use 'compiled' or 'casadi'")
 
 
