@@ -15,6 +15,7 @@ import bipedsim
 from bipedsim.backend import DERIVATIVES, MAIN, compiler, load_functions
 from bipedsim.bench import jacobians
 from bipedsim.braun import bench as braun_bench
+from bipedsim.braun.system import specialization
 from bipedsim.olensek import bench as olensek_bench
 from bipedsim.bench.precision import reference_jacobian
 from bipedsim.bench.timing import build_harness
@@ -123,7 +124,10 @@ def test_braun_closed_loop_rows(vm_bench, exe, monkeypatch):
     for mode in modes:  # one mode at a time: the C loop's measured times are the last row's
         monkeypatch.setattr(braun_bench, "braun_modes", lambda: {mode: modes[mode]})
         row = braun_bench.closed_loop(model, exe, True)[mode]
-        check_jacobian_row(row, vm_bench.measured, exact_below=1e-10)
+        check_jacobian_row(row, vm_bench.measured, exact_below=1e-10)  # rhs_c_us: the function the mode calls
+        x, t, p, c, m = modes[mode]
+        assert row["rhs_function"] == "gauss_closed_loop" + specialization(m, p, c) != "gauss_closed_loop"
+        assert 0.005 < row["rhs_masked_c_us"] < 1e4 and row["rhs_masked_python_us"] == pytest.approx(PY_S * 1e6)
 
 
 def test_lie_derivative_rows(vm_bench):

@@ -11,11 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..backend import shared_library
-from ..bench import WalkerBench
+from ..bench import WalkerBench, jacobians
 from ..bench.integrators import closed_loop_rhs
-from ..bench.jacobians import jacobian_row
-from ..bench.timing import c_loop_ns, median_time
 from ..generated import model_entry
 from . import masks
 from .system import specialization
@@ -46,15 +43,16 @@ def closed_loop(model, exe, quick: bool) -> dict:
     rows = {}
     for mode, (x, t, p, c, m) in braun_modes().items():
         inputs = [x, np.array([t]), p, c, m]
-        row = rows[mode] = jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian", inputs, 1, quick)
+        row = rows[mode] = jacobians.jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian", inputs, 1, quick)
         row["rhs_masked_c_us"], row["rhs_masked_python_us"] = row["rhs_c_us"], row["rhs_python_us"]
         row["rhs_function"] = "gauss_closed_loop" + specialization(m, p, c)
         if row["rhs_function"] != "gauss_closed_loop":
             symbol = model_entry("braun7")["functions"][row["rhs_function"]]["symbol"]
             reps = 200 if quick else 2000  # as jacobian_row's
-            row["rhs_c_us"] = c_loop_ns(exe, shared_library("braun7"), symbol, inputs, reps * 10)[0] / 1e3
+            row["rhs_c_us"] = jacobians.c_loop_ns(exe, jacobians.shared_library("braun7"), symbol, inputs,
+                                                  reps * 10)[0] / 1e3
             f = model.functions[row["rhs_function"]]
-            row["rhs_python_us"] = median_time(lambda: f(*inputs), reps * 5) * 1e6
+            row["rhs_python_us"] = jacobians.median_time(lambda: f(*inputs), reps * 5) * 1e6
     return rows
 
 
