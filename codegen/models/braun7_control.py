@@ -40,6 +40,11 @@ mass centre (generalized force F_push e_x, since (x, y) is that point).  The gai
 equilibrium angles of the per-leg states (Table II) are the controller vector c, followed by
 the parameters p_c of the controller's model: eq. (7)'s M and A and the desired motion (eq. 4
 driven by Q_d) use p_c, the real motion the plant's p (model error; p_c = p: one model).
+
+The runtime's hot functions (HOT) are generated twice over in the one library: masked (m an
+input: every mode) and specialized to each row mask the gaits visit (SPECIALIZED_MASKS) and to
+the single-model loop, the same expressions with m := the mask and p_c := p (add_hot builds
+both), named with SUFFIX.
 """
 
 from __future__ import annotations
