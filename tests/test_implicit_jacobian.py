@@ -135,9 +135,9 @@ def test_braun7_torque_derivative_by_the_equations_equals_forward_ad(braun_state
     sxm = SXModel(derive(discover()["braun7"].model.MODEL))
     c = cs.SX.sym("c", len(braun7_control.CONTROL_PARAMS) + sxm.p.shape[0])
     m = cs.SX.sym("m", len(braun7_control.ROWS))
-    out = braun7_control.gauss_dynamics(sxm, c, m)
+    out, equations = braun7_control.gauss_dynamics(sxm, c, m)
     x = cs.vertcat(sxm.q, sxm.qd)
-    _, du = braun7_control.closed_loop_jacobian(sxm, c, out)
+    _, du = braun7_control.closed_loop_jacobian(sxm, c, m, out, equations)
     f = cs.Function("du", [x, sxm.p, c, m], [du, cs.jacobian(out["u"], x), out["null_penalty"]])
     n_params = sxm.p.shape[0]
     tie_break = 0
