@@ -591,6 +591,10 @@ def render(r: dict) -> str:
         for kind in ("forward", "central"):
             L.append(f"{'':<24} {kind + ' differences':<26} {row[f'jacobian_fd_{kind}_c_us']:>9.2f} "
                      f"{row[f'jacobian_fd_{kind}_python_us']:>10.1f} {row[f'jacobian_fd_{kind}_max_error']:>9.1e}")
+        if "jacobian_fd_central_specialized_c_us" in row:
+            L.append(f"{'':<24} {'central, specialized RHS':<26} {row['jacobian_fd_central_specialized_c_us']:>9.2f} "
+                     f"{'':>10} {'':>9}  (the masked Jacobian {row['jacobian_fd_central_specialized_c_us'] / row['jacobian_c_us']:.1f}x "
+                     f"faster in C)")
         sc = row["jacobian_fd_central_c_us"] / row["jacobian_c_us"]
         sp = row["jacobian_fd_central_python_us"] / row["jacobian_python_us"]
         acc = row["jacobian_fd_central_max_error"] / max(row["jacobian_max_error"], 1e-300)

@@ -53,6 +53,10 @@ def closed_loop(model, exe, quick: bool) -> dict:
             reps = 200 if quick else 2000  # as jacobian_row's
             row["rhs_c_us"] = jacobians.c_loop_ns(exe, jacobians.shared_library("braun7"), symbol, inputs,
                                                   reps * 10)[0] / 1e3
+            # central differences of the specialized right-hand side (the masked Jacobian against them)
+            row["jacobian_fd_central_specialized_c_us"] = jacobians.c_loop_ns(
+                exe, jacobians.shared_library("braun7"), symbol, inputs, reps // 2,
+                fd=("central", 1, jacobians.FD_STEPS["central"]))[0] / 1e3
             f = model.functions[row["rhs_function"]]
             row["rhs_python_us"] = jacobians.median_time(lambda: f(*inputs), reps * 5) * 1e6
     return rows
