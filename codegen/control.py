@@ -253,8 +253,6 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
             how = "by forward AD through the solves"
         fs.add(f"{phase.name}_jacobian", ins, [("dxdot_dx", dxdot_dx)],
                f"Jacobian of the closed-loop state derivative of {phase.name}, {how}", DERIVATIVES)
-        fs.add(f"{phase.name}_jacobian_ad", ins, [("dxdot_dx", cs.jacobian(xdot, x))],
-               f"the same Jacobian by forward AD through the solves (the benchmark's comparison)", DERIVATIVES)
         # The stride map's variational sensitivities (bipedsim/olensek/sensitivity.py): xdot and
         # its derivative in (t, c) (that in x is <phase>_jacobian); where a force output ends
         # the phase (double support's take-off guard is the rear toe's normal force), also the

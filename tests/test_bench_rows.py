@@ -128,6 +128,11 @@ def test_braun_closed_loop_rows(vm_bench, exe, monkeypatch):
         x, t, p, c, m = modes[mode]
         assert row["rhs_function"] == "gauss_closed_loop" + specialization(m, p, c) != "gauss_closed_loop"
         assert 0.005 < row["rhs_masked_c_us"] < 1e4 and row["rhs_masked_python_us"] == pytest.approx(PY_S * 1e6)
+        # the mode's Jacobian is its specialization of the masked one: the same numbers, fewer instructions
+        assert row["jacobian_max_error"] == row["jacobian_masked_max_error"]
+        assert row["jacobian_instructions"] < row["jacobian_masked_instructions"]
+        assert row["rhs_instructions"] < row["rhs_masked_instructions"]
+        assert 0.005 < row["jacobian_fd_central_masked_c_us"] < 1e4
 
 
 def test_lie_derivative_rows(vm_bench):

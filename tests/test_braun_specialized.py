@@ -59,7 +59,8 @@ def test_the_manifest_lists_the_specialized_masks_and_every_function_is_there():
         for name in HOT:
             special, masked = functions[name + SPECIALIZED["suffix"].format(mask=mask)], functions[name]
             assert special["inputs"] == masked["inputs"] and special["outputs"] == masked["outputs"]
-    assert not any(k.startswith("gauss_jacobian_m") for k in functions)  # the Jacobians stay masked only
+        jacobian = functions["gauss_jacobian" + SPECIALIZED["suffix"].format(mask=mask)]  # the benchmark's
+        assert jacobian["library"] == "derivatives" and jacobian["inputs"] == functions["gauss_jacobian"]["inputs"]
 
 
 def test_braun_nominal_visits_every_listed_mask(walk):

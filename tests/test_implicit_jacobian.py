@@ -3,7 +3,8 @@ codegen/models/braun7_control.py closed_loop_jacobian) equal forward AD through 
 
 The generated Functions are evaluated in CasADi's virtual machine (the serialized ones the
 compiled library is made from; test_bench checks the compiled library computes the same and
-holds these Jacobians to the 50-digit reference).
+holds these Jacobians to the 50-digit reference); forward AD is CasADi's, of the runtime's own
+serialized closed loop, made here.
 """
 
 from __future__ import annotations
@@ -20,6 +21,12 @@ TOL = 1e-12  # relative to the Jacobian's largest entry: rounding only
 
 def rel(a, b) -> float:
     return float(np.max(np.abs(np.asarray(a) - b)) / np.max(np.abs(b)))
+
+
+def forward_ad(f, n_wrt: int) -> cs.Function:
+    """d(output 0)/d(the first n_wrt inputs) of a serialized Function, by CasADi's forward AD."""
+    ins = f.mx_in()
+    return cs.Function("ad", ins, [cs.jacobian(f.call(ins)[0], cs.vertcat(*ins[:n_wrt]))])
 
 
 @pytest.fixture(scope="module")
@@ -39,10 +46,12 @@ def olensek_states():
 def test_olensek8_jacobian_by_the_equations_equals_forward_ad(olensek_states):
     model = bipedsim.load_model("olensek8")
     _, vm = load_functions("olensek8", "casadi", DERIVATIVES)
+    _, vm_main = load_functions("olensek8", "casadi")
     n = model.n
+    ad = {phase: forward_ad(vm_main[f"{phase}_closed_loop"]._f, 2) for phase in ("ss_left", "ds_left")}
     for phase, x, t, c in olensek_states:
         inputs = [x[:n], x[n:], np.array([t]), model.p, c]
-        J, J_ad = vm[f"{phase}_jacobian"](*inputs)[0], vm[f"{phase}_jacobian_ad"](*inputs)[0]
+        J, J_ad = vm[f"{phase}_jacobian"](*inputs)[0], np.array(ad[phase](*inputs))
         assert np.all(np.isfinite(J))
         assert rel(J, J_ad) < TOL, phase
         np.testing.assert_array_equal(J[:n], np.hstack([np.zeros((n, n)), np.eye(n)]))  # d qd / dx
@@ -97,6 +106,8 @@ def test_braun7_jacobian_by_the_equations_equals_forward_ad(braun_states):
     """Every contact set the gaits visit, with the single-model loop and with the controller's model
     5 % off the plant's (eq. 7 on p_c, eq. 4 on p)."""
     _, vm = load_functions("braun7", "casadi", DERIVATIVES)
+    _, vm_main = load_functions("braun7", "casadi")
+    ad = forward_ad(vm_main["gauss_closed_loop"]._f, 1)
     assert len(braun_states) >= 5  # several contact sets: one foot, both, heel or toe only
     n_params = len(bipedsim.load_model("braun7").p)
     for x, t, p, c, m in braun_states:
@@ -104,7 +115,7 @@ def test_braun7_jacobian_by_the_equations_equals_forward_ad(braun_states):
             cc = c.copy()
             cc[-n_params:] *= scale
             inputs = [x, np.array([t]), p, cc, m]
-            J, J_ad = vm["gauss_jacobian"](*inputs)[0], vm["gauss_jacobian_ad"](*inputs)[0]
+            J, J_ad = vm["gauss_jacobian"](*inputs)[0], np.array(ad(*inputs))
             assert np.all(np.isfinite(J))
             assert rel(J, J_ad) < TOL, (m, scale)
 
@@ -149,3 +160,19 @@ def test_braun7_torque_derivative_by_the_equations_equals_forward_ad(braun_state
             assert rel(got, ad) < TOL, (m0, scale)
             tie_break += np.linalg.matrix_rank(ZZ, tol=1e-9) > int(m0[8] + m0[9])  # contact internal forces
     assert tie_break > 0  # some visited set has the contact part of the null space
+
+
+def test_braun7_specialized_jacobians_equal_the_masked_one(braun_states):
+    """gauss_jacobian_m<mask> (the mask and p_c = p substituted, CasADi's folding) gives the masked
+    Jacobian's numbers at the visited states of its mask, bit for bit (x 1 and x + 0 are exact)."""
+    from bipedsim.braun.system import specialization
+
+    _, vm = load_functions("braun7", "casadi", DERIVATIVES)
+    checked = 0
+    for x, t, p, c, m in braun_states:
+        suffix = specialization(m, p, c)
+        if suffix:
+            inputs = [x, np.array([t]), p, c, m]
+            np.testing.assert_array_equal(vm["gauss_jacobian" + suffix](*inputs)[0], vm["gauss_jacobian"](*inputs)[0])
+            checked += 1
+    assert checked >= 5

@@ -545,12 +545,6 @@ def render_runs(runs: dict) -> list[str]:
     return L
 
 
-def _rhs_worth(row: dict, key: str) -> str:
-    """A Jacobian's C time in right-hand sides' worth (central differences cost 2n): the right-hand side the
-    differences are taken of (braun7's masked one)."""
-    return f"= {row[key] / row.get('rhs_masked_c_us', row['rhs_c_us']):.1f} RHS"
-
-
 def render_split(runs: dict) -> list[str]:
     """Section 3's split: one more run of each timed by parts."""
     L = ["   by parts (one more run each, time_split): the simulation's C loop (steps, events), the engine's and the "
@@ -576,25 +570,21 @@ def render(r: dict) -> str:
         L.append(f"{phase:<24} {'right-hand side':<26} {row['rhs_c_us']:>9.2f} {row['rhs_python_us']:>10.2f} {'':>9}"
                  f"  {_mark(row['rhs_c_us'] <= T['rhs_c_us'])} C<={T['rhs_c_us']}"
                  f" {_mark(row['rhs_python_us'] <= T['rhs_python_us'])} Py<={T['rhs_python_us']}")
-        if "rhs_masked_c_us" in row:
-            L.append(f"{'':<24} {'right-hand side, masked':<26} {row['rhs_masked_c_us']:>9.2f} "
-                     f"{row['rhs_masked_python_us']:>10.2f}")
-        label = "compiled, by the equations" if "jacobian_ad_c_us" in row else "compiled AD"
-        L.append(f"{'':<24} {label:<26} {row['jacobian_c_us']:>9.2f} {row['jacobian_python_us']:>10.2f} "
-                 f"{row['jacobian_max_error']:>9.1e}  {_rhs_worth(row, 'jacobian_c_us')}")
-        if "jacobian_ad_c_us" in row:
-            L.append(f"{'':<24} {'compiled forward AD':<26} {row['jacobian_ad_c_us']:>9.2f} "
-                     f"{row['jacobian_ad_python_us']:>10.2f} {row['jacobian_ad_max_error']:>9.1e}  "
-                     f"{_rhs_worth(row, 'jacobian_ad_c_us')}; instructions {row['jacobian_instructions']} by the "
-                     f"equations, {row['jacobian_ad_instructions']} by AD, {row['rhs_instructions']} the RHS")
+        L.append(f"{'':<24} {'compiled, by the equations':<26} {row['jacobian_c_us']:>9.2f} "
+                 f"{row['jacobian_python_us']:>10.2f} {row['jacobian_max_error']:>9.1e}  "
+                 f"= {row['jacobian_c_us'] / row['rhs_c_us']:.1f} RHS; instructions {row['jacobian_instructions']} "
+                 f"(the RHS {row['rhs_instructions']})")
         L.append(f"{'':<24} {'CasADi VM (same Function)':<26} {'':>9} {row['jacobian_vm_us']:>10.1f}")
         for kind in ("forward", "central"):
             L.append(f"{'':<24} {kind + ' differences':<26} {row[f'jacobian_fd_{kind}_c_us']:>9.2f} "
                      f"{row[f'jacobian_fd_{kind}_python_us']:>10.1f} {row[f'jacobian_fd_{kind}_max_error']:>9.1e}")
-        if "jacobian_fd_central_specialized_c_us" in row:
-            L.append(f"{'':<24} {'central, specialized RHS':<26} {row['jacobian_fd_central_specialized_c_us']:>9.2f} "
-                     f"{'':>10} {'':>9}  (the masked Jacobian {row['jacobian_fd_central_specialized_c_us'] / row['jacobian_c_us']:.1f}x "
-                     f"faster in C)")
+        if "rhs_masked_c_us" in row:  # braun7: the masked functions, for every mode
+            L.append(f"{'':<24} {'masked: RHS, Jacobian':<26} {row['rhs_masked_c_us']:>9.2f} "
+                     f"{row['rhs_masked_python_us']:>10.2f}  ; {row['jacobian_masked_c_us']:.2f} C, "
+                     f"{row['jacobian_masked_python_us']:.2f} Py ({row['jacobian_masked_instructions']} instructions), "
+                     f"central differences {row['jacobian_fd_central_masked_c_us']:.2f} C: "
+                     f"{row['jacobian_fd_central_masked_c_us'] / row['jacobian_masked_c_us']:.1f}x in C, "
+                     f"{row['jacobian_fd_central_masked_python_us'] / row['jacobian_masked_python_us']:.1f}x from Python")
         sc = row["jacobian_fd_central_c_us"] / row["jacobian_c_us"]
         sp = row["jacobian_fd_central_python_us"] / row["jacobian_python_us"]
         acc = row["jacobian_fd_central_max_error"] / max(row["jacobian_max_error"], 1e-300)

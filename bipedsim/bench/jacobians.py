@@ -2,7 +2,7 @@
 
 For a closed-loop state derivative at a walker's states (`jacobian_row`; which states: each
 walker's bench, bipedsim/<walker>/bench.py):
-    compiled Jacobian      by the equations (and forward AD where a walker names it): C loop, Python (ctypes), VM
+    compiled Jacobian      (the generated one: by the equations) C loop, Python (ctypes), CasADi's VM
     finite differences     forward and central over the compiled right-hand side, in C
                            and from Python
 and a controlled phase's decoupling matrix L_g L_f h with L_f^2 h (`lie_derivative_row`):
@@ -52,10 +52,8 @@ def _fd_python(f, inputs, n_wrt, step, central):
     return np.column_stack(cols)
 
 
-def jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: int, quick: bool,
-                 ad_name: str | None = None) -> dict:
-    """Timings and errors of every method for the Jacobian of rhs over its first n_wrt inputs; with
-    ad_name, also the forward-AD Jacobian that the generated one (by the equations) replaced."""
+def jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: int, quick: bool) -> dict:
+    """Timings and errors of every method for the Jacobian of rhs over its first n_wrt inputs."""
     name = model.name
     _, deriv = load_functions(name, "compiled", DERIVATIVES)
     _, vm = load_functions(name, "casadi", DERIVATIVES)
@@ -76,14 +74,8 @@ def jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: 
         "jacobian_vm_us": median_time(lambda: vm[jac_name](*inputs), max(reps // 20, 10)) * 1e6,
         "jacobian_max_error": rel_err(J_ad, ref),
     }
-    if ad_name is not None:
-        ad = deriv[ad_name]
-        row |= {"jacobian_ad_c_us": c_loop_ns(exe, dlib, entry[ad_name]["symbol"], inputs, reps)[0] / 1e3,
-                "jacobian_ad_python_us": median_time(lambda: ad(*inputs), reps) * 1e6,
-                "jacobian_ad_max_error": rel_err(ad(*inputs)[0], ref),
-                "jacobian_instructions": vm[jac_name]._f.n_instructions(),
-                "jacobian_ad_instructions": vm[ad_name]._f.n_instructions(),
-                "rhs_instructions": vm_main[rhs_name]._f.n_instructions()}
+    row |= {"jacobian_instructions": vm[jac_name]._f.n_instructions(),
+            "rhs_instructions": vm_main[rhs_name]._f.n_instructions()}
     for kind, step in FD_STEPS.items():
         central = kind == "central"
         ns, values = c_loop_ns(exe, lib, entry[rhs_name]["symbol"], inputs, reps // 2, fd=(kind, n_wrt, step))

@@ -37,28 +37,23 @@ def braun_modes(duration: float = 4.0) -> dict:
 
 
 def closed_loop(model, exe, quick: bool) -> dict:
-    """braun7: the Gauss-principle closed loop's Jacobian with one foot and with both feet down (of the
-    masked closed loop, as gauss_jacobian); the right-hand side's time that of the function the run
-    calls (specialized to the mode's mask when it has one: system.specialization), the masked one's
-    beside it (rhs_masked_c_us, rhs_masked_python_us)."""
+    """braun7: the Gauss-principle closed loop's Jacobian with one foot and with both feet down, on the
+    functions the run calls (specialized to the mode's mask when it has one: system.specialization),
+    and the masked ones' right-hand side, Jacobian and central differences beside them (*_masked_*)."""
     rows = {}
     for mode, (x, t, p, c, m) in braun_modes().items():
         inputs = [x, np.array([t]), p, c, m]
-        row = rows[mode] = jacobians.jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian", inputs, 1, quick,
-                                                      ad_name="gauss_jacobian_ad")
-        row["rhs_masked_c_us"], row["rhs_masked_python_us"] = row["rhs_c_us"], row["rhs_python_us"]
-        row["rhs_function"] = "gauss_closed_loop" + specialization(m, p, c)
-        if row["rhs_function"] != "gauss_closed_loop":
-            symbol = model_entry("braun7")["functions"][row["rhs_function"]]["symbol"]
-            reps = 200 if quick else 2000  # as jacobian_row's
-            row["rhs_c_us"] = jacobians.c_loop_ns(exe, jacobians.shared_library("braun7"), symbol, inputs,
-                                                  reps * 10)[0] / 1e3
-            # central differences of the specialized right-hand side (the masked Jacobian against them)
-            row["jacobian_fd_central_specialized_c_us"] = jacobians.c_loop_ns(
-                exe, jacobians.shared_library("braun7"), symbol, inputs, reps // 2,
-                fd=("central", 1, jacobians.FD_STEPS["central"]))[0] / 1e3
-            f = model.functions[row["rhs_function"]]
-            row["rhs_python_us"] = jacobians.median_time(lambda: f(*inputs), reps * 5) * 1e6
+        suffix = specialization(m, p, c)
+        masked = jacobians.jacobian_row(model, exe, "gauss_closed_loop", "gauss_jacobian", inputs, 1, quick) \
+            if suffix else None
+        row = rows[mode] = jacobians.jacobian_row(model, exe, "gauss_closed_loop" + suffix, "gauss_jacobian" + suffix,
+                                                  inputs, 1, quick)
+        row["rhs_function"] = "gauss_closed_loop" + suffix
+        if masked is not None:
+            row |= {f"{k}_masked{rest}": masked[f"{k}{rest}"] for k, rest in (
+                ("rhs", "_c_us"), ("rhs", "_python_us"), ("jacobian", "_c_us"), ("jacobian", "_python_us"),
+                ("jacobian", "_max_error"), ("jacobian", "_instructions"), ("rhs", "_instructions"),
+                ("jacobian_fd_central", "_c_us"), ("jacobian_fd_central", "_python_us"))}
     return rows
 
 

@@ -42,7 +42,7 @@ def closed_loop(model, exe, quick: bool) -> dict:
     """olensek8: the closed-loop Jacobian in single and double support (settled case3)."""
     n = model.n
     return {phase: jacobian_row(model, exe, f"{phase}_closed_loop", f"{phase}_jacobian",
-                                 [x[:n], x[n:], np.array([t]), model.p, c], 2, quick, ad_name=f"{phase}_jacobian_ad")
+                                 [x[:n], x[n:], np.array([t]), model.p, c], 2, quick)
             for phase, (x, t, c) in settled_states().items()}
 
 

@@ -339,7 +339,7 @@ def add_hot(fs, sxm, out: dict, c, m, terms: cs.Function, mask: str | None = Non
 
 def export(sxm, fs) -> dict:
     """braun7's functions: the hot ones (add_hot) masked and specialized to each of SPECIALIZED_MASKS
-    and p_c = p, and, masked only, gauss_jacobian and gauss_jacobian_ad (the benchmark)."""
+    and p_c = p, and gauss_jacobian (the benchmark's), masked and specialized likewise."""
     q, qd, p = sxm.q, sxm.qd, sxm.p
     c = cs.SX.sym("c", len(CONTROL_PARAMS) + p.shape[0])  # the gains, then the controller's model p_c
     m = cs.SX.sym("m", len(ROWS))
@@ -347,19 +347,21 @@ def export(sxm, fs) -> dict:
     out, equations = gauss_dynamics(sxm, c, m)
     terms = guard_terms(sxm)
     add_hot(fs, sxm, out, c, m, terms)
-    fs.add("gauss_jacobian", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
-           [("dxdot_dx", closed_loop_jacobian(sxm, c, m, out, equations)[0])],
+    jacobian_inputs = [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)]
+    dxdot_dx = closed_loop_jacobian(sxm, c, m, out, equations)[0]
+    fs.add("gauss_jacobian", jacobian_inputs, [("dxdot_dx", dxdot_dx)],
            "Jacobian of the closed-loop state derivative by differentiating its equations (closed_loop_jacobian)",
            DERIVATIVES)
-    fs.add("gauss_jacobian_ad", [("x", cs.vertcat(q, qd)), ("t", t), ("p", p), ("c", c), ("m", m)],
-           [("dxdot_dx", cs.jacobian(cs.vertcat(qd, out["qdd"]), cs.vertcat(q, qd)))],
-           "the same Jacobian by forward AD through the solves (the benchmark's comparison)", DERIVATIVES)
     # the same expressions with m := a mask and p_c := p (CasADi folds the 0/1 products and the
     # controller's M, A and solves become the plant's: computed once), the masked ones' numbers
     single = cs.vertcat(c[:len(CONTROL_PARAMS)], p)
     for mask in SPECIALIZED_MASKS:
         bits = cs.SX(cs.DM([float(v) for v in mask]))
         add_hot(fs, sxm, dict(zip(out, cs.substitute(list(out.values()), [m, c], [bits, single]))), c, m, terms, mask)
+        fs.add("gauss_jacobian" + SUFFIX.format(mask=mask), jacobian_inputs,
+               [("dxdot_dx", cs.substitute(dxdot_dx, cs.vertcat(m, c), cs.vertcat(bits, single)))],
+               f"gauss_jacobian for the row mask {mask}, p_c = p (the benchmark's, against differences of the "
+               f"specialized closed loop)", DERIVATIVES)
     return {"walking": walking(), "gauss": {"rows": list(ROWS), "unilateral": list(UNILATERAL), "unilateral_rows": list(UNILATERAL_ROWS),
                       "control_params": [*CONTROL_PARAMS, *(f"model_{k.name}" for k in sxm.model.parameters)],
                       "guard_options": list(GUARD_OPTIONS),
