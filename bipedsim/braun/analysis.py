@@ -30,7 +30,8 @@ def mode_runs(phases) -> list[tuple[int, int, str]]:
 def sample_outputs(walk, phases, x, remember: bool = False):
     """u, lambda (real), lambda_d, the active item masks, eq. (7)'s torques, whether the
     feasible reading's bounds bind and q_dd at the samples x (one row each) in their phases
-    (one compiled call per run of a mode; remember: see BraunWalk.outputs)."""
+    (one compiled call per mode, or per run of a mode under the feasible reading; remember: see
+    BraunWalk.outputs)."""
     N = len(x)
     u, u_eq7 = np.zeros((N, 6)), np.zeros((N, 6))
     lam = np.zeros((N, 10))
@@ -38,11 +39,17 @@ def sample_outputs(walk, phases, x, remember: bool = False):
     qdd = np.zeros((N, walk.n))
     active = np.zeros((N, len(ITEMS)), dtype=bool)
     binding = np.zeros(N, dtype=bool)
-    for a, b, name in mode_runs(phases):
-        d = walk.outputs(name, x[a:b], remember)
-        u[a:b], lam[a:b], lam_d[a:b], u_eq7[a:b], binding[a:b] = d["u"], d["lam"], d["lam_d"], d["u_eq7"], d["qp_binding"]
-        qdd[a:b] = d["qdd"]
-        active[a:b] = [k in walk.modes[name].items for k in ITEMS]
+    runs = [(np.arange(a, b), name) for a, b, name in mode_runs(phases)]
+    if not walk.system.feasible:  # one call per mode over all its runs (the feasible QP's warm start keeps run order)
+        by_mode: dict[str, list] = {}
+        for idx, name in runs:
+            by_mode.setdefault(name, []).append(idx)
+        runs = [(np.concatenate(idx), name) for name, idx in by_mode.items()]
+    for idx, name in runs:
+        d = walk.outputs(name, x[idx], remember)
+        u[idx], lam[idx], lam_d[idx], u_eq7[idx], binding[idx] = d["u"], d["lam"], d["lam_d"], d["u_eq7"], d["qp_binding"]
+        qdd[idx] = d["qdd"]
+        active[idx] = [k in walk.modes[name].items for k in ITEMS]
     return u, lam, lam_d, active, u_eq7, binding, qdd
 
 
