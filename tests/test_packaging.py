@@ -182,13 +182,16 @@ def test_installed_wheel_walks_like_the_checkout(wheel_env, tmp_path):
         assert compiled[case]["bipedsim"]["staleness_check"].startswith("generated files against the manifest only")
         assert not _compare(checkout[case], compiled[case], 0.0), _compare(checkout[case], compiled[case], 0.0)
 
-    # no C compiler on PATH: CasADi's virtual machine, the same numbers to 1e-9
+    # no C compiler on PATH: CasADi's virtual machine, the same numbers within the integration's own
+    # tolerance (rtol 1e-8 in both runs): the VM and the C code round differently in the last bits, and
+    # the adaptive steps and located events carry that on (measured 1.4e-9 in case3's first step's
+    # minimum normal force, the same before and after issue #13)
     run2 = tmp_path / "casadi"
     run2.mkdir()
     nocc = _walk(py, run2, _env(PATH=str(venv_bin), XDG_CACHE_HOME=str(tmp_path / "cache-nocc")))
     assert not (tmp_path / "cache-nocc").exists()  # nothing compiled
     for case in RUNS:
-        assert not _compare(checkout[case], nocc[case], 1e-9), _compare(checkout[case], nocc[case], 1e-9)
+        assert not _compare(checkout[case], nocc[case], 1e-8), _compare(checkout[case], nocc[case], 1e-8)
     print(f"\nfirst runs from the wheel {first:.1f} s (compiling), again {again:.1f} s: "
           f"first-use compile about {first - again:.0f} s")
 
