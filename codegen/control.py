@@ -122,6 +122,14 @@ def solve_min_norm(A: cs.SX, c: cs.SX):
     return A.T @ cs.ldl_solve(c, D, LT, perm), cs.sqrt(cs.mmin(d) / cs.mmax(d))
 
 
+def held_derivative(residual, z, wrt: cs.SX) -> cs.SX:
+    """dR/d wrt of residual(*z) with the unknowns z held fixed (symbols while differentiating),
+    their values substituted after: the partial derivative the implicit-function step needs."""
+    held = [cs.SX.sym(f"z{i}", v.shape[0]) for i, v in enumerate(z)]
+    dR = cs.jacobian(residual(*held), wrt)
+    return cs.substitute(dR, cs.vertcat(*held), cs.vertcat(*z))
+
+
 class ClosedLoopEquations:
     """A controlled phase's closed loop as equations linear in z = (q_dd, lambda, u), K(x) z = r(x):
 
@@ -159,10 +167,7 @@ class ClosedLoopEquations:
 
     def derivative(self, z, wrt):
         """d(q_dd, lambda, u)/d wrt at the solution z = (q_dd, lambda, u)."""
-        held = [cs.SX.sym(k, v.shape[0]) for k, v in zip(("qdd", "lam", "u"), z)]
-        dR = cs.jacobian(self.residual(*held), wrt)
-        dR = cs.substitute(dR, cs.vertcat(*held), cs.vertcat(*z))
-        return self.solve(-dR)
+        return self.solve(-held_derivative(self.residual, z, wrt))
 
 
 def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) -> dict:
@@ -291,7 +296,7 @@ def phase_functions(sxm, fs, phase: ControlledPhase, derivatives: bool = False) 
     g_new = g_sx(x_new[:n], x_new[n:], T + Hs_, P, Cc, last[2], last[5])
     fs.add(f"{phase.name}_step_fsal", [("x", X), ("t", T), ("h", Hs_), ("p", P), ("c", Cc), ("k1", K1)],
            [("x_new", x_new), ("err", err), ("g_new", g_new), ("k_last", last[0])],
-           f"the same step, given the derivative at its start (the last stage of the step before)")
+           "the same step, given the derivative at its start (the last stage of the step before)")
     out = closed(X[:n], X[n:], T, P, Cc)
     fs.add(f"{phase.name}_guards", [("x", X), ("t", T), ("p", P), ("c", Cc)],
            [("g", g_sx(X[:n], X[n:], T, P, Cc, out[2], out[5]))], f"guard values of {phase.name}")

@@ -53,6 +53,7 @@ import casadi as cs
 import numpy as np
 
 from .. import walking as walk
+from ..control import held_derivative
 from ..export import DERIVATIVES, FUNCTION_OPTIONS, ldl_solver
 
 ROWS = ("right_toe_x", "right_toe_z", "right_heel_x", "right_heel_z",
@@ -221,10 +222,8 @@ def closed_loop_jacobian(sxm, c, m, out, equations) -> tuple[cs.SX, cs.SX]:
     Dm, free = cs.diag(D), cs.diag(1 - D)
     k = A.shape[0]
 
-    def derivative(residual, z):  # -dR/dx at z held, the held values substituted
-        held = [cs.SX.sym(f"z{i}", v.shape[0]) for i, v in enumerate(z)]
-        dR = cs.jacobian(residual(*held), x)
-        return -cs.substitute(dR, cs.vertcat(*held), cs.vertcat(*z))
+    def derivative(residual, z):  # -dR/dx at z held
+        return -held_derivative(residual, z, x)
 
     # the controller, in p; its model p_c substituted at the end (as gauss_dynamics does)
     zeta, mu = eq["rows_held"](out["Qd"] - E @ eq["u"], cs.SX.zeros(k))
