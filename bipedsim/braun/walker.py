@@ -232,8 +232,8 @@ class BraunWalk(HybridWalker):
         self.transitions: list[dict] = []
         self.strike_from = (2, 3, 4) if settings["heel_strike_from"] == "2" else (3, 4)
         self._loops: dict[str, StepLoop] = {}  # the C inner loop of each specialization (its suffix), shared by its modes
-        self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loop
-        self._feasible_loop: StepLoop | None = None
+        self._feasible_steps = None  # the feasible reading's C step (feasible_loop.FeasibleSteps) and its loops
+        self._feasible_loops: dict[str, StepLoop] = {}  # by specialization, as _loops
         self._outputs: dict = {}  # the feasible reading's outputs by (mode, state) the live step table asked for
         self.heel_strikes: list[float] = []  # times of the heel strikes so far (one per step)
         self.stall_time = float(settings["stall_time"])
@@ -386,22 +386,21 @@ class BraunWalk(HybridWalker):
         return Phase(name, step, guards, GUARD_SPECS, loop=loop)
 
     def _feasible_mode_loop(self, mode: Mode, inputs, suffix: str) -> "ModeLoop | None":
-        """The C inner loop on the feasible reading's C step, when the model is compiled: one loop and one
-        warm start for every mode (`use` selects the mode's functions), its crossings located on that step
-        and the masked compiled guards (the specialized ones' numbers bit for bit, and right for every mode)."""
-        guards = self.workspace.functions["gauss_guards"]
-        fns = self.workspace.functions["gauss_affine" + suffix], self.workspace.functions["gauss_guards" + suffix]
-        if not self.in_c or not all(isinstance(f, CompiledFunction) for f in fns):
+        """The C inner loop on the feasible reading's C step, when the model is compiled: one feasible.c
+        context and QP warm start for every mode (`use` points it at the mode's functions), one loop per
+        specialization, its crossings located on that step and the specialization's compiled guards."""
+        affine, guards = self.workspace.functions["gauss_affine" + suffix], self.workspace.functions["gauss_guards" + suffix]
+        if not self.in_c or not all(isinstance(f, CompiledFunction) for f in (affine, guards)):
             return None
         if self._feasible_steps is None:
             from .feasible_loop import FeasibleSteps
 
             self._feasible_steps = FeasibleSteps(self.workspace, self.system.watch_omega, self.system.friction_limit)
-            self._feasible_loop = StepLoop(self._feasible_steps.step, self._feasible_steps.fsal, guards,
-                                           margin=np.zeros(len(GUARD_SPECS)))
         steps = self._feasible_steps
-        return ModeLoop(self._feasible_loop, (steps.step, steps.fsal), (*inputs, steps.spec(mode.items, mode.watch)),
-                        ((guards, 2, inputs),), lambda: steps.use(suffix))
+        if suffix not in self._feasible_loops:
+            self._feasible_loops[suffix] = StepLoop(steps.step, steps.fsal, guards, margin=np.zeros(len(GUARD_SPECS)))
+        return ModeLoop(self._feasible_loops[suffix], (steps.step, steps.fsal),
+                        (*inputs, steps.spec(mode.items, mode.watch)), ((guards, 2, inputs),), lambda: steps.use(suffix))
 
     def _mode_loop(self, inputs, suffix: str, step, guards) -> "ModeLoop | None":
         """The engine's C inner loop for a mode on the step functions named with `suffix`, when the model
