@@ -63,7 +63,7 @@ def jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: 
     reps = 200 if quick else 2000
     rhs, jac = model.functions[rhs_name], deriv[jac_name]
     ref = reference_jacobian(vm_main[rhs_name]._f, inputs, wrt=n_wrt)
-    J_ad = jac(*inputs)[0].copy()
+    J = jac(*inputs)[0].copy()
     nx = ref.shape[1]
     # from Python every method is called the same way, with its arguments (as the differences do)
     row = {
@@ -72,7 +72,7 @@ def jacobian_row(model, exe, rhs_name: str, jac_name: str, inputs: list, n_wrt: 
         "jacobian_c_us": c_loop_ns(exe, dlib, entry[jac_name]["symbol"], inputs, reps)[0] / 1e3,
         "jacobian_python_us": median_time(lambda: jac(*inputs), reps) * 1e6,
         "jacobian_vm_us": median_time(lambda: vm[jac_name](*inputs), max(reps // 20, 10)) * 1e6,
-        "jacobian_max_error": rel_err(J_ad, ref),
+        "jacobian_max_error": rel_err(J, ref),
     }
     row |= {"jacobian_instructions": vm[jac_name]._f.n_instructions(),
             "rhs_instructions": vm_main[rhs_name]._f.n_instructions()}

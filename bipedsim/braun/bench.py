@@ -13,7 +13,6 @@ import numpy as np
 
 from ..bench import WalkerBench, jacobians
 from ..bench.integrators import closed_loop_rhs
-from ..generated import model_entry
 from . import masks
 from .system import specialization
 from .walker import BraunWalk
